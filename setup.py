@@ -1,0 +1,31 @@
+"""ament_python package push_planner: planner, forward models and simulation of the push system."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "push_planner"
+
+# Every node and command-line tool is a console script, installed to lib/push_planner where
+# `ros2 run push_planner <name>` looks (see setup.cfg).
+CONSOLE_SCRIPTS = [
+]
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/msg_docs", glob("msg_docs/*.md")),
+        ("share/" + package_name + "/scripts", glob("scripts/*.sh") + glob("scripts/*.py")),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Push planner maintainers",
+    maintainer_email="maintainers@push-planner.org",
+    description="Uncertainty-averse push planning with MPPI on learned forward models.",
+    license="BSD-3-Clause",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)
