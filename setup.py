@@ -8,6 +8,7 @@ package_name = "push_planner"
 # Every node and command-line tool is a console script, installed to lib/push_planner where
 # `ros2 run push_planner <name>` looks (see setup.cfg).
 CONSOLE_SCRIPTS = [
+    "model_server = push_models.model_server:main",
 ]
 
 setup(

@@ -1,0 +1,59 @@
+"""Test configuration: every test session gets its own ROS_DOMAIN_ID and keeps DDS on loopback;
+every process a test starts is ended by process group at teardown, also when the test fails."""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # test/ros_helpers.py
+
+# Set before rclpy is imported anywhere in this process, and inherited by every child process.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+if "PUSH_TEST_DOMAIN_ID" in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = os.environ["PUSH_TEST_DOMAIN_ID"]
+else:
+    # Domain ids 1..101 are unused by the project's scripts (default 42 is excluded).
+    domain = 1 + os.getpid() % 100
+    os.environ["ROS_DOMAIN_ID"] = str(domain if domain != 42 else 43)
+os.environ.setdefault("PYTHONUNBUFFERED", "1")
+
+
+def pytest_report_header(config):
+    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+
+
+@pytest.fixture
+def launch(tmp_path, request):
+    """A :class:`ros_helpers.Launcher`; every process it started is stopped at teardown.
+
+    When the test failed, the tail of each process's log is printed to help diagnosis.
+    """
+    from ros_helpers import Launcher
+
+    launcher = Launcher(tmp_path / "logs")
+    yield launcher
+    launcher.stop_all()
+    failed = getattr(request.node, "rep_call", None)
+    if failed is not None and failed.failed:
+        for proc in launcher.processes:
+            print(f"\n----- log of {proc.name} (pid {proc.pid}) -----\n{proc.log()[-4000:]}")
+
+
+@pytest.fixture
+def graph():
+    """A :class:`ros_helpers.GraphClient` for the test's own publishers, subscribers, clients."""
+    from ros_helpers import GraphClient
+
+    client = GraphClient("test_client")
+    yield client
+    client.close()
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, "rep_" + rep.when, rep)

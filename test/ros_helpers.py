@@ -1,0 +1,266 @@
+"""Helpers for topic-level tests: start the installed executables in their own process groups,
+stop them by group, and talk to the graph from the test with a bounded wait everywhere.
+
+Every wait has a timeout; no test sleeps and hopes. Processes are always ended by process group
+(SIGINT, then SIGKILL after a grace period), also when a test fails (see the ``launch`` fixture in
+conftest.py).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+ROOT = Path(__file__).resolve().parents[1]
+LIB_DIR = ROOT / "install" / "push_planner" / "lib" / "push_planner"
+
+
+def executable(name: str) -> Path:
+    """Path of an installed node or CLI of this package (where `ros2 run push_planner` looks)."""
+    path = LIB_DIR / name
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is not installed: run scripts/setup.sh")
+    return path
+
+
+def _param_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+class NodeProcess:
+    """One started executable in its own process group, with its output in a log file."""
+
+    def __init__(self, name: str, args: list[str], log_path: Path, env: dict):
+        self.name = name
+        self.log_path = log_path
+        self._log = open(log_path, "wb")
+        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                      start_new_session=True, cwd=str(ROOT))
+        self.pid = self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def log(self) -> str:
+        self._log.flush()
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the whole process group (no-op if it already ended)."""
+        try:
+            os.killpg(self.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> Optional[int]:
+        """SIGINT the group, wait up to ``timeout`` s, then SIGKILL. Returns the exit code."""
+        if self.alive():
+            self.signal(sig)
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.signal(signal.SIGKILL)
+                self.popen.wait(timeout=5.0)
+        # Children of a node that left them behind: end the group in any case.
+        self.signal(signal.SIGKILL)
+        self._log.close()
+        return self.popen.returncode
+
+    def wait_for_log(self, text: str, timeout: float) -> bool:
+        """Wait until ``text`` appears in the log (or the process ends)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return True
+            if not self.alive():
+                return text in self.log()
+            time.sleep(0.05)
+        return False
+
+
+class Launcher:
+    """Starts executables and remembers them, so that teardown ends every one."""
+
+    def __init__(self, log_dir: Path, env: Optional[dict] = None):
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(os.environ if env is None else env)
+        self.processes: list[NodeProcess] = []
+
+    def start(self, exe: str, params: Optional[dict] = None, args: Optional[list[str]] = None,
+              name: Optional[str] = None, remap: Optional[dict] = None,
+              env: Optional[dict] = None) -> NodeProcess:
+        """Start installed executable ``exe`` with ROS parameters ``params``."""
+        cmd = [str(executable(exe))] + list(args or [])
+        ros_args = []
+        for key, value in (params or {}).items():
+            ros_args += ["-p", f"{key}:={_param_value(value)}"]
+        for src, dst in (remap or {}).items():
+            ros_args += ["-r", f"{src}:={dst}"]
+        if name:
+            ros_args += ["-r", f"__node:={name}"]
+        if ros_args:
+            cmd += ["--ros-args"] + ros_args
+        label = name or exe
+        log_path = self.log_dir / f"{label}-{len(self.processes)}.log"
+        proc_env = dict(self.env)
+        proc_env.update(env or {})
+        proc = NodeProcess(label, cmd, log_path, proc_env)
+        self.processes.append(proc)
+        return proc
+
+    def start_command(self, cmd: list[str], name: str, env: Optional[dict] = None) -> NodeProcess:
+        """Start any command (a script under scripts/, say) in its own process group."""
+        log_path = self.log_dir / f"{name}-{len(self.processes)}.log"
+        proc_env = dict(self.env)
+        proc_env.update(env or {})
+        proc = NodeProcess(name, cmd, log_path, proc_env)
+        self.processes.append(proc)
+        return proc
+
+    def stop_all(self) -> dict:
+        codes = {}
+        for proc in reversed(self.processes):
+            codes[proc.name] = proc.stop()
+        return codes
+
+
+class GraphClient:
+    """An rclpy node in the test process, spun in a background thread.
+
+    Use as a context manager. All waits take a timeout.
+    """
+
+    def __init__(self, name: str = "test_client"):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down while spinning
+                break
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- topics -----------------------------------------------------------------------------
+    def collect(self, msg_type, topic: str, qos: QoSProfile | int = 10) -> "Collector":
+        """Subscribe and keep every message received (thread-safe list)."""
+        return Collector(self.node, msg_type, topic, qos)
+
+    def publisher(self, msg_type, topic: str, qos: QoSProfile | int = 10):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 10.0) -> bool:
+        return wait_until(lambda: publisher.get_subscription_count() >= count, timeout)
+
+    # --- services ---------------------------------------------------------------------------
+    def client(self, srv_type, name: str):
+        return self.node.create_client(srv_type, name)
+
+    def call(self, client, request, timeout: float = 10.0):
+        """Call a service and wait for the answer; raises TimeoutError."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {client.srv_name} not available after {timeout} s")
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            raise TimeoutError(f"no answer from {client.srv_name} within {timeout} s")
+        return future.result()
+
+
+class Collector:
+    """Messages of one topic, gathered by a subscription."""
+
+    def __init__(self, node: Node, msg_type, topic: str, qos):
+        self.messages: list = []
+        self._cond = threading.Condition()
+        self.subscription = node.create_subscription(msg_type, topic, self._on_msg, qos)
+
+    def _on_msg(self, msg):
+        with self._cond:
+            self.messages.append(msg)
+            self._cond.notify_all()
+
+    def wait_for(self, predicate: Callable[[list], bool] = lambda msgs: len(msgs) > 0,
+                 timeout: float = 10.0) -> bool:
+        """Wait until ``predicate(messages)`` is true; False on timeout."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not predicate(self.messages):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(min(remaining, 0.1))
+            return True
+
+    def wait_count(self, n: int, timeout: float = 10.0) -> bool:
+        return self.wait_for(lambda msgs: len(msgs) >= n, timeout)
+
+    def wait_new(self, after: int, predicate: Callable = lambda m: True,
+                 timeout: float = 10.0):
+        """Wait for a message with index >= ``after`` that satisfies ``predicate``; return it."""
+        found = []
+
+        def check(msgs):
+            for m in msgs[after:]:
+                if predicate(m):
+                    found.append(m)
+                    return True
+            return False
+
+        return found[0] if self.wait_for(check, timeout) else None
+
+    def __len__(self):
+        with self._cond:
+            return len(self.messages)
+
+    @property
+    def last(self):
+        with self._cond:
+            return self.messages[-1] if self.messages else None
+
+
+def wait_until(condition: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:
+    """Poll ``condition`` until it is true or ``timeout`` s passed."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(period)
+    return condition()
