@@ -38,7 +38,7 @@ if ! flock -n 9; then
 fi
 
 # --- virtual environment and pinned requirements ---------------------------------------------
-req_hash=$(sha256sum requirements.txt | cut -d' ' -f1)
+req_hash=$(cat requirements.txt requirements-models.txt | sha256sum | cut -d" " -f1)
 stamp=.venv/.requirements.sha256
 if [ ! -x .venv/bin/python ]; then
   echo "setup.sh: creating .venv with $PYTHON"
