@@ -21,7 +21,8 @@ die() { echo "setup.sh: $*" >&2; exit 1; }
 
 # --- what the machine must have -------------------------------------------------------------
 PYTHON="${PYTHON:-$(command -v python3.11 || true)}"
-[ -n "$PYTHON" ] && "$PYTHON" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null \
+py_version=$([ -n "$PYTHON" ] && "$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null || true)
+[ "$py_version" = "3.11" ] \
   || die "Python 3.11 not found (the ROS 2 Jazzy wheels are cp311 only): install it (apt-get install python3.11 python3.11-venv, or pyenv install 3.11) or set PYTHON=/path/to/python3.11"
 "$PYTHON" -c 'import venv, ensurepip' 2>/dev/null \
   || die "Python 3.11 has no venv/ensurepip module: install python3.11-venv"
