@@ -9,6 +9,7 @@ package_name = "push_planner"
 # `ros2 run push_planner <name>` looks (see setup.cfg).
 CONSOLE_SCRIPTS = [
     "model_server = push_models.model_server:main",
+    "mppi_node = push_planner.mppi_node:main",
 ]
 
 setup(

@@ -8,7 +8,7 @@ conftest.py).
 from __future__ import annotations
 
 import os
-import signal
+import signal as _signal
 import subprocess
 import threading
 import time
@@ -57,30 +57,31 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         try:
             return self.log_path.read_text(errors="replace")
         except OSError:
             return ""
 
-    def signal(self, sig: int) -> None:
+    def send_signal(self, sig: int) -> None:
         """Send ``sig`` to the whole process group (no-op if it already ended)."""
         try:
             os.killpg(self.pid, sig)
         except ProcessLookupError:
             pass
 
-    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> Optional[int]:
+    def stop(self, timeout: float = 10.0, sig: int = _signal.SIGINT) -> Optional[int]:
         """SIGINT the group, wait up to ``timeout`` s, then SIGKILL. Returns the exit code."""
         if self.alive():
-            self.signal(sig)
+            self.send_signal(sig)
             try:
                 self.popen.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                self.signal(signal.SIGKILL)
+                self.send_signal(_signal.SIGKILL)
                 self.popen.wait(timeout=5.0)
         # Children of a node that left them behind: end the group in any case.
-        self.signal(signal.SIGKILL)
+        self.send_signal(_signal.SIGKILL)
         self._log.close()
         return self.popen.returncode
 

@@ -1,0 +1,120 @@
+"""mppi_node over DDS against the in-test analytic world (test/fixtures/analytic_world.py)."""
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from fixtures.analytic_world import AnalyticWorld, goal_msg, nan_goal
+from push_interfaces.msg import PlannerStatus, PushCommand
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+FAST = {"num_samples": 64, "decay_steps": 5, "push_budget": 40, "result_timeout": 10.0}
+
+
+def start_planner(launch, **params):
+    p = dict(FAST)
+    p.update(params)
+    return launch.start("mppi_node", params=p)
+
+
+def phase_is(*phases):
+    return lambda msgs: bool(msgs) and msgs[-1].phase in phases
+
+
+def test_reaches_goal_and_reports_status(launch, graph):
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    assert graph.wait_for_subscribers(goal_pub, 1, 10.0)
+    goal_pub.publish(goal_msg(graph.node, 0.85, -0.10, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
+                                    PlannerStatus.PHASE_BUDGET_EXHAUSTED), 90.0), planner.log()
+    final = status.last
+    assert final.phase == PlannerStatus.PHASE_REACHED, final.message
+    assert np.hypot(*(world.state[:2] - [0.85, -0.10])) <= 0.02 + 1e-9
+    assert 0 < final.pushes <= 40 and final.pushes == len(world.commands)
+    assert len({c.id for c in world.commands}) == len(world.commands)  # no id sent twice
+    assert any(m.phase == PlannerStatus.PHASE_PUSHING for m in status.messages)
+    assert planner.stop() == 0
+
+
+def test_bad_goals_and_parameters_are_refused(launch, graph):
+    AnalyticWorld(graph.node)
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    assert graph.wait_for_subscribers(goal_pub, 1, 10.0)
+    goal_pub.publish(nan_goal(graph.node))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REFUSED_GOAL), 10.0)
+    assert "non-finite" in status.last.message
+    n = len(status)
+    goal_pub.publish(goal_msg(graph.node, 5.0, 0.0, 0.0))
+    assert status.wait_for(lambda m: len(m) > n and m[-1].phase == "refused_goal", 10.0)
+    assert "outside the workspace" in status.last.message
+
+    client = graph.client(SetParameters, "/mppi_node/set_parameters")
+
+    def set_param(name, value):
+        if isinstance(value, float):
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        elif isinstance(value, int):
+            pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+        else:
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                double_array_value=value)
+        req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+        return graph.call(client, req, 10.0).results[0]
+
+    assert not set_param("num_samples", 0).successful            # below its range
+    assert not set_param("gamma", -1.0).successful
+    bad_q = set_param("q_diag", [1.0, -1.0, 0.0])
+    assert not bad_q.successful and "q_diag" in bad_q.reason
+    assert not set_param("workspace", [1.0, 0.0, 0.0, 1.0]).successful
+    assert set_param("gamma", 2.0).successful
+    assert planner.alive()
+    assert planner.stop() == 0
+
+
+def test_waits_for_the_model_and_resumes(launch, graph):
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))
+    world.stop_serving()
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    commands = graph.collect(PushCommand, "/push_command")
+    planner = start_planner(launch)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    goal_pub.publish(goal_msg(graph.node, 0.80, -0.20, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_WAITING_FOR_MODEL), 20.0), planner.log()
+    assert not commands.wait_for(lambda m: len(m) > 0, 2.0)  # no push without a model
+    world.serve()
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED), 90.0), planner.log()
+    assert len(commands) > 0
+    assert planner.stop() == 0
+
+
+def test_failed_push_is_not_repeated(launch, graph):
+    # Pushing along +x in the box frame fails (like an IK failure); the goal lies along +x.
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0), fail_directions=[(1.0, 0.0)])
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch, push_budget=6)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    goal_pub.publish(goal_msg(graph.node, 0.90, -0.20, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
+                                    PlannerStatus.PHASE_BUDGET_EXHAUSTED), 60.0), planner.log()
+    dirs = np.array([[c.direction_x, c.direction_y] for c in world.commands])
+    assert len(dirs) >= 2
+    # After the first refusal the planner does not send the same action again.
+    first = dirs[0]
+    later_same = [d for d in dirs[1:] if np.dot(d, first) > 0.995]
+    assert not later_same, dirs
+    assert planner.alive()
