@@ -1,0 +1,156 @@
+"""Figures of the paper's kind (pure: matplotlib, no rclpy). All take arrays, write PNG files.
+
+* :func:`push_sequence_figure`: box outlines at every push, the goal, sampled rollouts.
+* :func:`paths_over_heatmap`: executed paths (and waypoints) over an uncertainty heat map.
+* :func:`lesion_figure`: data next to the uncertainty heat map, one row per lesion.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
+
+from push_sim.geometry import box_to_world  # noqa: E402
+
+DEFAULT_BOX = (0.16, 0.10)
+
+
+def box_outline(state, size=DEFAULT_BOX) -> np.ndarray:
+    """[4, 2] world corners of the box at ``state`` [3]."""
+    a, b = size[0] / 2.0, size[1] / 2.0
+    corners = np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+    s = np.repeat(np.asarray(state, float).reshape(1, 3), 4, 0)
+    return box_to_world(s, corners)
+
+
+def _draw_box(ax, state, size, **kw):
+    ax.add_patch(Polygon(box_outline(state, size), closed=True, fill=False, **kw))
+    tip = box_outline(state, size)[1:3].mean(0)  # centre of the +x face: shows orientation
+    ax.plot([state[0], tip[0]], [state[1], tip[1]], color=kw.get("edgecolor", "k"), lw=0.8)
+
+
+def push_sequence_figure(path, poses: np.ndarray, goal: Sequence[float],
+                         rollouts: Optional[list] = None, title: str = "",
+                         size=DEFAULT_BOX, table: Optional[Sequence[float]] = None,
+                         uncertainty: Optional[Sequence[float]] = None) -> Path:
+    """Red frames: start and the pose after every push; blue: the goal; thin lines: the sampled
+    rollouts of each push (coloured by cost rank); circles: predicted uncertainty (m).
+
+    Args:
+        poses: [K + 1, 3] start and the pose after each of K pushes.
+        goal: [3].
+        rollouts: per push, an array [N, T + 1, 3] of sampled states (optional).
+        uncertainty: per push, the predicted sigma-hat of the chosen action (optional).
+    """
+    poses = np.asarray(poses, float)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    if table is not None:
+        ax.add_patch(Rectangle((table[0], table[2]), table[1] - table[0], table[3] - table[2],
+                               fill=False, ls=":", ec="grey"))
+    cmap = plt.get_cmap("viridis")
+    for k, roll in enumerate(rollouts or []):
+        roll = np.asarray(roll)
+        if roll.size == 0:
+            continue
+        for i in range(min(len(roll), 40)):
+            ax.plot(roll[i, :, 0], roll[i, :, 1], color=cmap(i / max(len(roll) - 1, 1)),
+                    lw=0.4, alpha=0.5)
+    for k, s in enumerate(poses):
+        _draw_box(ax, s, size, edgecolor="tab:red", lw=1.6 if k == 0 else 0.9,
+                  alpha=1.0 if k in (0, len(poses) - 1) else 0.6)
+        if uncertainty is not None and 0 < k <= len(uncertainty):
+            ax.add_patch(plt.Circle(s[:2], float(uncertainty[k - 1]), color="tab:blue",
+                                    alpha=0.15))
+    ax.plot(poses[:, 0], poses[:, 1], "-", color="tab:red", lw=0.8)
+    _draw_box(ax, np.asarray(goal, float), size, edgecolor="tab:blue", lw=2.0)
+    ax.set_aspect("equal")
+    pad = 0.12
+    allxy = np.vstack([poses[:, :2], np.asarray(goal, float)[None, :2]])
+    ax.set_xlim(allxy[:, 0].min() - pad, allxy[:, 0].max() + pad)
+    ax.set_ylim(allxy[:, 1].min() - pad, allxy[:, 1].max() + pad)
+    ax.set_xlabel("x (m, world)")
+    ax.set_ylabel("y (m, world)")
+    ax.set_title(title or f"{len(poses) - 1} pushes")
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _heat(ax, grid, xs, ys, vmax=None):
+    im = ax.imshow(grid, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
+                   cmap="inferno", vmin=0.0, vmax=vmax, aspect="equal")
+    return im
+
+
+def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
+                       paths: dict, waypoints: Optional[np.ndarray] = None,
+                       start=None, goal=None, title: str = "", size=DEFAULT_BOX) -> Path:
+    """Executed paths {label: [K, 3] poses} over the heat map grid [H, W] (axes xs [W], ys [H])."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    im = _heat(ax, grid, xs, ys)
+    fig.colorbar(im, ax=ax, label="mean predicted uncertainty (m)")
+    colours = ["white", "cyan", "lime", "magenta"]
+    for (label, poses), c in zip(paths.items(), colours):
+        poses = np.asarray(poses, float)
+        ax.plot(poses[:, 0], poses[:, 1], "-", color=c, lw=1.8, label=label)
+        for s in poses[::max(1, len(poses) // 8)]:
+            ax.add_patch(Polygon(box_outline(s, size), closed=True, fill=False, ec=c, lw=0.6,
+                                 ls="--"))
+    if waypoints is not None and len(waypoints):
+        w = np.asarray(waypoints, float)
+        ax.plot(w[:, 0], w[:, 1], "o", color="red", ms=4, label="waypoints (Algorithm 2)")
+    if start is not None:
+        ax.add_patch(Polygon(box_outline(start, size), closed=True, fc="grey", ec="k",
+                             alpha=0.7))
+    if goal is not None:
+        ax.add_patch(Polygon(box_outline(goal, size), closed=True, fc="grey", ec="k",
+                             alpha=0.7))
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel("x (m, world)")
+    ax.set_ylabel("y (m, world)")
+    ax.set_title(title)
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def lesion_figure(path, rows: list) -> Path:
+    """One row per lesion: data (starts as green crosses, positions after as red crosses, the
+    lesioned rectangles dashed) left, uncertainty heat map right (the paper's lesion figure).
+
+    Each row: dict(states [N, 3], next_states [N, 3], regions [...], grid [H, W], xs, ys,
+    title).
+    """
+    fig, axes = plt.subplots(len(rows), 2, figsize=(9, 3.6 * len(rows)), squeeze=False)
+    vmax = max(float(np.nanmax(r["grid"])) for r in rows)
+    for (ax_d, ax_h), r in zip(axes, rows):
+        s, n = np.asarray(r["states"]), np.asarray(r["next_states"])
+        ax_d.plot(s[:, 0], s[:, 1], "x", color="green", ms=3)
+        ax_d.plot(n[:, 0], n[:, 1], "x", color="red", ms=3)
+        for x0, x1, y0, y1 in r.get("regions", []):
+            for ax in (ax_d, ax_h):
+                ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--",
+                                       ec="tab:blue", lw=1.2))
+        xs, ys = r["xs"], r["ys"]
+        ax_d.set_xlim(xs[0], xs[-1])
+        ax_d.set_ylim(ys[0], ys[-1])
+        ax_d.set_aspect("equal")
+        ax_d.set_title(f"{r.get('title', '')}: {len(s)} pushes")
+        im = _heat(ax_h, r["grid"], xs, ys, vmax=vmax)
+        ax_h.set_title("mean predicted uncertainty (m)")
+        fig.colorbar(im, ax=ax_h)
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
