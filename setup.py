@@ -10,6 +10,13 @@ package_name = "push_planner"
 CONSOLE_SCRIPTS = [
     "model_server = push_models.model_server:main",
     "mppi_node = push_planner.mppi_node:main",
+    "path_optimizer_node = push_planner.path_optimizer_node:main",
+    "recorder_node = push_models.recorder_node:main",
+    "bag_player = push_models.bag_player:main",
+    "push_dataset = push_models.dataset_cli:main",
+    "collector_node = push_sim.collector_node:main",
+    "sim_node = push_sim.sim_node:main",
+    "executor_node = push_sim.executor_node:main",
 ]
 
 setup(

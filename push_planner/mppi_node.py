@@ -50,6 +50,7 @@ class GoalTask:
     done: bool = False
     started: bool = False
     generation: int = 0
+    received: float = 0.0  # time.monotonic() when the goal arrived
 
 
 def _float_range(lo, hi):
@@ -109,6 +110,9 @@ class MPPINode(Node):
                       floats=(0.1, 3600.0))
         self._declare("workspace", [0.40, 1.10, -0.80, 0.40], "Goals outside [x_min, x_max, "
                       "y_min, y_max] (world, m) are refused.")
+        self._declare("wait_for_waypoints", 0.0, "After a new goal, wait up to this many seconds "
+                      "for /planner/waypoints that end at the goal (path_optimizer_node) before "
+                      "the first push; 0: do not wait.", floats=(0.0, 3600.0))
         self._declare("publish_rollouts", True, "Publish /planner/rollouts markers.")
         self._declare("max_rollout_markers", 60, "Most sampled rollouts drawn.", ints=(1, 10000))
 
@@ -268,8 +272,8 @@ class MPPINode(Node):
             return
         with self._lock:
             self._generation += 1
-            self._task = GoalTask(goal=goal, waypoints=list(self._waypoints),
-                                  generation=self._generation)
+            self._task = GoalTask(goal=goal, waypoints=self._waypoints_for(goal, self._waypoints),
+                                  generation=self._generation, received=time.monotonic())
             self._wake.notify_all()
         self.get_logger().info(f"new goal x={goal[0]:.3f} y={goal[1]:.3f} "
                                f"theta={goal[2]:.3f} with {len(self._waypoints)} waypoints")
@@ -288,10 +292,20 @@ class MPPINode(Node):
             points.append(s)
         with self._lock:
             self._waypoints = points
-            if self._task is not None and not self._task.done:
-                self._task.waypoints = list(points)
-                self._task.index = 0
-        self.get_logger().info(f"following {len(points)} waypoints")
+            task = self._task
+            if task is not None and not task.done:
+                task.waypoints = self._waypoints_for(task.goal, points)
+                task.index = 0
+                self._wake.notify_all()
+        self.get_logger().info(f"received {len(points)} waypoints")
+
+    @staticmethod
+    def _waypoints_for(goal: np.ndarray, points: list) -> list:
+        """The waypoints of a path that ends at ``goal`` (within 1 mm), the goal left out; a
+        path that ends elsewhere belongs to another goal and is not followed."""
+        if not points or float(np.hypot(*(points[-1][:2] - goal[:2]))) > 1e-3:
+            return []
+        return [p for p in points[:-1]]
 
     def _on_result(self, msg: PushResult) -> None:
         with self._lock:
@@ -384,6 +398,13 @@ class MPPINode(Node):
                              f"push budget of {task.attempts} used up; position error "
                              f"{pos_err:.4f} m, angle error {ang_err:.3f} rad", **common)
             self.get_logger().info(self._status.message)
+            return
+        wait_wp = float(self._p("wait_for_waypoints"))
+        if not task.waypoints and task.attempts == 0 and wait_wp > 0 \
+                and time.monotonic() - task.received < wait_wp:
+            self._set_status(PlannerStatus.PHASE_PLANNING,
+                             "waiting for /planner/waypoints for this goal", **common)
+            self._wait(lambda: bool(task.waypoints) or self._task is not task, 0.5)
             return
         if self._model is None and not self._service_model.available():
             self._set_status(PlannerStatus.PHASE_WAITING_FOR_MODEL,
