@@ -1,0 +1,251 @@
+"""Random-push data collection: what to push next and when to reset the box (pure, seeded).
+
+The paper's data collection: the robot applies random pushes to the box and periodically puts it
+back to a start location. :class:`CollectionPlan` decides, and ``collector_node`` carries it out
+over ``/push_command``, ``/push_result`` and ``/sim/reset_box``.
+
+* **Push**: direction angle uniform over the *feasible* directions (rejection sampling of a uniform
+  angle, so the accepted angles stay uniform over the feasible set), contact uniform in [0, 1],
+  fixed ``push_length``. Feasible: the box centre moved by ``push_length`` along the push
+  direction (an upper bound of where it goes) stays inside ``workspace`` shrunk by ``margin`` and
+  outside every ``avoid`` region.
+* **Reset** (``/sim/reset_box``): to a pose drawn uniformly in ``start_region`` (or, with
+  ``cover_evenly``, anywhere in ``workspace``), yaw uniform in ``theta_range``, never with the
+  centre in an ``avoid`` region and always with the box entirely on ``table``. When: at the start,
+  every ``reset_every`` successful pushes, when the box left ``workspace`` or entered an ``avoid``
+  region, when a push failed for reach (IK or out of the arm's workspace), fell off the table or
+  could not be executed, and when no feasible push exists.
+
+Regions are (x_min, x_max, y_min, y_max) in metres, world frame. Defaults come from
+push_sim.config.WorldConfig (box workspace, table, box size).
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from push_sim.config import WorldConfig
+from push_sim.geometry import wrap_angle
+
+_WORLD = WorldConfig()
+Region = tuple[float, float, float, float]
+
+# PushResult status codes (push_interfaces/msg/PushResult.msg).
+STATUS_SUCCESS, STATUS_INVALID, STATUS_BUSY, STATUS_IK_FAILED = 0, 1, 2, 3
+STATUS_OUT_OF_WORKSPACE, STATUS_BOX_OFF_TABLE = 4, 5
+STATUS_EXECUTION_FAILED, STATUS_DUPLICATE = 6, 7
+STATUS_NAMES = {0: "success", 1: "invalid_command", 2: "busy", 3: "ik_failed",
+                4: "out_of_workspace", 5: "box_off_table", 6: "execution_failed", 7: "duplicate"}
+# Failures after which the box is put back, and the reset reason they give.
+RESET_AFTER = {STATUS_IK_FAILED: "reach", STATUS_OUT_OF_WORKSPACE: "reach",
+               STATUS_BOX_OFF_TABLE: "box_off_table", STATUS_EXECUTION_FAILED: "execution_failed"}
+
+
+def _rect(r) -> Region:
+    return (r.x[0], r.x[1], r.y[0], r.y[1])
+
+
+def _grow(r: Region, d: float) -> Region:
+    return (r[0] - d, r[1] + d, r[2] - d, r[3] + d)
+
+
+def check_region(name: str, r: Sequence[float]) -> Region:
+    """Validate (x_min, x_max, y_min, y_max); ValueError naming the value."""
+    values = tuple(float(v) for v in r)
+    if len(values) != 4 or not all(math.isfinite(v) for v in values) \
+            or not (values[0] < values[1] and values[2] < values[3]):
+        raise ValueError(f"{name} must be (x_min, x_max, y_min, y_max) with min < max, got {r!r}")
+    return values
+
+
+def inside(r: Region, x: float, y: float, margin: float = 0.0) -> bool:
+    return r[0] + margin <= x <= r[1] - margin and r[2] + margin <= y <= r[3] - margin
+
+
+def regions_from_flat(values: Sequence[float]) -> list[Region]:
+    """[x0, x1, y0, y1, x0, x1, ...] (a ROS double array) -> regions; ValueError if malformed."""
+    values = list(values)
+    if len(values) % 4:
+        raise ValueError(f"avoid regions need 4 numbers each (x_min, x_max, y_min, y_max), got "
+                         f"{len(values)} numbers")
+    return [check_region(f"avoid region {i}", values[4 * i:4 * i + 4])
+            for i in range(len(values) // 4)]
+
+
+@dataclass
+class CollectionConfig:
+    """Settings of a random-push collection (``collector_node`` parameters have these defaults).
+
+    Attributes:
+        pushes: successful pushes to collect.
+        push_length: pusher travel after contact, metres.
+        reset_every: put the box back after this many successful pushes (0: only when needed).
+        start_region: where reset poses are drawn (box centre), world frame.
+        workspace: where the box may be; leaving it triggers a reset.
+        table: the table top; a reset pose keeps the whole box on it.
+        cover_evenly: draw reset poses over the whole workspace instead of the start region.
+        avoid: regions where no push starts (for the lesion experiment).
+        theta_range: (low, high) of the reset yaw, radians.
+        box_size: (size_x, size_y) of the box, metres.
+        margin: metres kept from the workspace edge by a push's predicted end.
+        max_tries: angle samples before a state counts as having no feasible push.
+    """
+
+    pushes: int = 300
+    push_length: float = 0.05
+    reset_every: int = 10
+    start_region: Region = _rect(_WORLD.box_workspace)
+    workspace: Region = _grow(_rect(_WORLD.box_workspace), 0.05)
+    table: Region = _rect(_WORLD.table_rectangle)
+    cover_evenly: bool = False
+    avoid: list = field(default_factory=list)
+    theta_range: tuple = (-math.pi, math.pi)
+    box_size: tuple = (_WORLD.box_size[0], _WORLD.box_size[1])
+    margin: float = 0.0
+    max_tries: int = 200
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad value."""
+        if self.pushes < 1:
+            raise ValueError(f"pushes must be >= 1, got {self.pushes}")
+        if not (math.isfinite(self.push_length) and 0.0 < self.push_length <= 0.5):
+            raise ValueError(f"push_length must be in (0, 0.5] m, got {self.push_length}")
+        if self.reset_every < 0:
+            raise ValueError(f"reset_every must be >= 0, got {self.reset_every}")
+        for name in ("start_region", "workspace", "table"):
+            setattr(self, name, check_region(name, getattr(self, name)))
+        self.avoid = [check_region("avoid region", r) for r in self.avoid]
+        lo, hi = (float(v) for v in self.theta_range)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ValueError(f"theta_range must be (low, high) with low <= high, "
+                             f"got {self.theta_range}")
+        if len(self.box_size) != 2 or not all(v > 0 for v in self.box_size):
+            raise ValueError(f"box_size must be two positive lengths, got {self.box_size}")
+        if not 0.0 <= self.margin < 0.5:
+            raise ValueError(f"margin must be in [0, 0.5) m, got {self.margin}")
+        if self.max_tries < 1:
+            raise ValueError(f"max_tries must be >= 1, got {self.max_tries}")
+        name = "workspace" if self.cover_evenly else "start_region"
+        region = self.workspace if self.cover_evenly else self.start_region
+        probe = np.random.default_rng(0)
+        if not any(self._reset_ok(self._draw_pose(probe, region)) for _ in range(2000)):
+            raise ValueError(f"no reset pose possible: {name} {region} lies outside the table "
+                             f"{self.table} or inside the avoided regions {self.avoid}")
+
+    def _draw_pose(self, rng: np.random.Generator, region: Region) -> np.ndarray:
+        return np.array([rng.uniform(region[0], region[1]), rng.uniform(region[2], region[3]),
+                         wrap_angle(rng.uniform(*self.theta_range))])
+
+    def _reset_ok(self, pose: np.ndarray) -> bool:
+        if any(inside(r, pose[0], pose[1]) for r in self.avoid):
+            return False
+        a, b = self.box_size[0] / 2, self.box_size[1] / 2
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        corners = [(pose[0] + c * x - s * y, pose[1] + s * x + c * y)
+                   for x, y in ((a, b), (-a, b), (-a, -b), (a, -b))]
+        return all(inside(self.table, x, y, 0.005) for x, y in corners)
+
+
+@dataclass
+class CollectionStats:
+    """Counts of a collection run."""
+
+    successes: int = 0
+    commands: int = 0
+    failures: Counter = field(default_factory=Counter)   # status name -> count
+    resets: Counter = field(default_factory=Counter)     # reason -> count
+    consecutive_failures: int = 0
+
+    def line(self, target: int, elapsed_s: float) -> str:
+        rate = 60.0 * self.successes / elapsed_s if elapsed_s > 0 else 0.0
+        fails = ", ".join(f"{k} {v}" for k, v in sorted(self.failures.items())) or "none"
+        resets = ", ".join(f"{k} {v}" for k, v in sorted(self.resets.items())) or "none"
+        return (f"pushes {self.successes}/{target} ok of {self.commands} sent; failures: "
+                f"{fails}; resets: {resets}; {rate:.1f} successful pushes/min")
+
+
+class CollectionPlan:
+    """The collection's decisions, seeded: same seed and same results give the same commands.
+
+    Args:
+        config: a validated :class:`CollectionConfig`.
+        rng: numpy Generator (``numpy.random.default_rng(seed)``).
+    """
+
+    def __init__(self, config: CollectionConfig, rng: np.random.Generator):
+        config.validate()
+        self.cfg = config
+        self.rng = rng
+        self.stats = CollectionStats()
+        self.since_reset = 0
+
+    @property
+    def done(self) -> bool:
+        return self.stats.successes >= self.cfg.pushes
+
+    # -- resets --------------------------------------------------------------------------------
+    def reset_pose(self) -> np.ndarray:
+        """[3] a reset pose [x, y, theta] (world frame) satisfying the config."""
+        region = self.cfg.workspace if self.cfg.cover_evenly else self.cfg.start_region
+        for _ in range(10000):
+            pose = self.cfg._draw_pose(self.rng, region)
+            if self.cfg._reset_ok(pose):
+                return pose
+        raise RuntimeError(f"no reset pose found in {region} after 10000 draws")
+
+    def reset_done(self, reason: str) -> None:
+        self.stats.resets[reason] += 1
+        self.since_reset = 0
+
+    def reset_reason(self, pose: Sequence[float]) -> Optional[str]:
+        """Why the box must be put back before the next push from ``pose`` (None: it need not)."""
+        x, y = float(pose[0]), float(pose[1])
+        if not all(math.isfinite(float(v)) for v in pose):
+            return "unknown_pose"
+        if not inside(self.cfg.workspace, x, y):
+            return "left_workspace"
+        if any(inside(r, x, y) for r in self.cfg.avoid):
+            return "in_avoided_region"
+        if self.cfg.reset_every and self.since_reset >= self.cfg.reset_every:
+            return "scheduled"
+        return None
+
+    # -- pushes --------------------------------------------------------------------------------
+    def feasible(self, pose: Sequence[float], direction: Sequence[float]) -> bool:
+        """Whether pushing from ``pose`` along box-frame unit ``direction`` [2] may be chosen."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]
+        ex, ey = pose[0] + self.cfg.push_length * dx, pose[1] + self.cfg.push_length * dy
+        if not inside(self.cfg.workspace, ex, ey, self.cfg.margin):
+            return False
+        return not any(inside(r, ex, ey) for r in self.cfg.avoid)
+
+    def next_action(self, pose: Sequence[float]) -> Optional[np.ndarray]:
+        """[3] (direction_x, direction_y, contact) in the box frame, or None if none is feasible."""
+        for _ in range(self.cfg.max_tries):
+            angle = self.rng.uniform(-math.pi, math.pi)
+            direction = (math.cos(angle), math.sin(angle))
+            if self.feasible(pose, direction):
+                return np.array([direction[0], direction[1], self.rng.uniform(0.0, 1.0)])
+        return None
+
+    def record_result(self, success: bool, status: int) -> Optional[str]:
+        """Count a PushResult; returns the reason to reset the box now (None: no reset needed)."""
+        if success:
+            self.stats.successes += 1
+            self.stats.consecutive_failures = 0
+            self.since_reset += 1
+            return None
+        self.stats.failures[STATUS_NAMES.get(int(status), f"status_{int(status)}")] += 1
+        self.stats.consecutive_failures += 1
+        return RESET_AFTER.get(int(status))
+
+    def record_timeout(self) -> str:
+        """No result arrived in time; the box is put back (its pose is unknown)."""
+        self.stats.failures["timeout"] += 1
+        self.stats.consecutive_failures += 1
+        return "timeout"
