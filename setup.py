@@ -17,6 +17,10 @@ CONSOLE_SCRIPTS = [
     "collector_node = push_sim.collector_node:main",
     "sim_node = push_sim.sim_node:main",
     "executor_node = push_sim.executor_node:main",
+    "trainer_node = push_models.trainer_node:main",
+    "push_train = push_models.train_cli:train_main",
+    "push_eval = push_models.train_cli:eval_main",
+    "push_heatmap = push_models.heatmap_cli:main",
 ]
 
 setup(

@@ -22,6 +22,12 @@ if [ -n "${VIRTUAL_ENV:-}" ]; then
     *) export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$VIRTUAL_ENV" ;;
   esac
 fi
+# The package's executables (nodes and CLIs such as push_train) live where `ros2 run` looks;
+# put that folder on PATH too, since ros2cli is not on PyPI.
+case ":$PATH:" in
+  *":$_push_root/install/push_planner/lib/push_planner:"*) ;;
+  *) export PATH="$_push_root/install/push_planner/lib/push_planner:$PATH" ;;
+esac
 # DDS discovery stays on loopback unless the caller chose otherwise (SUBNET for several machines).
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"

@@ -1,0 +1,240 @@
+"""push_train and push_eval: forward models from bags, and their held-out evaluation.
+
+    push_train --bags data/run1 data/run2 --model emdn --out models/emdn.pt [--epochs 3000]
+    push_eval --model models/emdn.pt models/gp.pt --bags data/run3 [--json eval.json]
+
+Transitions come from the bags' /push_result messages (push_models.dataset). The split into
+training, validation and test rows is seeded and stable (a row's part depends on the row only).
+Training uses the training part; the held-out metrics in the model file and printed at the end use
+the test part. A saved model records its bags with their SHA-256, the counts and the metrics.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from push_models.dataset import DatasetError, Transitions, parse_region, read_transitions
+
+LOG = logging.getLogger("push_train")
+SPLIT = (0.8, 0.1, 0.1)
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
+              quiet: bool = False):
+    """Read, lesion and split the transitions of ``bags``; returns (train, val, test, info)."""
+    try:
+        data, report = read_transitions(list(bags))
+    except DatasetError as exc:
+        raise CliError(str(exc)) from None
+    if not quiet:
+        for line in report.lines():
+            print(line)
+    for path in report.left_out:
+        print(f"warning: left out {path}: "
+              f"{'; '.join(b.errors[0] for b in report.bags if b.path == path)}", file=sys.stderr)
+    regions = [parse_region(r) for r in lesion]
+    removed = 0
+    if regions:
+        data, removed = data.lesion(regions)
+        if not quiet:
+            print(f"lesioned {removed} transitions in {len(regions)} region(s)")
+    if len(data) < 3:
+        raise CliError(f"only {len(data)} usable transitions in {', '.join(bags)}: need >= 3")
+    train, val, test = data.split(SPLIT, seed=seed)
+    if len(test) == 0:
+        test = val if len(val) else train
+    info = {
+        "bags": [{"path": str(Path(b).resolve()), "sha256": _sha256(Path(b))}
+                 for b in bags if Path(b).exists()],
+        "left_out": report.left_out,
+        "transitions": len(data), "lesioned": removed, "lesion_regions": [list(r) for r in
+                                                                          regions],
+        "split": {"fractions": list(SPLIT), "seed": seed, "train": len(train),
+                  "validation": len(val), "test": len(test)},
+        "skipped": dict(report.skipped),
+        "push_length": float(np.median(data.push_length)) if len(data) else None,
+    }
+    return train, val, test, info
+
+
+def _progress_bar(total: int, desc: str):
+    from tqdm import tqdm
+    bar = tqdm(total=total, desc=desc, unit="epoch", dynamic_ncols=True,
+               disable=not sys.stderr.isatty() and total < 1)
+
+    def update(epoch, loss):
+        bar.update(1)
+        if epoch % 10 == 0 or epoch == total:
+            bar.set_postfix(loss=f"{loss:.4f}")
+    return bar, update
+
+
+def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
+                members: Optional[int] = None, hidden: Optional[Sequence[int]] = None,
+                batch_size: Optional[int] = None, adversarial: bool = True,
+                progress: bool = True):
+    """Train an ``emdn`` or ``gp`` on ``train``; returns (model, history)."""
+    from push_models import training
+    if kind == "emdn":
+        from push_models.emdn import EMDNConfig
+        kw = {"seed": seed, "adversarial": adversarial}
+        if epochs is not None:
+            kw["epochs"] = epochs
+        if members is not None:
+            kw["n_members"] = members
+        if hidden is not None:
+            kw["hidden"] = tuple(hidden)
+        if batch_size is not None:
+            kw["batch_size"] = batch_size
+        config = EMDNConfig(**kw)
+        bar, update = _progress_bar(config.epochs, "E-MDN") if progress else (None, None)
+        try:
+            return training.train_emdn(train.states, train.actions, train.next_states, config,
+                                       progress=update)
+        finally:
+            if bar is not None:
+                bar.close()
+    if kind == "gp":
+        from push_models.gp import GPConfig
+        kw = {"seed": seed}
+        if epochs is not None:
+            kw["training_iters"] = epochs
+        config = GPConfig(**kw)
+        bar, update = _progress_bar(config.training_iters, "GP") if progress else (None, None)
+        try:
+            return training.train_gp(train.states, train.actions, train.next_states, config,
+                                     progress=update)
+        finally:
+            if bar is not None:
+                bar.close()
+    raise CliError(f"unknown model type {kind!r}: use emdn or gp")
+
+
+def format_metrics(name: str, m: dict) -> str:
+    w = m["world"]
+    r = w["rmse"]
+    return (f"{name:<28} {m['n']:>5} {r[0] * 1e3:>8.2f} {r[1] * 1e3:>8.2f} "
+            f"{math.degrees(r[2]):>8.2f} {np.mean(w['nll']):>8.3f} "
+            f"{100 * w['within_1sigma_all']:>6.1f}% {100 * w['within_2sigma_all']:>6.1f}% "
+            f"{m['mean_uncertainty'] * 1e3:>8.2f}")
+
+
+HEADER = (f"{'model':<28} {'n':>5} {'rmse x':>8} {'rmse y':>8} {'rmse th':>8} {'NLL':>8} "
+          f"{'<1sig':>7} {'<2sig':>7} {'sigma':>8}\n{'':<28} {'':>5} {'(mm)':>8} {'(mm)':>8} "
+          f"{'(deg)':>8} {'(nats)':>8} {'(68%)':>7} {'(95%)':>7} {'(mm)':>8}")
+
+
+def train_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="push_train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--bags", nargs="+", required=True, help="bag directories or files")
+    p.add_argument("--model", choices=("emdn", "gp"), required=True)
+    p.add_argument("--out", required=True, help="model file to write")
+    p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX",
+                   help="drop transitions that start in these rectangles (m, world)")
+    p.add_argument("--epochs", type=int, help="E-MDN epochs (default 3000) or GP iterations")
+    p.add_argument("--members", type=int, help="E-MDN ensemble size M (default 10)")
+    p.add_argument("--hidden", help="E-MDN hidden layers, e.g. 20,20,20 (default) or 25")
+    p.add_argument("--batch-size", type=int, help="E-MDN batch size (default 5)")
+    p.add_argument("--no-adversarial", action="store_true", help="train without FGSM examples")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        hidden = None
+        if args.hidden:
+            try:
+                hidden = [int(v) for v in args.hidden.split(",")]
+            except ValueError:
+                raise CliError(f"--hidden {args.hidden!r}: expected integers like 20,20,20")
+        out = Path(args.out)
+        if not out.parent.exists():
+            raise CliError(f"--out {out}: folder {out.parent} does not exist")
+        train, _val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet)
+        print(f"training {args.model} on {len(train)} transitions "
+              f"({len(test)} held out for testing)")
+        t0 = time.perf_counter()
+        model, history = train_model(args.model, train, args.epochs, args.seed, args.members,
+                                     hidden, args.batch_size, not args.no_adversarial,
+                                     progress=not args.quiet)
+        seconds = time.perf_counter() - t0
+        from push_models.training import evaluate
+        metrics = evaluate(model, test.states, test.actions, test.next_states)
+        from push_models.io import save_model
+        meta = dict(info, train_seconds=seconds, held_out=metrics,
+                    trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        save_model(model, out, metadata=meta)
+        print(f"trained in {seconds:.1f} s; held-out evaluation:")
+        print(HEADER)
+        print(format_metrics(out.name, metrics))
+        print(f"wrote {out}")
+        return 0
+    except (CliError, DatasetError, ValueError) as exc:
+        print(f"push_train: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def eval_main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="push_eval", description="Evaluate forward models on the "
+                                "held-out transitions of bags, side by side.")
+    p.add_argument("--model", nargs="+", required=True, help="model files (or 'physics')")
+    p.add_argument("--bags", nargs="+", required=True)
+    p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX")
+    p.add_argument("--split", choices=("test", "all"), default="test",
+                   help="evaluate on the seeded test part (default) or on every transition")
+    p.add_argument("--seed", type=int, default=0, help="split seed (as used for training)")
+    p.add_argument("--json", help="also write the metrics as JSON here")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True)
+        data = test if args.split == "test" else Transitions.concat([train, val, test])
+        from push_models.model_server import load_forward_model
+        from push_models.training import evaluate
+        results = {}
+        print(f"{len(data)} transitions ({args.split}) from {', '.join(args.bags)}")
+        print(HEADER)
+        for path in args.model:
+            try:
+                model = load_forward_model(path)
+            except (ValueError, OSError) as exc:
+                raise CliError(str(exc)) from None
+            m = evaluate(model, data.states, data.actions, data.next_states)
+            results[path] = m
+            print(format_metrics(Path(path).name, m))
+        if args.json:
+            Path(args.json).write_text(json.dumps({"data": info, "split": args.split,
+                                                   "models": results}, indent=2, default=float))
+            print(f"wrote {args.json}")
+        return 0
+    except (CliError, DatasetError, ValueError) as exc:
+        print(f"push_eval: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(train_main())

@@ -1,0 +1,174 @@
+"""trainer_node: learns a forward model from a stream of push results.
+
+Subscribes ``/push_result`` (live collection, or a bag replayed by ``bag_player``) and keeps
+every successful transition (the data set's rules, push_models.dataset). On ``/trainer/train``
+(std_srvs/Trigger), or every ``train_every`` new transitions, it trains the model in a worker
+thread, writes the model file atomically, and tells ``model_server`` to load it by setting its
+``model_path`` parameter. The Trigger answer says where the file is and how it scored.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import (IntegerRange, Parameter, ParameterDescriptor, ParameterType,
+                                ParameterValue)
+from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from push_interfaces.msg import PushResult
+from push_models.dataset import Transitions, skip_reason
+
+
+class TrainerNode(Node):
+    def __init__(self):
+        super().__init__("trainer_node")
+        p = self.declare_parameter
+        p("model_type", "emdn", ParameterDescriptor(description="'emdn' or 'gp'."))
+        p("output", "model.pt", ParameterDescriptor(description="Model file to write."))
+        p("train_every", 0, ParameterDescriptor(
+            description="Train after this many new transitions (0: only on /trainer/train).",
+            integer_range=[IntegerRange(from_value=0, to_value=10**9, step=1)]))
+        p("min_transitions", 10, ParameterDescriptor(
+            description="Refuse to train on fewer transitions.",
+            integer_range=[IntegerRange(from_value=3, to_value=10**9, step=1)]))
+        p("epochs", 3000, ParameterDescriptor(
+            description="E-MDN epochs (paper: 3000) or GP iterations.",
+            integer_range=[IntegerRange(from_value=1, to_value=10**7, step=1)]))
+        p("members", 10, ParameterDescriptor(description="E-MDN ensemble size M."))
+        p("hidden", [20, 20, 20], ParameterDescriptor(description="E-MDN hidden layer sizes."))
+        p("seed", 0, ParameterDescriptor(description="Training seed."))
+        p("model_server", "model_server", ParameterDescriptor(
+            description="Node whose model_path is set after training ('' : none)."))
+        self._lock = threading.Lock()
+        self._rows: list = []
+        self._seen: set = set()
+        self._skipped: dict = {}
+        self._since_training = 0
+        self._training = threading.Lock()
+        self._last_message = ""
+        cb = ReentrantCallbackGroup()
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(PushResult, "/push_result", self._on_result, qos,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Trigger, "/trainer/train", self._on_train, callback_group=cb)
+        server = self.get_parameter("model_server").value
+        self._param_client = self.create_client(
+            SetParameters, f"/{server}/set_parameters", callback_group=cb) if server else None
+        self.get_logger().info("trainer_node: collecting /push_result; call /trainer/train")
+
+    def _on_result(self, msg: PushResult) -> None:
+        reason = skip_reason(msg, None)
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, int(msg.command.id))
+        with self._lock:
+            if not reason and key in self._seen:
+                reason = "repeated_message"
+            if reason:
+                self._skipped[reason] = self._skipped.get(reason, 0) + 1
+                return
+            self._seen.add(key)
+            d = np.array([msg.command.direction_x, msg.command.direction_y])
+            d = d / np.linalg.norm(d)
+            self._rows.append((list(msg.pose_before), [d[0], d[1], msg.command.contact],
+                               list(msg.pose_after), msg.command.push_length,
+                               key[0] * 10**9 + key[1], key[2]))
+            self._since_training += 1
+            every = int(self.get_parameter("train_every").value)
+            due = every > 0 and self._since_training >= every
+        if due:
+            threading.Thread(target=self._train, daemon=True).start()
+
+    def transitions(self) -> Transitions:
+        with self._lock:
+            rows = list(self._rows)
+        if not rows:
+            return Transitions.empty()
+        s, a, n, pl, stamp, cid = zip(*rows)
+        return Transitions(np.array(s), np.array(a), np.array(n), np.array(pl),
+                           np.full(len(rows), "stream"), np.array(stamp), np.array(cid))
+
+    def _on_train(self, request, response):
+        response.success, response.message = self._train()
+        return response
+
+    def _train(self):
+        if not self._training.acquire(blocking=False):
+            return False, "training already running"
+        try:
+            data = self.transitions()
+            need = int(self.get_parameter("min_transitions").value)
+            if len(data) < need:
+                return False, f"only {len(data)} transitions (need {need}); skipped: " \
+                              f"{self._skipped}"
+            with self._lock:
+                self._since_training = 0
+            from push_models.io import save_model
+            from push_models.train_cli import SPLIT, train_model
+            from push_models.training import evaluate
+            seed = int(self.get_parameter("seed").value)
+            train, _val, test = data.split(SPLIT, seed=seed)
+            if len(test) == 0:
+                test = train
+            kind = self.get_parameter("model_type").value
+            t0 = time.perf_counter()
+            self.get_logger().info(f"training {kind} on {len(train)} transitions")
+            model, _history = train_model(
+                kind, train, int(self.get_parameter("epochs").value), seed,
+                int(self.get_parameter("members").value),
+                list(self.get_parameter("hidden").value), progress=False)
+            metrics = evaluate(model, test.states, test.actions, test.next_states)
+            out = Path(self.get_parameter("output").value).resolve()
+            out.parent.mkdir(parents=True, exist_ok=True)
+            save_model(model, out, metadata={
+                "source": "trainer_node /push_result stream", "transitions": len(data),
+                "skipped": dict(self._skipped), "held_out": metrics,
+                "train_seconds": time.perf_counter() - t0})
+            message = (f"wrote {out}: {len(train)} training transitions, held-out RMSE "
+                       f"{np.round(np.array(metrics['world']['rmse']) * 1e3, 2).tolist()} mm/mrad")
+            loaded = self._tell_server(str(out))
+            message += f"; {loaded}"
+            self.get_logger().info(message)
+            return True, message
+        except Exception as exc:  # noqa: BLE001 - a failed training must not kill the node
+            self.get_logger().error(f"training failed: {type(exc).__name__}: {exc}")
+            return False, f"training failed: {exc}"
+        finally:
+            self._training.release()
+
+    def _tell_server(self, path: str) -> str:
+        if self._param_client is None:
+            return "no model_server to tell"
+        if not self._param_client.wait_for_service(timeout_sec=5.0):
+            return f"{self._param_client.srv_name} not available: model not loaded"
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=path)
+        req = SetParameters.Request(parameters=[Parameter(name="model_path", value=value)])
+        done = threading.Event()
+        future = self._param_client.call_async(req)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(60.0):
+            return "model_server did not answer"
+        result = future.result().results[0]
+        return "model_server loaded it" if result.successful else \
+            f"model_server refused it: {result.reason}"
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = TrainerNode()
+    executor = MultiThreadedExecutor(num_threads=3)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
