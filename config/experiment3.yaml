@@ -1,0 +1,15 @@
+# The paper's Experiment 3: uncertainty-averse pushing (Algorithm 1 with the sigma penalty).
+# gamma = 115 for the first 150 pushes, then 0; no exploration decay (L = 0).
+#   ros2 run push_planner mppi_node --ros-args --params-file config/experiment3.yaml
+mppi_node:
+  ros__parameters:
+    q_diag: [0.5, 0.5, 0.5]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 115.0
+    gamma_pushes: 150
+    horizon: 2
+    num_samples: 10
+    decay_steps: 0
+    temperature: 2.0
+    rho: 2.0
+    dt: 0.05

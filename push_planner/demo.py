@@ -1,0 +1,264 @@
+"""The main job (scripts/demo.sh): data, models, planning and pushing in simulation, with results.
+
+1. Collects random pushes with the simulated Baxter into rosbag2 bags (scripts/collect.sh);
+   bags from an earlier run in the same data folder are reused.
+2. Trains the E-MDN and the GP on them (push_train).
+3. Starts the graph: sim_node, executor_node, model_server, mppi_node (the paper's Experiment 2
+   parameters), and for each forward model (physics, E-MDN, GP) pushes the box from the two start
+   poses of Experiment 2 to their goals (Pose 1: same orientation, another position; Pose 2: the
+   goal turned 90 degrees anticlockwise).
+4. Writes the paper's Table I for this run (Markdown and CSV), one push-sequence figure per run,
+   and a short strip of frames of the Baxter pushing rendered by pybullet's headless renderer.
+
+Every step says what it does; a failing step stops the graph, names the step and its log, and
+exits non-zero.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from push_planner.episodes import EpisodeClient, weighted_cost
+from push_planner.figures import push_sequence_figure
+from push_planner.launching import ROOT, Launcher
+
+LOG = logging.getLogger("demo")
+Q_TABLE = (1.5, 1.5, 0.01)  # the paper's Experiment 2 Q: Table I's weighted error
+# Experiment 2's two start poses and goals, inside the simulated Baxter's reachable workspace.
+POSES = {
+    "Pose 1": ((0.60, -0.38, 0.0), (0.67, -0.12, 0.0)),
+    "Pose 2": ((0.60, -0.38, 0.0), (0.67, -0.12, np.pi / 2)),
+}
+TREATMENTS = (("MPPI-Physics", "physics"), ("MPPI-E-MDN", "emdn"), ("MPPI-GP", "gp"))
+PAPER = {("MPPI-Physics", "Pose 1"): (0.800, 0.112, 13), ("MPPI-E-MDN", "Pose 1"): (0.795, 0.057, 8),
+         ("MPPI-GP", "Pose 1"): (0.764, 0.255, 12), ("MPPI-Physics", "Pose 2"): (0.766, 0.097, 12),
+         ("MPPI-E-MDN", "Pose 2"): (0.768, 0.079, 8), ("MPPI-GP", "Pose 2"): (0.729, 0.072, 9)}
+
+
+class StepFailed(Exception):
+    def __init__(self, step: str, message: str, log: Path | None = None):
+        super().__init__(message)
+        self.step, self.log = step, log
+
+
+def say(msg: str) -> None:
+    print(f"[demo {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def run_logged(step: str, cmd: list, log: Path, timeout: float) -> None:
+    """Run ``cmd`` in its own process group, output to ``log`` (and the last lines on failure)."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT,
+                                start_new_session=True)
+        try:
+            rc = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, 2)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, 9)
+            raise StepFailed(step, f"timed out after {timeout:.0f} s", log)
+        except KeyboardInterrupt:
+            os.killpg(proc.pid, 2)
+            proc.wait(timeout=30)
+            raise
+    if rc != 0:
+        tail = "".join(log.read_text(errors="replace").splitlines(True)[-8:])
+        raise StepFailed(step, f"exit code {rc}:\n{tail}", log)
+
+
+def count_transitions(data_dir: Path) -> int:
+    from push_models.dataset import DatasetError, read_transitions
+    if not data_dir.exists():
+        return 0
+    try:
+        t, _ = read_transitions([data_dir])
+    except DatasetError:
+        return 0
+    return len(t)
+
+
+def collect(args, out: Path) -> None:
+    data = Path(args.data)
+    have = count_transitions(data)
+    if have >= args.pushes:
+        say(f"step 1/4: reusing {have} pushes already collected in {data}")
+        return
+    if data.exists():
+        stale = data.with_name(data.name + f".incomplete-{int(time.time())}")
+        data.rename(stale)
+        say(f"step 1/4: {data} held only {have} pushes; moved it to {stale}")
+    say(f"step 1/4: collecting {args.pushes} random pushes with {args.workers} simulated "
+        f"Baxter(s) into {data} (rosbag2, MCAP)")
+    t0 = time.monotonic()
+    run_logged("collect", ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes",
+                           str(args.pushes), "--out", str(data), "--workers", str(args.workers),
+                           "--seed", str(args.seed)], out / "logs" / "collect.log",
+               timeout=args.pushes * 12 + 120)
+    say(f"          {count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
+
+
+def train(args, out: Path) -> dict:
+    models = {}
+    for kind, extra in (("emdn", ["--epochs", str(args.epochs)]), ("gp", [])):
+        path = out / "models" / f"{kind}.pt"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        say(f"step 2/4: training the {'E-MDN (M=10, 3x20)' if kind == 'emdn' else 'GP'} on "
+            f"{args.data}")
+        t0 = time.monotonic()
+        run_logged(f"train {kind}", [str(ROOT / "install/push_planner/lib/push_planner/push_train"),
+                                     "--bags", str(args.data), "--model", kind, "--out",
+                                     str(path), "--seed", str(args.seed), "--quiet", *extra],
+                   out / "logs" / f"train_{kind}.log", timeout=1800)
+        lines = (out / "logs" / f"train_{kind}.log").read_text().splitlines()
+        for line in lines[-4:-1]:
+            print("          " + line)
+        say(f"          {kind} trained in {time.monotonic() - t0:.0f} s -> {path}")
+        models[kind] = path
+    models["physics"] = "physics"
+    return models
+
+
+def start_graph(args, out: Path) -> Launcher:
+    launcher = Launcher(out / "logs")
+    launcher.start("sim_node", params={"seed": args.seed, "real_time_factor": 0.0})
+    launcher.start("executor_node")
+    launcher.start("model_server", params={"model_path": "physics"})
+    launcher.start("mppi_node", params={"push_budget": args.budget, "seed": args.seed,
+                                        "position_tolerance": 0.02, "angle_tolerance": 0.2})
+    return launcher
+
+
+def write_table(rows: list, out: Path) -> str:
+    with open(out / "table.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["treatment", "start_pose", "initial_cost", "final_cost", "pushes",
+                    "reached", "paper_initial_cost", "paper_final_cost", "paper_pushes"])
+        for r in rows:
+            p = PAPER.get((r["treatment"], r["pose"]), (None, None, None))
+            w.writerow([r["treatment"], r["pose"], f"{r['initial_cost']:.3f}",
+                        f"{r['final_cost']:.3f}", r["pushes"], r["reached"], *p])
+    lines = ["| Treatment | Starting pose | Initial cost | Final cost | Steps | Reached | "
+             "Paper (initial / final / steps) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        p = PAPER.get((r["treatment"], r["pose"]))
+        paper = f"{p[0]:.3f} / {p[1]:.3f} / {p[2]}" if p else "-"
+        lines.append(f"| {r['treatment']} | {r['pose']} | {r['initial_cost']:.3f} | "
+                     f"{r['final_cost']:.3f} | {r['pushes']} | {'yes' if r['reached'] else 'no'} "
+                     f"| {paper} |")
+    table = "\n".join(lines) + "\n"
+    (out / "table.md").write_text(
+        "Table I of this run: cost = (x - x_goal)^T Q (x - x_goal) with Q = diag(1.5, 1.5, 0.01) "
+        "(m^2, rad^2); steps = pushes executed.\n\n" + table)
+    return table
+
+
+def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
+    rows = []
+    say("step 3/4: pushing the box with MPPI (Experiment 2: Q = diag(1.5, 1.5, 0.01), N = 150, "
+        "T = 2, L = 20, h = 1, rho = 1, dt = 0.05)")
+    with EpisodeClient("demo_client") as client:
+        client.pose(timeout=120.0)
+        for name, kind in TREATMENTS:
+            if kind not in args.treatments:
+                continue
+            client.set_parameters("model_server", model_path=str(models[kind]))
+            for pose_name, (start, goal) in POSES.items():
+                for proc in launcher.processes:
+                    if not proc.alive():
+                        raise StepFailed("graph", f"{proc.name} died", proc.log_path)
+                ep = client.run(start, goal, timeout=args.budget * 60.0)
+                c0, c1 = weighted_cost(ep.poses[0], goal, Q_TABLE), weighted_cost(
+                    ep.poses[-1], goal, Q_TABLE)
+                tag = f"{kind}_{pose_name.replace(' ', '').lower()}"
+                push_sequence_figure(out / f"pushes_{tag}.png", ep.poses, goal,
+                                     rollouts=ep.rollouts, uncertainty=ep.uncertainty,
+                                     title=f"{name}, {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
+                                           f"{ep.pushes} pushes")
+                rows.append({"treatment": name, "pose": pose_name, "initial_cost": c0,
+                             "final_cost": c1, "pushes": ep.pushes, "attempts": ep.attempts,
+                             "reached": ep.reached, "message": ep.message,
+                             "poses": ep.poses.tolist(), "seconds": ep.wall_time})
+                say(f"          {name:<13} {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
+                    f"{ep.pushes} pushes ({ep.final_phase}, {ep.wall_time:.0f} s)")
+    return rows
+
+
+def render_strip(args, out: Path, poses: list) -> Path | None:
+    """Frames of the Baxter replaying the first E-MDN run's pushes, from pybullet's headless
+    renderer, as one PNG strip."""
+    try:
+        from push_sim.render import render_push_strip
+    except ImportError:
+        return None
+    return render_push_strip(out / "baxter_pushing.png", poses, seed=args.seed)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="demo.sh", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=str(ROOT / "results" / "demo"), help="results folder")
+    p.add_argument("--data", default=str(ROOT / "data" / "demo"), help="bag folder (reused)")
+    p.add_argument("--pushes", type=int, default=160, help="pushes to collect")
+    p.add_argument("--workers", type=int, default=2, help="parallel simulations to collect with")
+    p.add_argument("--epochs", type=int, default=600, help="E-MDN epochs (paper: 3000)")
+    p.add_argument("--budget", type=int, default=20, help="push budget per run")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--treatments", nargs="+", default=[k for _, k in TREATMENTS],
+                   choices=[k for _, k in TREATMENTS], help="forward models to plan with")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    launcher = None
+    try:
+        collect(args, out)
+        models = train(args, out)
+        say("          starting sim_node, executor_node, model_server and mppi_node")
+        launcher = start_graph(args, out)
+        rows = run_episodes(args, out, models, launcher)
+        table = write_table(rows, out)
+        (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
+        say("step 4/4: results")
+        print(table)
+        strip = render_strip(args, out, next(r["poses"] for r in rows
+                                             if r["treatment"] == "MPPI-E-MDN"))
+        say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
+        for f in sorted(out.iterdir()):
+            if f.is_file():
+                print(f"          {f}")
+        if strip is None:
+            print("          (no rendered strip: push_sim.render is not available)")
+        return 0
+    except StepFailed as exc:
+        print(f"demo: step '{exc.step}' failed: {exc}", file=sys.stderr)
+        if exc.log:
+            print(f"demo: its log is {exc.log}", file=sys.stderr)
+        return 1
+    except (TimeoutError, RuntimeError) as exc:
+        print(f"demo: step 'push runs' failed: {exc}; node logs are in {out / 'logs'}",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("demo: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if launcher is not None:
+            codes = launcher.stop_all()
+            bad = {k: v for k, v in codes.items() if v not in (0, None)}
+            if bad:
+                print(f"demo: nodes exited with {bad}; logs in {out / 'logs'}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
