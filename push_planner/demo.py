@@ -189,20 +189,21 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                 rows.append({"treatment": name, "pose": pose_name, "initial_cost": c0,
                              "final_cost": c1, "pushes": ep.pushes, "attempts": ep.attempts,
                              "reached": ep.reached, "message": ep.message,
-                             "poses": ep.poses.tolist(), "seconds": ep.wall_time})
+                             "poses": ep.poses.tolist(), "seconds": ep.wall_time,
+                             "commands": [[r.command.direction_x, r.command.direction_y,
+                                           r.command.contact, r.command.push_length]
+                                          for r in ep.results if r.success]})
                 say(f"          {name:<13} {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
                     f"{ep.pushes} pushes ({ep.final_phase}, {ep.wall_time:.0f} s)")
     return rows
 
 
-def render_strip(args, out: Path, poses: list) -> Path | None:
-    """Frames of the Baxter replaying the first E-MDN run's pushes, from pybullet's headless
-    renderer, as one PNG strip."""
-    try:
-        from push_sim.render import render_push_strip
-    except ImportError:
-        return None
-    return render_push_strip(out / "baxter_pushing.png", poses, seed=args.seed)
+def render_strip(args, out: Path, row: dict) -> Path:
+    """Frames of the Baxter replaying one run's pushes, from pybullet's headless renderer, as a
+    PNG strip and a GIF."""
+    from push_sim.render import render_push_strip
+    return render_push_strip(out / "baxter_pushing.png", row["poses"][0], row["commands"],
+                             seed=args.seed)
 
 
 def main(argv=None) -> int:
@@ -231,14 +232,12 @@ def main(argv=None) -> int:
         (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
         say("step 4/4: results")
         print(table)
-        strip = render_strip(args, out, next(r["poses"] for r in rows
-                                             if r["treatment"] == "MPPI-E-MDN"))
+        say("          rendering the Baxter replaying the first run's pushes (pybullet, headless)")
+        render_strip(args, out, rows[0])
         say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
         for f in sorted(out.iterdir()):
             if f.is_file():
                 print(f"          {f}")
-        if strip is None:
-            print("          (no rendered strip: push_sim.render is not available)")
         return 0
     except StepFailed as exc:
         print(f"demo: step '{exc.step}' failed: {exc}", file=sys.stderr)

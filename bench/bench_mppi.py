@@ -1,0 +1,320 @@
+"""Bench: one MPPI control step with the E-MDN, ours against pytorch_mppi and the model's floor.
+
+Run: ``. scripts/env.sh && python -m bench.bench_mppi`` (``--help`` for options).
+
+For each setting (N samples, T horizon, L decay steps; the paper's Experiment 2 is N=150, T=2,
+L=20) it times, in the same process and interleaved round by round so that load on the machine
+hits all columns alike:
+
+* ``ours``: :meth:`push_planner.mppi.MPPI.step` (L + 1 iterations, T model calls each, shift).
+* ``pytorch_mppi``: ``pytorch_mppi.MPPI`` (0.9.1) on the same model callable, N, T and the same
+  number of iterations. Its ``command`` does one sample-and-update pass; a control step is
+  emulated as ``command(state)`` (which shifts the nominal sequence first, as a step that follows
+  an executed action does) followed by L calls of ``command(state, shift_nominal_trajectory=
+  False)``. The exploration decay is emulated by scaling its diagonal noise factor
+  (``_noise_sigma_sqrt_diag``) by eta before every pass; noise covariance I / (rho dt), lambda =
+  h, actions clamped to [-1, 1] x [-1, 1] x [0, 1] (it has no re-normalisation). Its dynamics
+  calls the model once per horizon step and keeps the uncertainty for the running cost, which it
+  evaluates on the next state: ``gamma sigma_t + e_{t+1}^T Q e_{t+1} + u_t^T R u_t``; summed over
+  t that is our S less the constant x_0 term, so no terminal cost is given (its terminal-cost path
+  would also store every state, which only makes it slower).
+* ``floor``: (number of model calls = T (L + 1)) x (median time of one model call on N rows),
+  the time the model alone needs for one control step.
+
+Targets (printed as ratios): ours at least 3x faster than pytorch_mppi at the paper's setting,
+at least 1.5x at N=4000, T=20, and at most 2x the floor everywhere. The line "bound" is
+pytorch_mppi's time over floor(lean): no controller that makes the same T (L + 1) model calls can
+be faster than floor(lean), so no such controller can show a larger speedup over that baseline.
+
+Timing on a shared machine: ``--clock cpu`` measures process CPU time (with ``--threads 1``, the
+default) and so leaves out the time other processes hold the cores; ``--clock wall`` measures
+wall time. With 2 intra-op threads and a busy second core, torch's OpenMP workers wait for it
+and single calls take 10-100x longer, which is why one thread is the default for every column.
+
+Each is timed with the model's lean path (``predict_mean_uncertainty``, what our MPPI uses)
+and, for pytorch_mppi and the floor, also through the ForwardModel interface (``predict()``,
+which builds the Prediction with per-dimension world-frame sigmas); the targets are checked
+against both and the table says which. ``--threads`` sets torch's intra-op threads for all.
+
+Hook for other transports: :func:`bench_setting` takes any ``predict(states [N, 3], actions
+[N, 3]) -> (mean [N, 3], uncertainty [N])`` callable, e.g. a client of the model service, and
+returns the same row; ``main(extra_predicts={"service": fn})`` adds a column of our step time
+through each such callable.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import statistics
+import sys
+import time
+from typing import Callable, Dict, Optional, Sequence
+
+import numpy as np
+import torch
+
+from push_planner.mppi import MPPI, MPPIConfig, as_dynamics
+
+LOG = logging.getLogger("bench_mppi")
+
+#: (N, T, L) of the table's rows.
+SETTINGS = ((150, 2, 20), (1000, 10, 20), (4000, 20, 20))
+TARGET_PAPER_SPEEDUP = 3.0      # vs pytorch_mppi at (150, 2, 20)
+TARGET_LARGE_SPEEDUP = 1.5      # vs pytorch_mppi at (4000, 20, 20)
+TARGET_FLOOR_RATIO = 2.0        # ours / floor, at most
+
+PredictFn = Callable[[torch.Tensor, torch.Tensor], tuple]
+
+
+def make_model(name: str = "emdn"):
+    """The model to time: an untrained ``EnsembleMDN(EMDNConfig())`` (M=10, hidden (20,20,20)),
+    or the analytic model (``"analytic"``)."""
+    if name == "emdn":
+        from push_models.emdn import EMDNConfig, EnsembleMDN
+        return EnsembleMDN(EMDNConfig())
+    if name == "analytic":
+        from push_planner.analytic_model import AnalyticPushModel, UncertaintyBlob
+        return AnalyticPushModel(blobs=[UncertaintyBlob((0.3, 0.0), 0.1, 0.05)])
+    raise ValueError(f"unknown model {name!r}; expected 'emdn' or 'analytic'")
+
+
+class _PytorchMPPIStep:
+    """One control step of pytorch_mppi emulating our L + 1 iterations (module docstring)."""
+
+    def __init__(self, predict: PredictFn, cfg: MPPIConfig, goal: torch.Tensor,
+                 generator_seed: int = 0):
+        from pytorch_mppi import MPPI as TorchMPPI
+
+        self.cfg = cfg
+        dt = torch.float32
+        q = torch.tensor(cfg.q_diag, dtype=dt)
+        r = torch.tensor(cfg.r_diag, dtype=dt)
+        use_r = any(v != 0.0 for v in cfg.r_diag)
+        gamma = cfg.gamma
+        cache = {}
+
+        def dynamics(state, action):
+            mean, unc = predict(state, action)
+            cache["unc"] = unc
+            return mean
+
+        def running_cost(state, action):
+            e = state - goal
+            th = e[:, 2]
+            th = th - (2.0 * math.pi) * torch.round(th / (2.0 * math.pi))
+            e = torch.stack((e[:, 0], e[:, 1], th), 1)
+            c = (e * e) @ q
+            if gamma != 0.0:
+                c = c + gamma * cache["unc"]
+            if use_r:
+                c = c + (action * action) @ r
+            return c
+
+        torch.manual_seed(generator_seed)  # pytorch_mppi draws from the global generator
+        u_init = torch.tensor(cfg.u_init, dtype=dt)
+        self.ctrl = TorchMPPI(
+            dynamics, running_cost, nx=3,
+            noise_sigma=torch.eye(3, dtype=dt) / (cfg.rho * cfg.dt),
+            num_samples=cfg.num_samples, horizon=cfg.horizon, lambda_=cfg.temperature,
+            u_min=torch.tensor([-1.0, -1.0, 0.0]), u_max=torch.tensor([1.0, 1.0, 1.0]),
+            u_init=u_init, U_init=u_init.repeat(cfg.horizon, 1))
+        self.base_sqrt = self.ctrl._noise_sigma_sqrt_diag.clone()
+        self.etas = [float(e) for e in cfg.eta_schedule()]
+
+    def __call__(self, state: torch.Tensor):
+        ctrl = self.ctrl
+        with torch.inference_mode():
+            for l, eta in enumerate(self.etas):
+                ctrl._noise_sigma_sqrt_diag = self.base_sqrt * eta
+                action = ctrl.command(state, shift_nominal_trajectory=(l == 0))
+        return action
+
+
+_CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def _timed(fn: Callable[[], object], clock: Callable[[], float] = time.perf_counter) -> float:
+    t0 = clock()
+    fn()
+    return clock() - t0
+
+
+def _predict_full(model) -> PredictFn:
+    """The ForwardModel interface as a dynamics callable: ``predict()`` and two of its fields."""
+    def predict(states, actions):
+        p = model.predict(states, actions)
+        return p.mean, p.uncertainty
+    return predict
+
+
+def bench_setting(predict: PredictFn, N: int, T: int, L: int, rounds: int = 10,
+                  gamma: float = 1.0, baselines: Optional[Dict[str, PredictFn]] = None,
+                  floors: Optional[Dict[str, PredictFn]] = None,
+                  floor_calls: int = 20, stat: str = "median",
+                  clock: str = "wall") -> Dict[str, float]:
+    """Median seconds of one control step of ours and of pytorch_mppi, and of model calls.
+
+    Args:
+        predict: what our MPPI calls, ``(states [N, 3], actions [N, 3]) -> (mean [N, 3],
+            uncertainty [N])`` (the hook for other transports, e.g. a service client).
+        rounds: timed rounds after one untimed warm-up round; each round times one step of
+            every controller and ``floor_calls`` calls of every floor callable, in turn.
+        gamma: uncertainty weight (non-zero so that the uncertainty path is exercised).
+        baselines: name -> dynamics callable for a pytorch_mppi column each.
+        floors: name -> callable whose one-call time on N rows sets a floor (default
+            ``{"call": predict}``).
+        stat: "median" or "min" over the rounds (min: the least disturbed round).
+        clock: "wall" (perf_counter) or "cpu" (process_time: the CPU time of this process,
+            which leaves out the time other processes hold the cores; with one intra-op thread
+            it is the uncontended time of the step on a shared machine).
+    Returns:
+        ``ours``, ``ptmppi_<name>`` per baseline, ``call_<name>`` (one call) and
+        ``floor_<name>`` (T (L + 1) calls) per floor, all seconds; ``model_calls``.
+    """
+    cfg = MPPIConfig(num_samples=N, horizon=T, decay_steps=L, gamma=gamma)
+    ours = MPPI(predict, cfg, generator=torch.Generator().manual_seed(0))
+    state = np.array([0.0, 0.0, 0.0])
+    goal = np.array([0.4, 0.2, 0.5])
+    goal_t = torch.tensor(goal, dtype=torch.float32)
+    state_t = torch.tensor(state, dtype=torch.float32)
+    ctrls = {name: _PytorchMPPIStep(fn, cfg, goal_t) for name, fn in (baselines or {}).items()}
+    floors = floors if floors is not None else {"call": predict}
+    g = torch.Generator().manual_seed(1)
+    s_rows = torch.randn(N, 3, generator=g) * 0.2
+    a_rows = torch.randn(N, 3, generator=g)
+
+    def calls(fn):
+        def run():
+            with torch.inference_mode():
+                for _ in range(floor_calls):
+                    fn(s_rows, a_rows)
+        return run
+
+    jobs = {"ours": lambda: ours.step(state, goal)}
+    for name, ctrl in ctrls.items():
+        jobs[f"ptmppi_{name}"] = (lambda c=ctrl: c(state_t))
+    for name, fn in floors.items():
+        jobs[f"call_{name}"] = calls(fn)
+    times: Dict[str, list] = {k: [] for k in jobs}
+    for k in range(rounds + 1):
+        for key, job in jobs.items():
+            t = _timed(job, _CLOCKS[clock])
+            if k:  # round 0 warms up
+                times[key].append(t)
+    reduce = {"median": statistics.median, "min": min}[stat]
+    out = {key: reduce(v) for key, v in times.items()}
+    for name in floors:
+        out[f"call_{name}"] /= floor_calls
+        out[f"floor_{name}"] = out[f"call_{name}"] * T * (L + 1)
+    out["model_calls"] = T * (L + 1)
+    return out
+
+
+def _fmt_ms(s: float) -> str:
+    return f"{s * 1e3:8.2f}"
+
+
+def main(argv: Optional[Sequence[str]] = None,
+         extra_predicts: Optional[Dict[str, PredictFn]] = None) -> int:
+    """Print the table; return 0 if every target is met, 1 otherwise.
+
+    ``extra_predicts``: name -> dynamics callable; adds a column with our step time through it.
+    """
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default="emdn", choices=("emdn", "analytic"))
+    p.add_argument("--rounds", type=int, default=0,
+                   help="timed rounds per setting (0: 30 / 10 / 3 by size)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch intra-op threads for every column (default 1: on a shared 2-core "
+                        "machine a second OpenMP thread waits for a busy core; 0 = torch default)")
+    p.add_argument("--stat", default="median", choices=("median", "min"),
+                   help="statistic over the interleaved rounds")
+    p.add_argument("--clock", default="wall", choices=("wall", "cpu"),
+                   help="wall: perf_counter; cpu: process CPU time (robust to other processes "
+                        "on a shared machine; use with --threads 1)")
+    p.add_argument("--settings", default="",
+                   help="comma list of N:T:L, e.g. 150:2:20,4000:20:20 (default: the three rows)")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    settings = SETTINGS
+    if args.settings:
+        settings = tuple(tuple(int(x) for x in s.split(":")) for s in args.settings.split(","))
+    model = make_model(args.model)
+    lean = as_dynamics(model)
+    full = _predict_full(model)
+    try:
+        load = " load average %.2f %.2f %.2f;" % __import__("os").getloadavg()
+    except OSError:
+        load = ""
+    LOG.info("model %s (lean path: %s), torch %s, %d intra-op thread(s);%s %s %s time of "
+             "interleaved rounds", args.model, hasattr(model, "predict_mean_uncertainty"),
+             torch.__version__, torch.get_num_threads(), load, args.stat, args.clock)
+    LOG.info("columns: lean = model.predict_mean_uncertainty, predict = model.predict(); "
+             "ptmppi = pytorch_mppi %s driven through that path; floor = calls x one call",
+             _pytorch_mppi_version())
+    groups = (f"{'':>20} | {'one call, ms':^17} | {'floor, ms':^17} | {'':>8} | "
+              f"{'pytorch_mppi, ms':^17} | {'speedup of ours':^17} | {'ours / floor':^15}")
+    header = (f"{'N':>5} {'T':>3} {'L':>3} {'calls':>5} | {'predict':>8} {'lean':>8} | "
+              f"{'predict':>8} {'lean':>8} | {'ours ms':>8} | {'predict':>8} {'lean':>8} | "
+              f"{'vs pred.':>8} {'vs lean':>8} | {'predict':>7} {'lean':>7}")
+    extra = dict(extra_predicts or {})
+    for name in extra:
+        groups += f" | {'ours via':>12}"
+        header += f" | {name + ' ms':>12}"
+    LOG.info(groups)
+    LOG.info(header)
+    verdicts = []
+    for N, T, L in settings:
+        rounds = args.rounds or (30 if N * T <= 2000 else 10 if N * T <= 20000 else 3)
+        row = bench_setting(lean, N, T, L, rounds=rounds, stat=args.stat, clock=args.clock,
+                            baselines={"predict": full, "lean": lean},
+                            floors={"predict": full, "lean": lean})
+        sp_full = row["ptmppi_predict"] / row["ours"]
+        sp_lean = row["ptmppi_lean"] / row["ours"]
+        fr_full = row["ours"] / row["floor_predict"]
+        fr_lean = row["ours"] / row["floor_lean"]
+        line = (f"{N:>5} {T:>3} {L:>3} {row['model_calls']:>5} | {_fmt_ms(row['call_predict'])} "
+                f"{_fmt_ms(row['call_lean'])} | {_fmt_ms(row['floor_predict'])} "
+                f"{_fmt_ms(row['floor_lean'])} | {_fmt_ms(row['ours'])} | "
+                f"{_fmt_ms(row['ptmppi_predict'])} {_fmt_ms(row['ptmppi_lean'])} | "
+                f"{sp_full:>7.2f}x {sp_lean:>7.2f}x | {fr_full:>6.2f}x {fr_lean:>6.2f}x")
+        for name, fn in extra.items():
+            r = bench_setting(fn, N, T, L, rounds=rounds, floors={}, stat=args.stat,
+                              clock=args.clock)
+            line += f" | {_fmt_ms(r['ours']):>12}"
+        LOG.info(line)
+        verdicts.append((f"N={N} T={T} L={L}: ours <= {TARGET_FLOOR_RATIO:g} x floor(predict)",
+                         fr_full <= TARGET_FLOOR_RATIO, f"{fr_full:.2f}x"))
+        verdicts.append((f"N={N} T={T} L={L}: ours <= {TARGET_FLOOR_RATIO:g} x floor(lean)",
+                         fr_lean <= TARGET_FLOOR_RATIO, f"{fr_lean:.2f}x"))
+        target = {(150, 2, 20): TARGET_PAPER_SPEEDUP}.get((N, T, L))
+        if (N, T) == (4000, 20):
+            target = TARGET_LARGE_SPEEDUP
+        if target is not None:
+            verdicts.append((f"N={N} T={T} L={L}: >= {target:g}x pytorch_mppi(predict)",
+                             sp_full >= target, f"{sp_full:.2f}x"))
+            verdicts.append((f"N={N} T={T} L={L}: >= {target:g}x pytorch_mppi(lean)",
+                             sp_lean >= target, f"{sp_lean:.2f}x"))
+            # No controller that makes the same model calls can beat floor(lean); this is the
+            # largest speedup any such controller could show against this baseline.
+            verdicts.append((f"N={N} T={T} L={L}: bound pytorch_mppi(predict) / floor(lean)",
+                             None, f"{row['ptmppi_predict'] / row['floor_lean']:.2f}x"))
+    LOG.info("targets:")
+    for text, ok, value in verdicts:
+        LOG.info("  %-62s %8s  %s", text, value, "" if ok is None else ("ok" if ok else "MISS"))
+    return 0 if all(ok for _, ok, _ in verdicts if ok is not None) else 1
+
+
+def _pytorch_mppi_version() -> str:
+    try:
+        from importlib.metadata import version
+        return version("pytorch-mppi")
+    except Exception:  # noqa: BLE001 - only for the header line
+        return "?"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
