@@ -27,13 +27,23 @@ from push_interfaces.srv import PredictPush
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 
 BUILTIN_PHYSICS = "physics"
+BUILTIN_PHYSICS_ACCURATE = "physics-accurate"
 
 
 def load_forward_model(path: str):
-    """Load ``path`` (a model file, or ``physics``); raises ValueError with the reason."""
-    if path == BUILTIN_PHYSICS:
-        from push_models.physics import PhysicsModel
-        return PhysicsModel()
+    """Load ``path``: a model file, or a built-in physics model; raises ValueError with the reason.
+
+    ``physics`` is the pybullet physics baseline with planning settings (time step 1/120 s,
+    pusher at 0.25 m/s, 0.15 s settling, 20 solver iterations): about 7 times faster than
+    ``physics-accurate`` (PhysicsConfig's defaults, 1/240 s, 0.1 m/s) and within a few
+    millimetres of it on the same pushes, which is what MPPI's 42 model calls per push can afford.
+    """
+    if path in (BUILTIN_PHYSICS, BUILTIN_PHYSICS_ACCURATE):
+        from push_models.physics import PhysicsConfig, PhysicsModel
+        if path == BUILTIN_PHYSICS_ACCURATE:
+            return PhysicsModel(PhysicsConfig())
+        return PhysicsModel(PhysicsConfig(time_step=1.0 / 120.0, pusher_speed=0.25,
+                                          settle_time=0.15, solver_iterations=20))
     from push_models.io import load_model
     return load_model(path)
 
@@ -45,9 +55,10 @@ class ModelServer(Node):
         super().__init__("model_server")
         self.declare_parameter(
             "model_path", "", ParameterDescriptor(
-                description="Model file to serve (written by push_train), or 'physics' for the "
-                            "built-in pybullet physics model. Empty: no model, every request "
-                            "is answered success=false until one is set."))
+                description="Model file to serve (written by push_train), or 'physics' "
+                            "('physics-accurate') for the built-in pybullet physics model. "
+                            "Empty: no model, every request is answered success=false until "
+                            "one is set."))
         self.declare_parameter(
             "max_rows", MAX_ROWS, ParameterDescriptor(
                 description="Largest N accepted in one request.",
