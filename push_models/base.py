@@ -16,6 +16,7 @@ half a box diagonal: a rotation of 1 rad moves the box corners about that far).
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,17 +44,34 @@ class Prediction:
     uncertainty: Any
 
 
+# Small constant tensors per (dtype, device, value): an op with a Python scalar costs about a
+# microsecond more than one with a 0-dim tensor, and these helpers sit on the MPPI hot path.
+_CONSTANTS: dict = {}
+
+
+def _const(key, dtype, device, make):
+    k = (key, dtype, device)
+    t = _CONSTANTS.get(k)
+    if t is None:
+        t = _CONSTANTS[k] = torch.as_tensor(make(), dtype=dtype, device=device)
+    return t
+
+
 def scalar_uncertainty(sigma: torch.Tensor, angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
                        ) -> torch.Tensor:
     """[..., 3] standard deviations -> [...] scalar uncertainty in metres (module docstring)."""
-    scale = sigma.new_tensor([1.0, 1.0, angle_length_scale])
-    return torch.sqrt(((sigma * scale) ** 2).sum(-1))
+    L = float(angle_length_scale)
+    w = _const(("unc", L), sigma.dtype, sigma.device, lambda: [1.0, 1.0, L * L])
+    return torch.sqrt(torch.matmul(sigma * sigma, w))
 
 
 def wrap_angle_t(theta: torch.Tensor) -> torch.Tensor:
     """Wrap a tensor of angles to (-pi, pi]."""
-    wrapped = torch.remainder(theta + torch.pi, 2.0 * torch.pi) - torch.pi
-    return torch.where(wrapped == -torch.pi, torch.full_like(wrapped, torch.pi), wrapped)
+    pi = _const("pi", theta.dtype, theta.device, lambda: math.pi)
+    two_pi = _const("2pi", theta.dtype, theta.device, lambda: 2.0 * math.pi)
+    wrapped = torch.remainder(theta + pi, two_pi) - pi
+    # remainder maps +pi to -pi; the convention keeps +pi.
+    return torch.where(wrapped == -pi, pi, wrapped)
 
 
 def delta_box_to_world(states: torch.Tensor, delta_mean: torch.Tensor, delta_var: torch.Tensor):
@@ -67,15 +85,17 @@ def delta_box_to_world(states: torch.Tensor, delta_mean: torch.Tensor, delta_var
         next_state [..., 3] (world, theta wrapped) and its per-dimension variance [..., 3] in the
         world frame (the diagonal of R diag(var_xy) R^T; theta's variance is unchanged).
     """
-    c, s = torch.cos(states[..., 2]), torch.sin(states[..., 2])
-    dx, dy = delta_mean[..., 0], delta_mean[..., 1]
-    nx = states[..., 0] + c * dx - s * dy
-    ny = states[..., 1] + s * dx + c * dy
-    nth = wrap_angle_t(states[..., 2] + delta_mean[..., 2])
-    vx, vy = delta_var[..., 0], delta_var[..., 1]
-    wvx = c * c * vx + s * s * vy
-    wvy = s * s * vx + c * c * vy
-    return (torch.stack([nx, ny, nth], -1), torch.stack([wvx, wvy, delta_var[..., 2]], -1))
+    x, y, th = states.unbind(-1)
+    c, s = torch.cos(th), torch.sin(th)
+    dx, dy, dth = delta_mean.unbind(-1)
+    nx = torch.addcmul(x, c, dx).addcmul_(s, dy, value=-1.0)
+    ny = torch.addcmul(y, s, dx).addcmul_(c, dy)
+    nth = wrap_angle_t(th + dth)
+    vx, vy, vth = delta_var.unbind(-1)
+    c2, s2 = c * c, s * s
+    wvx = torch.addcmul(c2 * vx, s2, vy)
+    wvy = torch.addcmul(s2 * vx, c2, vy)
+    return torch.stack((nx, ny, nth), -1), torch.stack((wvx, wvy, vth.expand_as(wvx)), -1)
 
 
 class ForwardModel(abc.ABC):

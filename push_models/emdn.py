@@ -1,0 +1,642 @@
+"""Ensemble of mixture density networks (E-MDN), the paper's learned forward model (pure).
+
+Each of the M members is an MLP on ``h = [x_t, u_t]`` (6 inputs: state x, y, theta in the world
+frame and action direction_x, direction_y, contact in the box frame) with tanh hidden layers and
+a Bishop mixture-density head: per row, K diagonal Gaussian components over the 3-d target,
+softmax mixing weights ``pi_k`` (shared by the three output dimensions, as in the paper's
+Eq. mixture) and exponential standard deviations. The target is the change of state expressed
+in the box frame of the start state (push_sim.geometry.state_delta_box), angle wrapped.
+
+Ensemble combination (paper Eq. ensemble_mean / ensemble_variance, Lakshminarayanan et al.)::
+
+    member m:   mu_m  = sum_k pi_k mu_k
+                var_m = sum_k pi_k (sigma_k^2 + mu_k^2) - mu_m^2      (mixture moments)
+    ensemble:   mu    = 1/M sum_m mu_m
+                var   = 1/M sum_m (var_m + mu_m^2) - mu^2
+                      = aleatoric + epistemic  with
+                aleatoric = 1/M sum_m var_m,   epistemic = 1/M sum_m (mu_m - mu)^2.
+
+The code evaluates the right-hand decomposition (the same number as the paper's form, without
+its float32 cancellation). ``Prediction.sigma_epistemic`` is ``sqrt(epistemic)``.
+
+All members are trained and evaluated in one batched computation: weights are stacked as
+``[M, in, out]`` tensors inside one flat parameter buffer and every layer is one
+``torch.bmm``/``baddbmm``. Training (``fit``) uses hand-written gradients (checked against
+autograd in test/test_models_emdn.py), a fused Adam on the flat buffer and no autograd graph,
+because at the paper's setting (326 transitions, batch 5, 3000 epochs) it takes about 200 000
+sequential optimiser steps and per-op overhead dominates. Loss per member and step, as in
+Lakshminarayanan et al.::
+
+    NLL(h) + NLL(h_adv),   h_adv = h + eps * sign(d NLL / d h)      (fast gradient sign)
+
+with ``h`` the normalised input (each feature divided by its training std), so ``eps`` is a
+fraction of each feature's scale. Each member draws its own shuffling of the data every epoch
+(no bootstrap); members differ by initialisation and shuffling.
+
+Performance (2-core Xeon with AVX-512, torch 2.13 CPU, one intra-op thread; the machine is
+shared, so numbers vary with its load; bench/bench_models.py prints the current ones):
+
+* Training: one optimiser step of all M=10 members (3 x 20, batch 5, adversarial) is about 70
+  small torch ops and no autograd graph: ~180 us/step on a quiet machine, ~260 us at load
+  average 2.5, ~400-550 us at load average 4-6, so the paper's 3000 epochs x 66 batches =
+  198 000 steps take ~40 s (quiet), 51 s (load 2.5) to ~80-110 s (load 4-6). The Python loop is over steps only, never over members or rows.
+  ``fit`` runs on one thread: two OpenMP threads on these tiny tensors are slower, and several
+  times slower when another process holds the other core.
+* Inference: the normalisation is folded into the first and last layers, activations are kept
+  feature-major ([M, H, N]: bias adds along contiguous memory, no slow strided inner-dim-3
+  ops), the first layer of all members is one matmul with the bias as a column, large N runs in
+  blocks of 1024 rows (cache), and the world-frame conversion works on rows. At N=150,
+  M=10, 3 x 20 the network alone is ~3 MFLOP of small batched matmuls plus 90 000 tanh, about
+  95 us on this CPU in eager PyTorch (one thread), so the 100 us target is not reached:
+  measured (median / best, load average 2.5) ``predict_delta`` 118 / 110 us,
+  ``predict_mean_uncertainty`` (what an MPPI rollout needs) 160 / 146 us, ``predict`` (full
+  Prediction) 229 / 182 us; N=1500 about 1 ms, N=40 000 about 27-36 ms.
+
+Shapes (STYLE 6): N rows, M members, K components, B batch, nx = nu = 3.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+import torch
+
+from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
+                              scalar_uncertainty, wrap_angle_t)
+
+_LOG = logging.getLogger(__name__)
+
+N_INPUTS = 6
+N_OUTPUTS = 3
+_ACTIVATIONS = ("tanh", "relu")
+_CHUNK_ROWS = 1024  # rows per block of the inference path for large N
+
+
+@dataclass
+class EMDNConfig:
+    """Hyper-parameters of an :class:`EnsembleMDN` (defaults: the paper's Experiment 1).
+
+    Attributes:
+        n_members: M, ensemble size (>= 1).
+        hidden: hidden layer widths, e.g. (20, 20, 20) = 3 layers of 20 (each >= 1, at least one).
+        n_mixtures: K, Gaussian components per member (>= 1).
+        activation: "tanh" (paper) or "relu".
+        lr: Adam learning rate (> 0).
+        batch_size: rows per member per optimiser step (>= 1).
+        epochs: passes over the data (>= 0).
+        adversarial: add the fast-gradient-sign adversarial loss term.
+        adversarial_eps: its step, a fraction of each input feature's std (>= 0).
+        seed: seeds initialisation and shuffling (used when no generator is passed).
+        min_sigma: floor added to every component's standard deviation, in units of the
+            target's training std (> 0; keeps the NLL bounded).
+        angle_length_scale: metres per radian in the scalar uncertainty (base module).
+    """
+
+    n_members: int = 10
+    hidden: tuple = (20, 20, 20)
+    n_mixtures: int = 1
+    activation: str = "tanh"
+    lr: float = 1e-3
+    batch_size: int = 5
+    epochs: int = 3000
+    adversarial: bool = True
+    adversarial_eps: float = 0.005
+    seed: int = 0
+    min_sigma: float = 1e-3
+    angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
+
+    def __post_init__(self):
+        self.hidden = tuple(int(h) for h in self.hidden)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad field and value."""
+        checks = [
+            ("n_members", self.n_members >= 1, ">= 1"),
+            ("hidden", len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden),
+             "a non-empty tuple of widths >= 1"),
+            ("n_mixtures", self.n_mixtures >= 1, ">= 1"),
+            ("activation", self.activation in _ACTIVATIONS, f"one of {_ACTIVATIONS}"),
+            ("lr", self.lr > 0, "> 0"),
+            ("batch_size", self.batch_size >= 1, ">= 1"),
+            ("epochs", self.epochs >= 0, ">= 0"),
+            ("adversarial_eps", self.adversarial_eps >= 0, ">= 0"),
+            ("min_sigma", self.min_sigma > 0, "> 0"),
+            ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
+        ]
+        for name, ok, expected in checks:
+            if not ok:
+                raise ValueError(f"EMDNConfig.{name}={getattr(self, name)!r}: expected {expected}")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EMDNConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"EMDNConfig: unknown fields {sorted(unknown)}; known {sorted(names)}")
+        return cls(**d)
+
+
+class EnsembleMDN(ForwardModel):
+    """E-MDN forward model (module docstring). Untrained instances predict with identity
+    normalisation and random weights (useful for latency benchmarks).
+
+    Args:
+        config: hyper-parameters; default :class:`EMDNConfig()`.
+        generator: torch.Generator for the initial weights; default seeded by ``config.seed``.
+    """
+
+    model_type = "emdn"
+
+    def __init__(self, config: Optional[EMDNConfig] = None,
+                 generator: Optional[torch.Generator] = None):
+        self.config = config if config is not None else EMDNConfig()
+        if not isinstance(self.config, EMDNConfig):
+            raise TypeError(f"config must be an EMDNConfig, got {type(self.config).__name__}")
+        self.config.validate()
+        self.angle_length_scale = float(self.config.angle_length_scale)
+        self.metadata: dict = {}
+        c = self.config
+        K = c.n_mixtures
+        self.n_out = 6 * K + (K if K > 1 else 0)
+        self.widths = (N_INPUTS,) + tuple(c.hidden) + (self.n_out,)
+        M = c.n_members
+        sizes = []
+        for fan_in, fan_out in zip(self.widths[:-1], self.widths[1:]):
+            sizes += [M * fan_in * fan_out, M * fan_out]
+        self.flat = torch.zeros(sum(sizes), dtype=torch.float32)
+        self.weights, self.biases = self._views(self.flat)
+        if generator is None:
+            generator = torch.Generator().manual_seed(int(c.seed))
+        with torch.no_grad():
+            for W, b in zip(self.weights, self.biases):
+                bound = 1.0 / math.sqrt(W.shape[1])  # nn.Linear's default init
+                W.copy_(torch.rand(W.shape, generator=generator) * (2 * bound) - bound)
+                b.copy_(torch.rand(b.shape, generator=generator) * (2 * bound) - bound)
+        self.x_mean = torch.zeros(N_INPUTS)
+        self.x_std = torch.ones(N_INPUTS)
+        self.y_mean = torch.zeros(N_OUTPUTS)
+        self.y_std = torch.ones(N_OUTPUTS)
+        self.refresh_inference()
+
+    # ------------------------------------------------------------------ parameters
+    def _views(self, flat: torch.Tensor):
+        """Split a flat buffer into per-layer [M, in, out] weight and [M, 1, out] bias views."""
+        M = self.config.n_members
+        weights, biases, i = [], [], 0
+        for fan_in, fan_out in zip(self.widths[:-1], self.widths[1:]):
+            n = M * fan_in * fan_out
+            weights.append(flat[i:i + n].view(M, fan_in, fan_out))
+            i += n
+            biases.append(flat[i:i + M * fan_out].view(M, 1, fan_out))
+            i += M * fan_out
+        return weights, biases
+
+    def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
+        """Set input [6] and target [3] normalisation (mean, std > 0) and refresh caches."""
+        vals = [torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(-1).clone()
+                for v in (x_mean, x_std, y_mean, y_std)]
+        for name, v, n in zip(("x_mean", "x_std", "y_mean", "y_std"), vals,
+                              (N_INPUTS, N_INPUTS, N_OUTPUTS, N_OUTPUTS)):
+            if v.numel() != n or not torch.isfinite(v).all():
+                raise ValueError(f"{name} must be {n} finite numbers, got {v.tolist()}")
+        if (vals[1] <= 0).any() or (vals[3] <= 0).any():
+            raise ValueError(f"std must be > 0, got x_std={vals[1].tolist()} "
+                             f"y_std={vals[3].tolist()}")
+        self.x_mean, self.x_std, self.y_mean, self.y_std = vals
+        self.refresh_inference()
+
+    def refresh_inference(self) -> None:
+        """Build the inference copies of the weights, in feature-major layout. Called by
+        ``__init__``, ``fit`` and ``set_normalisation``; call it after editing ``flat`` by hand.
+
+        Activations run as [M, H, N] (features x rows per member), which makes every bias add
+        broadcast along contiguous memory. The input normalisation is folded into the first
+        layer, which is one matmul for all members side by side (``[M*H1, 7] @ [h, 1]^T``, the
+        bias as a seventh column); the target de-normalisation is folded into the last layer
+        (mean rows scaled by y_std and shifted by y_mean, log-sigma rows shifted by log y_std),
+        so the network emits raw-unit moments.
+        """
+        c = self.config
+        M, K = c.n_members, c.n_mixtures
+        with torch.no_grad():
+            W0, b0 = self.weights[0], self.biases[0]
+            Wn = W0 / self.x_std.view(1, -1, 1)                         # [M, 6, H1]
+            bn = b0 - torch.bmm((self.x_mean / self.x_std).expand(M, 1, -1), W0)  # [M, 1, H1]
+            self._w_first = torch.cat((Wn.transpose(1, 2).reshape(-1, N_INPUTS),
+                                       bn.reshape(-1, 1)), 1).contiguous()        # [M*H1, 7]
+            self._ones = {}                                   # N -> [N, 1] ones (read-only)
+            self._w_mid = [w.transpose(1, 2).contiguous() for w in self.weights[1:-1]]
+            self._b_mid = [b.transpose(1, 2).contiguous() for b in self.biases[1:-1]]
+            WL = self.weights[-1].transpose(1, 2).clone()                # [M, n_out, H]
+            bL = self.biases[-1].transpose(1, 2).clone()                 # [M, n_out, 1]
+            off = K if K > 1 else 0
+            ys = self.y_std.repeat(K).view(-1, 1)
+            WL[:, off:off + 3 * K] *= ys
+            bL[:, off:off + 3 * K] = bL[:, off:off + 3 * K] * ys + self.y_mean.repeat(K).view(-1, 1)
+            bL[:, off + 3 * K:] += torch.log(ys)
+            self._w_last, self._b_last = WL.contiguous(), bL.contiguous()
+            self._sigma_floor = (c.min_sigma * self.y_std).view(3, 1).contiguous()
+            L = float(self.angle_length_scale)
+            self._unc_weights = torch.tensor([[1.0, 1.0, L * L]])        # [1, 3]
+            self._inv_m = torch.tensor(1.0 / M)
+        self._act_ = torch.Tensor.tanh_ if c.activation == "tanh" else torch.Tensor.relu_
+
+    # ------------------------------------------------------------------ differentiable reference
+    def member_outputs(self, h_norm: torch.Tensor):
+        """Differentiable member outputs in normalised target units (reference path).
+
+        Args:
+            h_norm: [M, N, 6] (or [N, 6], shared by all members) normalised inputs.
+        Returns:
+            log_pi [M, N, K], mu [M, N, K, 3], sigma [M, N, K, 3].
+        """
+        c = self.config
+        M, K = c.n_members, c.n_mixtures
+        a = h_norm if h_norm.dim() == 3 else h_norm.unsqueeze(0).expand(M, -1, -1)
+        act = torch.tanh if c.activation == "tanh" else torch.relu
+        for i, (W, b) in enumerate(zip(self.weights, self.biases)):
+            a = torch.baddbmm(b, a, W)
+            if i < len(self.weights) - 1:
+                a = act(a)
+        N = a.shape[1]
+        if K > 1:
+            log_pi = torch.log_softmax(a[..., :K], -1)
+            rest = a[..., K:]
+        else:
+            log_pi = a.new_zeros(M, N, 1)
+            rest = a
+        mu = rest[..., :3 * K].reshape(M, N, K, 3)
+        sigma = torch.exp(rest[..., 3 * K:]).reshape(M, N, K, 3) + c.min_sigma
+        return log_pi, mu, sigma
+
+    def member_nll(self, h_norm: torch.Tensor, y_norm: torch.Tensor) -> torch.Tensor:
+        """Differentiable mean NLL per member (normalised units, no 2*pi constant): [M].
+
+        Args: h_norm [M, B, 6] or [B, 6]; y_norm [M, B, 3] or [B, 3].
+        """
+        log_pi, mu, sigma = self.member_outputs(h_norm)
+        y = y_norm if y_norm.dim() == 3 else y_norm.unsqueeze(0).expand(mu.shape[0], -1, -1)
+        z = (y.unsqueeze(2) - mu) / sigma
+        log_n = (-0.5 * z * z - torch.log(sigma)).sum(-1)                 # [M, B, K]
+        return -torch.logsumexp(log_pi + log_n, -1).mean(-1)
+
+    def normalise_inputs(self, h: torch.Tensor) -> torch.Tensor:
+        """[..., 6] raw inputs -> normalised."""
+        return (h - self.x_mean) / self.x_std
+
+    def normalise_targets(self, y: torch.Tensor) -> torch.Tensor:
+        """[..., 3] raw box-frame deltas -> normalised."""
+        return (y - self.y_mean) / self.y_std
+
+    # ------------------------------------------------------------------ inference
+    def member_moments(self, states: torch.Tensor, actions: torch.Tensor):
+        """Per-member mixture moments in raw units (box-frame delta), no autograd.
+
+        Args: states [N, 3], actions [N, 3] (float32 or float64).
+        Returns: mean [M, N, 3], var [M, N, 3] (float32; transposed views).
+        """
+        with torch.no_grad():
+            mu, var = self._moments_t(states.float(), actions.float())
+            return mu.transpose(1, 2), var.transpose(1, 2)
+
+    def _moments_t(self, states, actions):
+        """Member moments in feature-major layout: mean [M, 3, N], var [M, 3, N]."""
+        c = self.config
+        M, K = c.n_members, c.n_mixtures
+        N = states.shape[0]
+        act_ = self._act_
+        ones = self._ones.get(N)
+        if ones is None:
+            ones = torch.ones(N, 1)
+            if len(self._ones) < 8:
+                self._ones[N] = ones
+        # first layer of all members at once, bias folded in as a column: [M*H1, 7] @ [7, N]
+        h_t = torch.cat((states, actions, ones), 1).t()
+        a = act_(torch.mm(self._w_first, h_t).view(M, self.widths[1], N))
+        for W, b in zip(self._w_mid, self._b_mid):
+            a = act_(torch.baddbmm(b, W, a))
+        out = torch.baddbmm(self._b_last, self._w_last, a)                  # [M, n_out, N]
+        if K == 1:
+            s = torch.exp(out[:, 3:]).add_(self._sigma_floor)
+            return out[:, :3], s.mul_(s)
+        pi = torch.softmax(out[:, :K], 1).unsqueeze(2)                      # [M, K, 1, N]
+        mu_k = out[:, K:4 * K].reshape(M, K, 3, N)
+        s = torch.exp(out[:, 4 * K:]).reshape(M, K, 3, N) + self._sigma_floor
+        mu = (pi * mu_k).sum(1)
+        var = (pi * (s * s + (mu_k - mu.unsqueeze(1)) ** 2)).sum(1)
+        return mu, var
+
+    def _combine_t(self, states, actions):
+        """Ensemble moments [3, N]: mean, total var, epistemic var (box-frame delta).
+
+        Large batches go through in blocks of _CHUNK_ROWS rows so that the [M, H, rows]
+        activations stay in cache (3-4x faster at N = 40 000 than one block).
+        """
+        N = states.shape[0]
+        if N > 2 * _CHUNK_ROWS:
+            out = torch.empty(3, 3, N)
+            for i in range(0, N, _CHUNK_ROWS):
+                j = min(i + _CHUNK_ROWS, N)
+                for dst, src in zip(out, self._combine_block_t(states[i:j], actions[i:j])):
+                    dst[:, i:j] = src
+            return out[0], out[1], out[2]
+        return self._combine_block_t(states, actions)
+
+    def _combine_block_t(self, states, actions):
+        mu, var = self._moments_t(states, actions)
+        inv_m = self._inv_m
+        mean = mu.sum(0).mul_(inv_m)
+        d = mu - mean
+        epi = d.mul_(d).sum(0).mul_(inv_m)
+        return mean, var.sum(0).mul_(inv_m).add_(epi), epi
+
+    def predict_delta(self, states: torch.Tensor, actions: torch.Tensor):
+        """Fused inference in the box frame, no dataclass, no autograd.
+
+        Args: states [N, 3], actions [N, 3] float tensors.
+        Returns: (mean [N, 3], var [N, 3], var_epistemic [N, 3]) of the box-frame state change
+        (dx, dy metres along the start box's axes, dtheta rad), float32 (transposed views of
+        [3, N] tensors).
+        """
+        with torch.no_grad():
+            mean, var, epi = self._combine_t(states.float(), actions.float())
+            return mean.t(), var.t(), epi.t()
+
+    def predict_mean_uncertainty(self, states: torch.Tensor, actions: torch.Tensor):
+        """The two things an MPPI rollout needs, with the least work.
+
+        Args: states [N, 3], actions [N, 3] float tensors.
+        Returns: next_state [N, 3] (world, theta wrapped) and uncertainty [N] (metres), float32,
+        equal to float rounding to ``predict(...).mean`` and ``.uncertainty`` (the trace of the
+        xy covariance does not depend on the frame, so no world variances are formed).
+        """
+        with torch.no_grad():
+            st = states.float()
+            mean, var, _ = self._combine_t(st, actions.float())
+            unc = torch.mm(self._unc_weights, var).sqrt_().view(-1)
+            return _world_mean_t(st, mean)[0], unc
+
+    def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
+        """Next states and uncertainties (ForwardModel). states, actions [N, 3]."""
+        _check_rows(states, actions)
+        with torch.no_grad():
+            st = states.float()
+            mean, var, epi = self._combine_t(st, actions.float())
+            nxt, c, s = _world_mean_t(st, mean)
+            sig, sig_e = _world_var_t(c.mul_(c), s.mul_(s), torch.stack((var, epi))).sqrt_()
+            unc = scalar_uncertainty(sig, self.angle_length_scale)
+            dt = states.dtype
+            return Prediction(nxt.to(dt), sig.to(dt), sig_e.to(dt), unc.to(dt))
+
+    # ------------------------------------------------------------------ training
+    def fit(self, inputs, targets, progress: Optional[Callable[[int, float], None]] = None,
+            generator: Optional[torch.Generator] = None, num_threads: Optional[int] = 1) -> dict:
+        """Train all members together on raw inputs [n, 6] and box-frame deltas [n, 3].
+
+        Sets the normalisation from the data, then runs ``config.epochs`` epochs of Adam on
+        ``NLL + NLL_adv`` per member (module docstring).
+
+        Args:
+            inputs: [n, 6] array-like ``[x, y, theta, direction_x, direction_y, contact]``.
+            targets: [n, 3] box-frame deltas (push_sim.geometry.state_delta_box).
+            progress: called as ``progress(epoch, mean_nll)`` after every epoch (1-based).
+            generator: torch.Generator for the shuffling; default seeded by ``config.seed + 1``.
+            num_threads: torch intra-op threads during training (1 is fastest for these tiny
+                tensors; restored afterwards); None leaves the setting alone.
+        Returns:
+            history dict: ``epoch_nll`` (list, mean over members of the clean full-data NLL per
+            row in normalised units with the 0.5 log(2 pi) constant per dimension),
+            ``train_seconds``, ``steps``.
+        """
+        X = torch.as_tensor(np.asarray(inputs, dtype=np.float32))
+        Y = torch.as_tensor(np.asarray(targets, dtype=np.float32))
+        if X.dim() != 2 or X.shape[1] != N_INPUTS or Y.dim() != 2 or Y.shape[1] != N_OUTPUTS \
+                or X.shape[0] != Y.shape[0] or X.shape[0] < 2:
+            raise ValueError(f"fit expects inputs [n, 6] and targets [n, 3] with n >= 2, got "
+                             f"{tuple(X.shape)} and {tuple(Y.shape)}")
+        if not (torch.isfinite(X).all() and torch.isfinite(Y).all()):
+            raise ValueError("fit: inputs/targets contain NaN or inf")
+        x_std, y_std = X.std(0), Y.std(0)
+        x_std = torch.where(x_std > 1e-8, x_std, torch.ones_like(x_std))
+        y_std = torch.where(y_std > 1e-8, y_std, torch.ones_like(y_std))
+        self.set_normalisation(X.mean(0), x_std, Y.mean(0), y_std)
+        Xn, Yn = self.normalise_inputs(X), self.normalise_targets(Y)
+        if generator is None:
+            generator = torch.Generator().manual_seed(int(self.config.seed) + 1)
+        old_threads = torch.get_num_threads()
+        if num_threads is not None:
+            torch.set_num_threads(int(num_threads))
+        t0 = time.perf_counter()
+        try:
+            history = _Trainer(self).run(Xn, Yn, generator, progress)
+        finally:
+            torch.set_num_threads(old_threads)
+        history["train_seconds"] = time.perf_counter() - t0
+        self.refresh_inference()
+        return history
+
+    # ------------------------------------------------------------------ persistence
+    def state_for_save(self):
+        """(config dict, tensors dict) for push_models.io."""
+        tensors = {"flat": self.flat.clone(), "x_mean": self.x_mean, "x_std": self.x_std,
+                   "y_mean": self.y_mean, "y_std": self.y_std}
+        return self.config.to_dict(), tensors
+
+    @classmethod
+    def from_saved(cls, config: dict, tensors: dict) -> "EnsembleMDN":
+        """Inverse of :meth:`state_for_save`; raises ValueError on inconsistent contents."""
+        model = cls(EMDNConfig.from_dict(config))
+        flat = tensors["flat"]
+        if flat.shape != model.flat.shape:
+            raise ValueError(f"emdn weights: {tuple(flat.shape)} numbers, the config needs "
+                             f"{tuple(model.flat.shape)}")
+        model.flat.copy_(flat.to(torch.float32))
+        model.set_normalisation(tensors["x_mean"], tensors["x_std"], tensors["y_mean"],
+                                tensors["y_std"])
+        return model
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d.update(config=self.config.to_dict(), metadata=self.metadata)
+        return d
+
+
+def _world_mean_t(states, mean_t):
+    """states [N, 3] and box-frame delta means [3, N] -> world next states [N, 3], cos, sin.
+
+    The same arithmetic as base.delta_box_to_world, on rows of the [3, N] layout.
+    """
+    x, y, th = states.unbind(1)
+    c, s = torch.cos(th), torch.sin(th)
+    dx, dy, dth = mean_t.unbind(0)
+    nx = torch.addcmul(x, c, dx).addcmul_(s, dy, value=-1.0)
+    ny = torch.addcmul(y, s, dx).addcmul_(c, dy)
+    return torch.stack((nx, ny, wrap_angle_t(th + dth)), 1), c, s
+
+
+def _world_var_t(c2, s2, var_t):
+    """cos^2, sin^2 [N] and box-frame variances [..., 3, N] -> world variances [..., N, 3]
+    (the diagonal of R diag(v) R^T; the angle's variance is unchanged)."""
+    vx, vy, vt = var_t.unbind(-2)
+    return torch.stack((torch.addcmul(c2 * vx, s2, vy), torch.addcmul(s2 * vx, c2, vy), vt), -1)
+
+
+def _check_rows(states, actions):
+    if not (isinstance(states, torch.Tensor) and isinstance(actions, torch.Tensor)):
+        raise TypeError(f"predict expects torch tensors, got {type(states).__name__} and "
+                        f"{type(actions).__name__} (use predict_numpy for arrays)")
+    if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
+        raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
+                         f"{tuple(states.shape)} and {tuple(actions.shape)}")
+
+
+class _Trainer:
+    """Hand-differentiated, all-members-at-once training loop of an :class:`EnsembleMDN`.
+
+    Per step, with ``a_0 = h`` [M, B, 6] and ``out`` the last layer:
+
+    1. (adversarial) forward on h, backward to the input only, ``h_adv = h + eps*sign(g_h)``;
+    2. forward on ``[h; h_adv]`` [M, 2B, 6], backward into the flat gradient buffer, each half
+       weighted by 1/B (the loss is the sum of the two batch means);
+    3. one fused Adam update of the flat parameter buffer (torch.optim.Adam's formula).
+    """
+
+    def __init__(self, model: EnsembleMDN):
+        self.m = model
+        c = model.config
+        self.c = c
+        self.K = c.n_mixtures
+        self.floor = torch.tensor(float(c.min_sigma))
+        self.one = torch.tensor(1.0)
+        self.eps = torch.tensor(float(c.adversarial_eps))
+        self.grad = torch.zeros_like(model.flat)
+        self.gW, self.gb = model._views(self.grad)
+        self.WT = [w.transpose(1, 2) for w in model.weights]  # views: follow in-place updates
+        self.exp_avg = torch.zeros_like(model.flat)
+        self.exp_avg_sq = torch.zeros_like(model.flat)
+        self.step_t = torch.zeros((), dtype=torch.float32)
+        self.tanh = c.activation == "tanh"
+
+    # output gradient -------------------------------------------------------------
+    def head_grad(self, out, y, scale):
+        """d(sum over rows of NLL * scale)/d out, [M, R, n_out]; y [M, R, 3], scale 0-dim."""
+        K, floor = self.K, self.floor
+        if K == 1:
+            e = torch.exp(out)[..., 3:]             # exp of the whole block: contiguous, fast
+            inv = torch.add(e, floor).reciprocal_()
+            z = torch.sub(y, out[..., :3]).mul_(inv)
+            inv.mul_(scale)
+            g_mu = torch.mul(z, inv).neg_()
+            g_ls = torch.addcmul(self.one, z, z, value=-1.0).mul_(e).mul_(inv)
+            return torch.cat((g_mu, g_ls), -1)
+        M, R = out.shape[0], out.shape[1]
+        logits = out[..., :K]
+        mu = out[..., K:4 * K].reshape(M, R, K, 3)
+        e = torch.exp(out[..., 4 * K:]).reshape(M, R, K, 3)
+        inv = 1.0 / (e + floor)
+        z = (y.unsqueeze(2) - mu) * inv
+        log_pi = torch.log_softmax(logits, -1)
+        lp = log_pi + (-0.5 * z * z + torch.log(inv)).sum(-1)
+        r = torch.softmax(lp, -1)                                        # responsibilities
+        g_a = (log_pi.exp() - r) * scale
+        rr = r.unsqueeze(-1)
+        g_mu = -(rr * z * inv) * scale
+        g_ls = rr * (1.0 - z * z) * e * inv * scale
+        return torch.cat((g_a, g_mu.reshape(M, R, 3 * K), g_ls.reshape(M, R, 3 * K)), -1)
+
+    def forward(self, h):
+        """Activations [a_0 .. a_{L-1}] and output; h [M, R, 6]."""
+        acts = [h]
+        a = h
+        W, b = self.m.weights, self.m.biases
+        L = len(W)
+        act = torch.tanh if self.tanh else torch.relu
+        for i in range(L - 1):
+            a = act(torch.baddbmm(b[i], a, W[i]))
+            acts.append(a)
+        return acts, torch.baddbmm(b[L - 1], a, W[L - 1])
+
+    def act_backward(self, g, a):
+        if self.tanh:
+            return torch.ops.aten.tanh_backward(g, a)
+        return g * (a > 0)
+
+    def input_grad(self, acts, g):
+        """Gradient w.r.t. the input a_0 given the output gradient g."""
+        WT = self.WT
+        for i in range(len(WT) - 1, 0, -1):
+            g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
+        return torch.bmm(g, WT[0])
+
+    def param_grad(self, acts, g):
+        """Write parameter gradients into the flat gradient buffer."""
+        WT, gW, gb = self.WT, self.gW, self.gb
+        for i in range(len(WT) - 1, -1, -1):
+            torch.bmm(acts[i].transpose(1, 2), g, out=gW[i])
+            torch.sum(g, 1, keepdim=True, out=gb[i])
+            if i:
+                g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
+
+    def adversarial(self, h, y):
+        """h_adv = h + eps * sign(d NLL_m / d h) per member; h [M, B, 6], y [M, B, 3]."""
+        acts, out = self.forward(h)
+        g = self.input_grad(acts, self.head_grad(out, y, self.one))
+        return torch.addcmul(h, torch.sign(g), self.eps)
+
+    def step(self, h, y, scale):
+        """One optimiser step on h [M, B, 6], y [M, B, 3]; scale: 0-dim tensor 1/B."""
+        if self.c.adversarial:
+            h = torch.cat((h, self.adversarial(h, y)), 1)
+            y = torch.cat((y, y), 1)
+        acts, out = self.forward(h)
+        self.param_grad(acts, self.head_grad(out, y, scale))
+        self.step_t += 1
+        torch._fused_adam_([self.m.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [],
+                           [self.step_t], lr=self.c.lr, beta1=0.9, beta2=0.999,
+                           weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+
+    def full_nll(self, Xn, Yn) -> float:
+        """Mean over members and rows of the clean NLL (with the Gaussian constant)."""
+        with torch.no_grad():
+            nll = self.m.member_nll(Xn, Yn)
+        return float(nll.mean()) + 1.5 * math.log(2 * math.pi)
+
+    def run(self, Xn, Yn, generator, progress):
+        c = self.c
+        M, n = c.n_members, Xn.shape[0]
+        history = {"epoch_nll": [], "steps": 0}
+        steps = 0
+        scales = {}
+        with torch.no_grad():
+            for epoch in range(1, c.epochs + 1):
+                perm = torch.argsort(torch.rand(M, n, generator=generator), dim=1)
+                for h, y in zip(Xn[perm].split(c.batch_size, 1), Yn[perm].split(c.batch_size, 1)):
+                    B = h.shape[1]
+                    scale = scales.get(B)
+                    if scale is None:
+                        scale = scales[B] = torch.tensor(1.0 / B)
+                    self.step(h, y, scale)
+                    steps += 1
+                nll = self.full_nll(Xn, Yn)
+                if not math.isfinite(nll):
+                    raise FloatingPointError(
+                        f"E-MDN training diverged at epoch {epoch} (NLL {nll})")
+                history["epoch_nll"].append(nll)
+                if progress is not None:
+                    progress(epoch, nll)
+        history["steps"] = steps
+        if history["epoch_nll"]:
+            _LOG.info("E-MDN trained: %d epochs, %d steps, final NLL %.4f", c.epochs, steps,
+                      history["epoch_nll"][-1])
+        return history

@@ -1,0 +1,64 @@
+"""The paper's uncertainty heat-map: mean predicted uncertainty per box position (pure).
+
+For each cell of a grid of box positions, the scalar uncertainty (base module) is averaged
+over ``n_actions`` Monte-Carlo random actions (direction uniform on the unit circle, contact
+~ U[0, 1]), i.e. the action is marginalised out, as for the paper's Fig. "ensembleResults".
+All cells and actions go through the model as one batch (split into chunks of at most
+``max_rows`` rows only to bound memory), with no Python loop over cells.
+"""
+from __future__ import annotations
+
+from typing import Optional, Union
+
+import numpy as np
+import torch
+
+from push_models.base import ForwardModel
+
+
+def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union[int, tuple] = 50,
+                        theta: Optional[float] = 0.0, n_actions: int = 32,
+                        rng: Optional[np.random.Generator] = None, max_rows: int = 1 << 17):
+    """Mean scalar uncertainty over random actions on a grid of box positions.
+
+    Args:
+        model: any ForwardModel.
+        x_range, y_range: (low, high) in metres (world frame).
+        resolution: cells per axis, an int or (n_x, n_y) (each >= 1).
+        theta: box yaw for every sample (rad), or None to draw it ~ U(-pi, pi) per sample
+            (marginalising the orientation too).
+        n_actions: Monte-Carlo actions per cell (>= 1).
+        rng: numpy Generator (default: seed 0).
+        max_rows: largest batch handed to ``model.predict`` at once.
+    Returns:
+        grid [H, W] float64 (row i is y = ys[i], column j is x = xs[j]; metres), xs [W], ys [H]
+        (cell centres).
+    """
+    nx, ny = (resolution, resolution) if np.isscalar(resolution) else tuple(resolution)
+    nx, ny = int(nx), int(ny)
+    if nx < 1 or ny < 1:
+        raise ValueError(f"resolution must be >= 1 per axis, got {resolution!r}")
+    if n_actions < 1:
+        raise ValueError(f"n_actions must be >= 1, got {n_actions}")
+    if not (x_range[1] > x_range[0] and y_range[1] > y_range[0]):
+        raise ValueError(f"ranges must be (low, high) with low < high, got {x_range}, {y_range}")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    dx = (x_range[1] - x_range[0]) / nx
+    dy = (y_range[1] - y_range[0]) / ny
+    xs = x_range[0] + dx * (np.arange(nx) + 0.5)
+    ys = y_range[0] + dy * (np.arange(ny) + 0.5)
+    gx, gy = np.meshgrid(xs, ys)                                           # [H, W]
+    n_rows = nx * ny * n_actions
+    cell_xy = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), n_actions, axis=0)
+    th = rng.uniform(-np.pi, np.pi, n_rows) if theta is None else np.full(n_rows, float(theta))
+    phi = rng.uniform(-np.pi, np.pi, n_rows)
+    actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n_rows)])
+    states = torch.as_tensor(np.column_stack([cell_xy, th]), dtype=torch.float32)
+    actions = torch.as_tensor(actions, dtype=torch.float32)
+    unc = torch.empty(n_rows, dtype=torch.float64)
+    with torch.no_grad():
+        for start in range(0, n_rows, max_rows):
+            sl = slice(start, start + max_rows)
+            unc[sl] = model.predict(states[sl], actions[sl]).uncertainty.double()
+    grid = unc.view(ny, nx, n_actions).mean(-1).numpy()
+    return grid, xs, ys
