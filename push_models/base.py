@@ -98,6 +98,18 @@ def delta_box_to_world(states: torch.Tensor, delta_mean: torch.Tensor, delta_var
     return torch.stack((nx, ny, nth), -1), torch.stack((wvx, wvy, vth.expand_as(wvx)), -1)
 
 
+def set_torch_threads() -> int:
+    """Set torch's intra-op threads from ``PUSH_TORCH_THREADS`` (default 1) and return it.
+
+    The nodes' batches are small (MPPI: 150 rows per call) and share the machine with the
+    simulation: one thread is fastest there, and a second one mostly waits for the other core.
+    """
+    import os
+    n = max(1, int(os.environ.get("PUSH_TORCH_THREADS", "1")))
+    torch.set_num_threads(n)
+    return n
+
+
 class ForwardModel(abc.ABC):
     """A forward model of pushing: where does action u send the box from state x, how sure is it.
 

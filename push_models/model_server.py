@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from push_models.base import set_torch_threads
 from push_interfaces.srv import PredictPush
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 
@@ -185,6 +186,7 @@ class ModelServer(Node):
 
 
 def main(args=None):
+    set_torch_threads()
     rclpy.init(args=args)
     node = ModelServer()
     try:

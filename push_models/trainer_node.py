@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from push_models.base import set_torch_threads
 from push_interfaces.msg import PushResult
 from push_models.dataset import Transitions, skip_reason
 
@@ -160,6 +161,7 @@ class TrainerNode(Node):
 
 
 def main(args=None):
+    set_torch_threads()
     rclpy.init(args=args)
     node = TrainerNode()
     executor = MultiThreadedExecutor(num_threads=3)

@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
+from push_models.base import set_torch_threads
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_planner.mppi import MPPI, GammaSchedule, MPPIConfig
 from push_planner.ros_conversions import pose_to_state, rollout_markers
@@ -495,6 +496,7 @@ class MPPINode(Node):
 
 
 def main(args=None):
+    set_torch_threads()
     rclpy.init(args=args)
     node = MPPINode()
     executor = MultiThreadedExecutor(num_threads=3)

@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from push_models.base import set_torch_threads
 from push_planner.path_optimizer import (Heatmap, PathOptimizerConfig, heatmap_from_model,
                                          optimise_path)
 from push_planner.ros_conversions import pose_to_state, state_to_pose_stamped
@@ -226,6 +227,7 @@ class PathOptimizerNode(Node):
 
 
 def main(args=None):
+    set_torch_threads()
     rclpy.init(args=args)
     node = PathOptimizerNode()
     executor = MultiThreadedExecutor(num_threads=3)
