@@ -1,0 +1,526 @@
+"""sim_node: owns the simulated push world (push_sim.world.PushWorld), steps it and serves it.
+
+A physics thread is the only thread that touches the world. It steps the world, publishes
+``/clock``, ``/box/pose`` and ``/joint_states`` on the simulated clock, and runs the jobs that
+the service callbacks hand it (execute a trajectory, reset the box); the service callbacks run in
+a MultiThreadedExecutor and wait for their job, so stepping and publishing go on during a call.
+
+Time: while a trajectory runs the world steps at ``real_time_factor`` (0 = as fast as possible);
+while idle it steps at ``idle_real_time_factor`` (default 1: the clock flows like a real robot's;
+0 = paused: the world does not step between calls, the clock stops, and the unchanged box pose
+and joint states are re-sent at pose_rate of wall-clock time). Every stamp is simulated time
+(steps x 1/240 s). While idle, once the box and the arms are at rest (PushWorld.quiescent), the
+world sleeps: the clock goes on but the physics is not stepped until the next call. Idle time
+depends on the wall clock; sleeping keeps it from changing what the next push does, so the same
+seed and the same calls give the same poses in every run.
+
+Graph (msg_docs/graph.md has the whole system):
+
+=========================  ===========================  ========================================
+name                       type                         QoS
+=========================  ===========================  ========================================
+/clock  (pub)              rosgraph_msgs/Clock          reliable, volatile, keep last 1
+/box/pose  (pub)           geometry_msgs/PoseStamped    reliable, volatile, keep last 10
+/joint_states  (pub)       sensor_msgs/JointState       reliable, volatile, keep last 10
+/sim/box_on_table  (pub)   std_msgs/Bool                reliable, transient local, keep last 1
+/sim/execute_trajectory    push_interfaces/ExecuteTrajectory (service)
+/sim/reset_box             push_interfaces/ResetBox (service)
+=========================  ===========================  ========================================
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from push_interfaces.srv import ExecuteTrajectory, ResetBox
+from push_sim.config import WorldConfig
+from push_sim.world import PushWorld
+
+WORLD_FRAME = "world"
+MAX_SETTLE_TIME = 30.0      # s of simulated time an ExecuteTrajectory call may ask for
+# Longest simulated time a call waits for the world to come to rest before it starts (s).
+MAX_PRE_SETTLE = 2.0
+# While paced, the physics thread never falls further behind the wall clock than this (s).
+MAX_LAG = 0.5
+
+QOS_CLOCK = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+QOS_STREAM = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+QOS_LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def time_msg(nanoseconds: int) -> TimeMsg:
+    return TimeMsg(sec=int(nanoseconds // 1_000_000_000), nanosec=int(nanoseconds % 1_000_000_000))
+
+
+@dataclass
+class _Job:
+    """Work for the physics thread; ``run`` gets the node and returns the response."""
+
+    run: Callable[[], object]
+    done: threading.Event = field(default_factory=threading.Event)
+    result: object = None
+    error: Optional[BaseException] = None
+
+
+class SimNode(Node):
+    """The simulator node (module docstring)."""
+
+    def __init__(self):
+        super().__init__("sim_node")
+        defaults = WorldConfig()
+        self._lock = threading.Lock()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.declare_parameter("real_time_factor", 0.0, ParameterDescriptor(
+            description="Speed of simulated time relative to the wall clock while a trajectory "
+                        "runs: 1 = real time, 0 = as fast as possible.",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0)]))
+        self.declare_parameter("idle_real_time_factor", 1.0, ParameterDescriptor(
+            description="The same while no trajectory runs (the box rests, the clock flows); "
+                        "0 = paused between calls (the clock stops).",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0)]))
+        self.declare_parameter("seed", 0, ParameterDescriptor(
+            description="Seed of the world's random generator (the only randomness).",
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)], read_only=True))
+        self.declare_parameter("noise", defaults.noise.enabled, ParameterDescriptor(
+            description="Inherent uncertainty on (rough patch, friction jitter, contact noise); "
+                        "false = deterministic world.", read_only=True))
+        self.declare_parameter("gui", False, ParameterDescriptor(
+            description="Open pybullet's GUI instead of running headless (DIRECT).",
+            read_only=True))
+        self.declare_parameter("pose_rate", 50.0, ParameterDescriptor(
+            description="Rate of /box/pose and /joint_states in simulated time, Hz.",
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=240.0)]))
+        self.declare_parameter("clock_rate", 100.0, ParameterDescriptor(
+            description="Rate of /clock in simulated time, Hz.",
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=240.0)]))
+        self.declare_parameter("initial_box_pose", list(defaults.initial_box_pose),
+                               ParameterDescriptor(
+            description="Where the box starts: [x (m), y (m), theta (rad)] in the world frame; "
+                        "it must lie fully on the table.",
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
+        self.declare_parameter("table_center", list(defaults.table_center), ParameterDescriptor(
+            description="Centre [x, y] of the table top in the world frame, m (the table top is "
+                        "at z = -0.20).", type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+            read_only=True))
+        self.declare_parameter("table_size", list(defaults.table_size), ParameterDescriptor(
+            description="Extent [x, y] of the table top, m.",
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
+
+        noise = replace(defaults.noise, enabled=bool(self._param("noise")))
+        config = replace(defaults, noise=noise,
+                         initial_box_pose=tuple(float(v) for v in self._param("initial_box_pose")),
+                         table_center=tuple(float(v) for v in self._param("table_center")),
+                         table_size=tuple(float(v) for v in self._param("table_size")))
+        # Raises ValueError (the node does not start) if the initial pose is off the table.
+        self.world = PushWorld(config, seed=int(self._param("seed")), gui=bool(self._param("gui")))
+        self._rtf = float(self._param("real_time_factor"))
+        self._idle_rtf = float(self._param("idle_real_time_factor"))
+        self._pose_period = 1.0 / float(self._param("pose_rate"))
+        self._clock_period = 1.0 / float(self._param("clock_rate"))
+
+        self._clock_pub = self.create_publisher(Clock, "/clock", QOS_CLOCK)
+        self._pose_pub = self.create_publisher(PoseStamped, "/box/pose", QOS_STREAM)
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", QOS_STREAM)
+        self._on_table_pub = self.create_publisher(Bool, "/sim/box_on_table", QOS_LATCHED)
+        group = ReentrantCallbackGroup()
+        self.create_service(ExecuteTrajectory, "/sim/execute_trajectory", self._on_execute,
+                            callback_group=group)
+        self.create_service(ResetBox, "/sim/reset_box", self._on_reset, callback_group=group)
+
+        self._jobs: "queue.Queue[_Job]" = queue.Queue()
+        self._slept = 0          # idle steps taken while the world slept (no physics)
+        self._asleep = False
+        self._busy = False
+        self._running = True
+        self._next_pose = 0.0
+        self._next_clock = 0.0
+        self._box_on_table: Optional[bool] = None
+        self._pace_reset()
+        # Come to rest before the first message (publishing nothing meanwhile): every pose
+        # published outside a call is then a rest pose, whenever a reader samples it.
+        for _ in range(int(MAX_PRE_SETTLE / self.world.config.time_step)):
+            if self.world.quiescent():
+                break
+            self.world.step()
+        self._publish(force=True)
+        self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"simulating Baxter, table and box (seed {self.world.seed}, noise "
+            f"{'on' if noise.enabled else 'off'}, real_time_factor {self._rtf:g}, idle "
+            f"{self._idle_rtf:g}); box at {np.round(self.world.box_pose(), 3).tolist()}")
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name in ("real_time_factor", "idle_real_time_factor"):
+                if not (isinstance(p.value, float) and math.isfinite(p.value)
+                        and 0.0 <= p.value <= 100.0):
+                    return SetParametersResult(
+                        successful=False, reason=f"{p.name} must be in [0, 100], got {p.value!r}")
+            elif p.name in ("pose_rate", "clock_rate"):
+                if not (isinstance(p.value, float) and 1.0 <= p.value <= 240.0):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f"{p.name} must be in [1, 240] Hz, got {p.value!r}")
+            elif p.name == "initial_box_pose":
+                value = list(p.value) if p.value is not None else []
+                if len(value) != 3 or not all(math.isfinite(v) for v in value):
+                    return SetParametersResult(successful=False, reason=(
+                        f"initial_box_pose must be 3 finite numbers [x, y, theta], got {value}"))
+            elif p.name in ("table_center", "table_size"):
+                value = list(p.value) if p.value is not None else []
+                if len(value) != 2 or not all(math.isfinite(v) for v in value) or (
+                        p.name == "table_size" and not all(v > 0.0 for v in value)):
+                    return SetParametersResult(successful=False, reason=(
+                        f"{p.name} must be 2 finite numbers [x, y] (sizes > 0), got {value}"))
+        # Accepted: apply the ones that can change at run time.
+        with self._lock:
+            for p in params:
+                if p.name == "real_time_factor" and hasattr(self, "_rtf"):
+                    self._rtf = float(p.value)
+                    self._pace_reset()
+                elif p.name == "idle_real_time_factor" and hasattr(self, "_idle_rtf"):
+                    self._idle_rtf = float(p.value)
+                    self._pace_reset()
+                elif p.name == "pose_rate" and hasattr(self, "_pose_period"):
+                    self._pose_period = 1.0 / float(p.value)
+                elif p.name == "clock_rate" and hasattr(self, "_clock_period"):
+                    self._clock_period = 1.0 / float(p.value)
+        return SetParametersResult(successful=True)
+
+    # --- publishing -----------------------------------------------------------------------------
+    def _ticks(self) -> int:
+        """Simulated time in steps: the world's physics steps plus the steps it slept."""
+        return self.world.steps + self._slept
+
+    def _now(self) -> float:
+        return self._ticks() * self.world.config.time_step
+
+    def _stamp_ns(self) -> int:
+        return int(round(self._ticks() * self.world.config.time_step * 1e9))
+
+    def _publish(self, force: bool = False) -> Optional[TimeMsg]:
+        """Publish what is due at the current simulated time; returns the pose stamp if sent."""
+        t = self._now()
+        stamp = None
+        eps = 1e-9
+        if force or t + eps >= self._next_clock:
+            stamp = time_msg(self._stamp_ns())
+            self._clock_pub.publish(Clock(clock=stamp))
+            self._next_clock = max(self._next_clock + self._clock_period, t) if not force \
+                else t + self._clock_period
+        sent = None
+        if force or t + eps >= self._next_pose:
+            stamp = stamp or time_msg(self._stamp_ns())
+            self._publish_pose(stamp)
+            self._publish_joints(stamp)
+            self._next_pose = max(self._next_pose + self._pose_period, t) if not force \
+                else t + self._pose_period
+            sent = stamp
+        on_table = self.world.box_on_table()
+        if on_table != self._box_on_table:
+            if self._box_on_table is not None and not on_table:
+                pos, _ = self.world.box_pose_3d()
+                self.get_logger().error(f"the box fell off the table: it is at "
+                                        f"{np.round(pos, 3).tolist()}; /sim/reset_box puts it back")
+            self._box_on_table = on_table
+            self._on_table_pub.publish(Bool(data=on_table))
+        return sent
+
+    def _publish_pose(self, stamp: TimeMsg) -> None:
+        pos, orn = self.world.box_pose_3d()
+        msg = PoseStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = WORLD_FRAME
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pos)
+        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+         msg.pose.orientation.w) = (float(v) for v in orn)
+        self._pose_pub.publish(msg)
+
+    def _publish_joints(self, stamp: TimeMsg) -> None:
+        names, q, v = self.world.joint_state()
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.header.frame_id = ""
+        msg.name = names
+        msg.position = q.tolist()
+        msg.velocity = v.tolist()
+        self._joint_pub.publish(msg)
+
+    # --- pacing ---------------------------------------------------------------------------------
+    def _pace_reset(self) -> None:
+        self._pace_wall = time.monotonic()
+        self._pace_sim = self._now() if hasattr(self, "_slept") else 0.0
+
+    def _pace(self, factor: float) -> None:
+        """Sleep so that simulated time runs at ``factor`` x the wall clock (0: no sleep)."""
+        if factor <= 0.0:
+            return
+        target = self._pace_wall + (self._now() - self._pace_sim) / factor
+        now = time.monotonic()
+        if target > now:
+            time.sleep(target - now)
+        elif now - target > MAX_LAG:
+            self._pace_reset()
+
+    def _after_step(self) -> bool:
+        self._publish()
+        with self._lock:
+            factor = self._rtf
+        self._pace(factor)
+        return self._running
+
+    # --- physics thread -------------------------------------------------------------------------
+    def _physics_loop(self) -> None:
+        mode_busy = False
+        while self._running:
+            try:
+                job = self._jobs.get_nowait()
+            except queue.Empty:
+                job = None
+            if job is not None:
+                if not mode_busy:
+                    self._pace_reset()
+                    mode_busy = True
+                self._asleep = False
+                try:
+                    job.result = job.run()
+                except Exception as exc:  # reported to the caller, never kills the thread
+                    job.error = exc
+                finally:
+                    job.done.set()
+                continue
+            if mode_busy:
+                self._pace_reset()
+                mode_busy = False
+            with self._lock:
+                idle = self._idle_rtf
+            if idle <= 0.0:
+                # Paused: no steps; the current state is re-sent at pose_rate (wall clock) with
+                # its unchanged stamp, so that late subscribers still get a pose.
+                try:
+                    job = self._jobs.get(timeout=self._pose_period)
+                    self._jobs.put(job)
+                except queue.Empty:
+                    self._publish(force=True)
+                self._pace_reset()
+                continue
+            # Everything at rest: sleep (no physics) until the next job, so that idle time, which
+            # depends on the wall clock, never changes what the next push does. Checked before
+            # stepping, exactly as _settle_world does: both stop at the same first rest state.
+            try:
+                if not self._asleep and self.world.quiescent():
+                    self._asleep = True
+                if self._asleep:
+                    self._slept += 1
+                else:
+                    self.world.step()
+                self._publish()
+            except Exception as exc:  # keep serving; a broken world shows in the log
+                self.get_logger().error(f"physics step failed: {exc!r}")
+                time.sleep(0.1)
+            self._pace(idle)
+
+    def _settle_world(self) -> None:
+        """Step (publishing, paced) until the world is quiescent, at most MAX_PRE_SETTLE s.
+
+        A call may arrive while the world still moves after the previous one; starting only
+        once it rests makes the start state independent of when the call arrived.
+        """
+        for _ in range(int(MAX_PRE_SETTLE / self.world.config.time_step)):
+            if self.world.quiescent():
+                return
+            self.world.step()
+            self._after_step()
+        self.get_logger().debug("the world did not come to rest before the call")
+
+    def _submit(self, run: Callable[[], object]):
+        job = _Job(run)
+        self._jobs.put(job)
+        while not job.done.wait(0.1):
+            if not (self._running and rclpy.ok(context=self.context)):
+                raise RuntimeError("sim_node is shutting down")
+        if job.error is not None:
+            raise job.error
+        return job.result
+
+    # --- services -------------------------------------------------------------------------------
+    def _claim(self) -> bool:
+        with self._lock:
+            if self._busy:
+                return False
+            self._busy = True
+            return True
+
+    def _release(self) -> None:
+        with self._lock:
+            self._busy = False
+
+    def _on_execute(self, request: ExecuteTrajectory.Request, response: ExecuteTrajectory.Response):
+        response.success = False
+        response.final_error = float("nan")
+        response.box_on_table = bool(self._box_on_table)
+        response.box_pose = [float("nan")] * 3
+        if not self._claim():
+            response.message = "refused: another trajectory or reset is running"
+            return response
+        try:
+            traj = request.trajectory
+            names = list(traj.joint_names)
+            times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in traj.points]
+            bad = [k for k, p in enumerate(traj.points) if len(p.positions) != len(names)]
+            if bad:
+                got = len(traj.points[bad[0]].positions)
+                response.message = (f"refused: point {bad[0]} has {got} positions for "
+                                    f"{len(names)} joints")
+                return response
+            positions = np.array([list(p.positions) for p in traj.points], dtype=float)
+            settle = float(request.settle_time)
+            if not (math.isfinite(settle) and 0.0 <= settle <= MAX_SETTLE_TIME):
+                response.message = f"refused: settle_time must be in [0, {MAX_SETTLE_TIME}] s, " \
+                                   f"got {settle!r}"
+                return response
+            try:
+                self.world.check_trajectory(names, times, positions.reshape(len(times), -1)
+                                            if len(times) else np.zeros((0, len(names))))
+            except ValueError as exc:
+                response.message = f"refused: {exc}"
+                return response
+
+            def run():
+                self._settle_world()
+                noise = self.world.begin_push()
+                outcome = self.world.run_trajectory(names, times, positions, settle_time=settle,
+                                                    on_step=self._after_step)
+                if outcome.box_on_table and not outcome.aborted:
+                    # Answer only once everything rests: every pose published until the next
+                    # call is then the same, whenever a reader samples it.
+                    self._settle_world()
+                stamp = self._publish(force=True)
+                return noise, outcome, stamp, self.world.box_pose()
+
+            noise, outcome, stamp, pose = self._submit(run)
+            response.success = not outcome.aborted
+            response.final_error = outcome.final_error
+            response.box_on_table = outcome.box_on_table
+            response.box_pose = [float(v) for v in pose]
+            response.settled_stamp = stamp
+            response.settled = outcome.settled
+            notes = [f"ran {len(times)} points in {outcome.duration:.2f} s simulated time",
+                     f"final joint error {outcome.final_error:.4f} rad"]
+            if not outcome.settled:
+                notes.append("the box was still moving when the settle time ran out")
+            if not outcome.box_on_table:
+                notes.append("the box fell off the table")
+            if outcome.aborted:
+                notes.append("aborted: shutting down")
+            if self.world.config.noise.enabled:
+                notes.append(f"noise: pad friction {np.round(noise.pad_friction, 2).tolist()}, "
+                             f"pusher friction {noise.pusher_box_friction:.2f}, robot offset "
+                             f"{np.round(np.array(noise.robot_offset) * 1000, 1).tolist()} mm"
+                             + (", rough patch" if noise.in_rough_patch else ""))
+            response.message = "; ".join(notes)
+            self.get_logger().info(f"trajectory done: {response.message}")
+            return response
+        except Exception as exc:  # never let a bad request kill the node
+            self.get_logger().error(f"execute_trajectory failed: {exc!r}")
+            response.success = False
+            response.message = f"failed: {exc}"
+            return response
+        finally:
+            self._release()
+
+    def _on_reset(self, request: ResetBox.Request, response: ResetBox.Response):
+        response.success = False
+        if not self._claim():
+            response.message = "refused: a trajectory or reset is running"
+            response.pose = [float("nan")] * 3
+            return response
+        try:
+            pose = [float(v) for v in request.pose]
+
+            def run():
+                self._settle_world()
+                try:
+                    after = self.world.reset_box(pose)
+                    self._settle_world()
+                    after = self.world.box_pose()
+                    self._publish(force=True)
+                    return True, "", after
+                except ValueError as exc:
+                    return False, str(exc), self.world.box_pose()
+
+            ok, why, after = self._submit(run)
+            response.success = ok
+            response.pose = [float(v) for v in after]
+            response.message = (f"box at {np.round(after, 4).tolist()}" if ok
+                                else f"refused: {why}")
+            if ok:
+                self.get_logger().info(f"reset_box {np.round(pose, 4).tolist()}: "
+                                       f"{response.message}")
+            else:
+                self.get_logger().warning(f"reset_box {np.round(pose, 4).tolist()}: "
+                                          f"{response.message}")
+            return response
+        except Exception as exc:
+            self.get_logger().error(f"reset_box failed: {exc!r}")
+            response.message = f"failed: {exc}"
+            response.pose = [float("nan")] * 3
+            return response
+        finally:
+            self._release()
+
+    def shutdown(self) -> None:
+        """Stop the physics thread and close the world."""
+        self._running = False
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.world.close()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = SimNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,525 @@
+"""The simulated push world: Baxter, a table, a box and the floor in one pybullet client (no rclpy).
+
+* One ``BulletClient`` per world, DIRECT unless ``gui=True``; fixed time step
+  (``WorldConfig.time_step``, 1/240 s), ``deterministicOverlappingPairs=1``, no real-time mode,
+  no sleeping. The simulation only moves in :meth:`PushWorld.step`, so a seed and a sequence of
+  calls give the same run every time.
+* Baxter (push_sim.baxter_model: the installed baxter.urdf with absolute mesh paths and a pusher
+  rod on each gripper) with a fixed base at the world origin. All movable joints are held by
+  position motors (URDF velocity limits, ``motor_force_scale`` x the URDF effort limits).
+* The table is a static slab whose top is at ``table_height``; the floor a plane below it.
+* The box is a multibody: its base is the body (the box minus 1 mm at the bottom, which the
+  pusher touches) and four fixed links are 1 mm foot pads (2.5 % of the mass each), one per
+  quadrant of the bottom face, which touch the table. The box frame is at the centre of the
+  full box. Pybullet multiplies the friction coefficients of two touching bodies, so the table
+  and the floor have friction 1, the pads the box-table friction, the body 1 and the pusher rod
+  the pusher-box friction. Friction anchors are on for the box's links and the pusher: without
+  them pybullet 3.2.7 applies no friction torque at a multibody link's contacts (a box on pads
+  set spinning spins on for ever; measured).
+
+Inherent uncertainty (NoiseConfig; :meth:`PushWorld.begin_push` draws it once per push from the
+world's own ``numpy.random.Generator``): uneven friction in the rough patch, per-push friction
+jitter and per-push contact-position noise (a small planar offset of the whole robot).
+
+Shapes: poses [3] = [x, y, theta] (world frame, m, m, rad); joint vectors [J].
+"""
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from push_sim import baxter_model
+from push_sim.config import NoiseConfig, Rectangle, WorldConfig  # noqa: F401 (re-exported)
+from push_sim.geometry import wrap_angle
+
+_LOG = logging.getLogger(__name__)
+
+GRAVITY = 9.81
+PAD_THICKNESS = 0.001
+# Each foot pad's share of the box mass.
+PAD_MASS_FRACTION = 0.025
+# Off the table: the box centre is outside the table rectangle, or has dropped this far (m).
+OFF_TABLE_DROP = 0.02
+# Gains of pybullet's position motors (velocity-level: v = Kp (q* - q) / dt + Kd (v* - v)).
+POSITION_GAIN = 0.2
+VELOCITY_GAIN = 1.0
+# Default thresholds for "the box is at rest".
+REST_LINEAR = 1e-3   # m/s
+REST_ANGULAR = 1e-2  # rad/s
+
+
+@dataclass
+class PushNoise:
+    """What :meth:`PushWorld.begin_push` drew for one push (all nominal when noise is off)."""
+
+    pad_friction: tuple[float, float, float, float]
+    pusher_box_friction: float
+    robot_offset: tuple[float, float]
+    in_rough_patch: bool
+
+
+@dataclass
+class TrajectoryOutcome:
+    """Result of :meth:`PushWorld.run_trajectory`."""
+
+    final_error: float          # largest |q - q_last| at the end, rad
+    duration: float             # simulated seconds, trajectory plus settling
+    settled: bool               # the box came to rest before the settle time ran out
+    box_on_table: bool
+    aborted: bool = False
+
+
+def yaw_from_quaternion(q: Sequence[float]) -> float:
+    """Yaw (rad, about +z) of an (x, y, z, w) quaternion, wrapped to (-pi, pi]."""
+    x, y, z, w = q
+    return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
+
+
+class PushWorld:
+    """Baxter, table, box and floor; see the module docstring.
+
+    Args:
+        config: the world's numbers (WorldConfig).
+        seed: seeds the world's random generator (the only randomness in the simulation).
+        gui: open pybullet's GUI instead of DIRECT.
+    """
+
+    def __init__(self, config: WorldConfig = WorldConfig(), seed: int = 0, gui: bool = False):
+        if not isinstance(config, WorldConfig):
+            raise TypeError(f"config must be a WorldConfig, got {type(config).__name__}")
+        self.config = config
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self._tmp = tempfile.TemporaryDirectory(prefix="push_sim_world_")
+        self.client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self.steps = 0
+        c = self.client
+        c.resetSimulation()
+        c.setPhysicsEngineParameter(fixedTimeStep=config.time_step, numSubSteps=0,
+                                    numSolverIterations=config.solver_iterations,
+                                    deterministicOverlappingPairs=1)
+        c.setGravity(0.0, 0.0, -GRAVITY)
+        c.setRealTimeSimulation(0)
+        if gui:
+            c.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+            c.resetDebugVisualizerCamera(1.6, 60.0, -35.0, [0.6, -0.2, -0.2])
+        self._build_floor_and_table()
+        self._build_robot()
+        self._build_box()
+        self._robot_offset = (0.0, 0.0)
+        self.noise = PushNoise(tuple([config.box_table_friction] * 4), config.pusher_box_friction,
+                               (0.0, 0.0), False)
+        self._apply_noise(self.noise)
+        self.reset_box(config.initial_box_pose)
+
+    # --- construction -------------------------------------------------------------------------
+    def _build_floor_and_table(self) -> None:
+        c, cfg = self.client, self.config
+        floor_shape = c.createCollisionShape(pybullet.GEOM_PLANE)
+        self.floor_id = c.createMultiBody(0.0, floor_shape, -1, [0.0, 0.0, cfg.floor_height])
+        half = [cfg.table_size[0] / 2, cfg.table_size[1] / 2, cfg.table_thickness / 2]
+        table_shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        table_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half,
+                                           rgbaColor=[0.6, 0.45, 0.3, 1.0])
+        centre = [cfg.table_center[0], cfg.table_center[1],
+                  cfg.table_height - cfg.table_thickness / 2]
+        self.table_id = c.createMultiBody(0.0, table_shape, table_visual, centre)
+        if cfg.noise.enabled:
+            patch = cfg.noise.rough_patch
+            phalf = [(patch.x[1] - patch.x[0]) / 2, (patch.y[1] - patch.y[0]) / 2, 0.0005]
+            pvis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=phalf,
+                                       rgbaColor=[0.35, 0.25, 0.15, 1.0])
+            # Visual only (no collision shape): the patch's physics is the pads' friction.
+            c.createMultiBody(0.0, -1, pvis, [sum(patch.x) / 2, sum(patch.y) / 2,
+                                              cfg.table_height + 0.0002])
+        for body in (self.floor_id, self.table_id):
+            c.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.0,
+                             rollingFriction=0.0, restitution=0.0)
+
+    def _build_robot(self) -> None:
+        c, cfg = self.client, self.config
+        urdf = baxter_model.prepare_urdf(Path(self._tmp.name), cfg.pusher)
+        self.robot_id = c.loadURDF(str(urdf), [0.0, 0.0, 0.0], useFixedBase=True)
+        self.joint_index: dict[str, int] = {}
+        self.link_index: dict[str, int] = {}
+        self._limits: dict[str, tuple[float, float, float, float]] = {}
+        self.movable_joints: list[str] = []
+        for j in range(c.getNumJoints(self.robot_id)):
+            info = c.getJointInfo(self.robot_id, j)
+            name, jtype = info[1].decode(), info[2]
+            self.joint_index[name] = j
+            self.link_index[info[12].decode()] = j
+            if jtype != pybullet.JOINT_FIXED:
+                self.movable_joints.append(name)
+                self._limits[name] = (info[8], info[9], info[11], info[10])
+        home = {}
+        home.update(zip(baxter_model.arm_joint_names("right"), cfg.right_home))
+        home.update(zip(baxter_model.arm_joint_names("left"), cfg.left_home))
+        self._targets = {name: float(home.get(name, 0.0)) for name in self.movable_joints}
+        for name, value in self._targets.items():
+            c.resetJointState(self.robot_id, self.joint_index[name], value, 0.0)
+        for arm in baxter_model.ARMS:
+            pusher = self.link_index[f"{arm}_pusher"]
+            c.changeDynamics(self.robot_id, pusher, lateralFriction=cfg.pusher_box_friction,
+                             spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
+                             frictionAnchor=True)
+        self._target_velocities = {name: 0.0 for name in self.movable_joints}
+        self._apply_motors()
+
+    def _build_box(self) -> None:
+        c, cfg = self.client, self.config
+        sx, sy, sz = cfg.box_size
+        body_half = [sx / 2, sy / 2, (sz - PAD_THICKNESS) / 2]
+        body_offset = [0.0, 0.0, PAD_THICKNESS / 2]
+        body_shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=body_half,
+                                            collisionFramePosition=body_offset)
+        body_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=body_half,
+                                          visualFramePosition=body_offset,
+                                          rgbaColor=[0.2, 0.4, 0.9, 1.0])
+        pad_shape = c.createCollisionShape(pybullet.GEOM_BOX,
+                                           halfExtents=[sx / 4, sy / 4, PAD_THICKNESS / 2])
+        pad_z = -sz / 2 + PAD_THICKNESS / 2
+        # Pads at (+x,+y), (-x,+y), (-x,-y), (+x,-y) of the box frame, 1 mm thick, under the body.
+        pad_xy = [(sx / 4, sy / 4), (-sx / 4, sy / 4), (-sx / 4, -sy / 4), (sx / 4, -sy / 4)]
+        pad_mass = cfg.box_mass * PAD_MASS_FRACTION
+        self.box_id = c.createMultiBody(
+            baseMass=cfg.box_mass - 4 * pad_mass, baseCollisionShapeIndex=body_shape,
+            baseVisualShapeIndex=body_visual, basePosition=[0.0, 0.0, 1.0],
+            linkMasses=[pad_mass] * 4, linkCollisionShapeIndices=[pad_shape] * 4,
+            linkVisualShapeIndices=[-1] * 4,
+            linkPositions=[[x, y, pad_z] for x, y in pad_xy],
+            linkOrientations=[[0, 0, 0, 1]] * 4,
+            linkInertialFramePositions=[[0, 0, 0]] * 4,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4,
+            linkParentIndices=[0] * 4, linkJointTypes=[pybullet.JOINT_FIXED] * 4,
+            linkJointAxis=[[0, 0, 1]] * 4)
+        for link in range(-1, 4):
+            c.changeDynamics(self.box_id, link,
+                             lateralFriction=1.0 if link < 0 else cfg.box_table_friction,
+                             spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
+                             linearDamping=0.0, angularDamping=0.0, frictionAnchor=True)
+        c.changeDynamics(self.box_id, -1,
+                         activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING)
+
+    def close(self) -> None:
+        """Disconnect the client and delete the temporary URDF copy."""
+        try:
+            self.client.disconnect()
+        except pybullet.error:
+            pass
+        self._tmp.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- time -----------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time since construction (s): steps x time_step."""
+        return self.steps * self.config.time_step
+
+    def step(self, n: int = 1) -> None:
+        """Advance the simulation by ``n`` fixed time steps."""
+        if n < 0:
+            raise ValueError(f"step count must be >= 0, got {n}")
+        for _ in range(int(n)):
+            self.client.stepSimulation()
+            self.steps += 1
+
+    # --- box ------------------------------------------------------------------------------------
+    def pose_on_table(self, pose: Sequence[float]) -> Optional[str]:
+        """None if a box at ``pose`` [3] would lie fully on the table, else why not."""
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            return f"pose must be 3 finite numbers [x, y, theta], got {pose.tolist()}"
+        a, b = self.config.half_extents
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        corners = [(pose[0] + c * x - s * y, pose[1] + s * x + c * y)
+                   for x, y in ((a, b), (-a, b), (-a, -b), (a, -b))]
+        table = self.config.table_rectangle
+        outside = [p for p in corners if not table.contains(*p)]
+        if outside:
+            return (f"box at [{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}] would not lie on the "
+                    f"table (x {table.x[0]:.2f}..{table.x[1]:.2f}, y {table.y[0]:.2f}.."
+                    f"{table.y[1]:.2f}): corner ({outside[0][0]:.3f}, {outside[0][1]:.3f}) is off")
+        return None
+
+    def reset_box(self, pose: Sequence[float], settle_steps: int = 24) -> np.ndarray:
+        """Put the box at rest at ``pose`` [3] on the table and let it settle ``settle_steps``.
+
+        Raises ValueError (and leaves the box where it was) if the pose is not finite, the box
+        would not lie fully on the table, or it would overlap the robot.
+        Returns the box pose [3] after settling.
+        """
+        why = self.pose_on_table(pose)
+        if why:
+            raise ValueError(why)
+        c = self.client
+        old_pos, old_orn = c.getBasePositionAndOrientation(self.box_id)
+        z = self.config.table_height + self.config.box_size[2] / 2 + 1e-4
+        orn = c.getQuaternionFromEuler([0.0, 0.0, float(pose[2])])
+        c.resetBasePositionAndOrientation(self.box_id, [float(pose[0]), float(pose[1]), z], orn)
+        c.resetBaseVelocity(self.box_id, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        c.performCollisionDetection()
+        if c.getClosestPoints(self.box_id, self.robot_id, 0.005):
+            c.resetBasePositionAndOrientation(self.box_id, old_pos, old_orn)
+            c.resetBaseVelocity(self.box_id, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+            raise ValueError(f"box at {np.round(pose, 3).tolist()} would touch the robot; "
+                             "move the arm away first")
+        self.step(settle_steps)
+        return self.box_pose()
+
+    def box_pose(self) -> np.ndarray:
+        """[x, y, theta] of the box (world frame); theta is the yaw in (-pi, pi]."""
+        pos, orn = self.client.getBasePositionAndOrientation(self.box_id)
+        return np.array([pos[0], pos[1], yaw_from_quaternion(orn)])
+
+    def box_pose_3d(self) -> tuple[np.ndarray, np.ndarray]:
+        """Full box pose: position [3] (m) and quaternion [4] (x, y, z, w), world frame."""
+        pos, orn = self.client.getBasePositionAndOrientation(self.box_id)
+        return np.array(pos), np.array(orn)
+
+    def box_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear [3] (m/s) and angular [3] (rad/s) velocity of the box."""
+        lin, ang = self.client.getBaseVelocity(self.box_id)
+        return np.array(lin), np.array(ang)
+
+    def box_at_rest(self, linear: float = REST_LINEAR, angular: float = REST_ANGULAR) -> bool:
+        lin, ang = self.box_velocity()
+        return bool(np.linalg.norm(lin) < linear and np.linalg.norm(ang) < angular)
+
+    def quiescent(self, linear: float = 1e-4, angular: float = 1e-3,
+                  joint: float = 1e-3) -> bool:
+        """True when the box (m/s, rad/s) and every robot joint (rad/s) are this still."""
+        _, _, qd = self.joint_state()
+        return self.box_at_rest(linear, angular) and bool(np.max(np.abs(qd)) < joint)
+
+    def box_on_table(self) -> bool:
+        """False once the box has left the table (centre outside it, or dropped)."""
+        pos, _ = self.box_pose_3d()
+        cfg = self.config
+        dropped = pos[2] < cfg.table_height + cfg.box_size[2] / 2 - OFF_TABLE_DROP
+        return bool(cfg.table_rectangle.contains(pos[0], pos[1]) and not dropped)
+
+    # --- arm ------------------------------------------------------------------------------------
+    def arm_joint_names(self, arm: str = "right") -> list[str]:
+        return baxter_model.arm_joint_names(arm)
+
+    def joint_limits(self, names: Sequence[str]) -> dict[str, np.ndarray]:
+        """URDF limits of ``names`` [J]: arrays ``lower``, ``upper`` (rad), ``velocity`` (rad/s),
+        ``effort`` (N m)."""
+        self._check_names(names)
+        rows = np.array([self._limits[n] for n in names], dtype=float).reshape(-1, 4)
+        return {"lower": rows[:, 0], "upper": rows[:, 1], "velocity": rows[:, 2],
+                "effort": rows[:, 3]}
+
+    def _check_names(self, names: Sequence[str]) -> None:
+        unknown = [n for n in names if n not in self._limits]
+        if unknown:
+            raise ValueError(f"unknown or fixed joint(s) {unknown}; movable joints are "
+                             f"{self.movable_joints}")
+
+    def joint_state(self, names: Optional[Sequence[str]] = None) -> tuple[list[str], np.ndarray,
+                                                                          np.ndarray]:
+        """(names, positions [J] rad, velocities [J] rad/s); all movable joints by default."""
+        names = list(self.movable_joints if names is None else names)
+        self._check_names(names)
+        states = self.client.getJointStates(self.robot_id, [self.joint_index[n] for n in names])
+        return (names, np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+
+    def set_joint_targets(self, names: Sequence[str], positions: Sequence[float],
+                          velocities: Optional[Sequence[float]] = None) -> None:
+        """Position-control targets (rad) for ``names``, kept until changed. Motor speeds are
+        capped at the URDF velocity limits; targets outside the joint limits raise ValueError."""
+        self._check_names(names)
+        positions = np.asarray(positions, dtype=float).reshape(-1)
+        if positions.shape[0] != len(names) or not np.all(np.isfinite(positions)):
+            raise ValueError(f"need {len(names)} finite positions, got {positions.tolist()}")
+        lim = self.joint_limits(names)
+        bad = (positions < lim["lower"] - 1e-6) | (positions > lim["upper"] + 1e-6)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"target {positions[i]:.4f} rad of {names[i]} is outside "
+                             f"[{lim['lower'][i]:.4f}, {lim['upper'][i]:.4f}]")
+        vel = np.zeros_like(positions) if velocities is None else np.asarray(velocities, float)
+        for n, q, v in zip(names, positions, vel):
+            self._targets[n] = float(q)
+            self._target_velocities[n] = float(v)
+        self._apply_motors(names)
+
+    def _apply_motors(self, names: Optional[Sequence[str]] = None) -> None:
+        names = list(self.movable_joints if names is None else names)
+        scale = self.config.motor_force_scale
+        for n in names:
+            lower, upper, vmax, effort = self._limits[n]
+            self.client.setJointMotorControl2(
+                self.robot_id, self.joint_index[n], pybullet.POSITION_CONTROL,
+                targetPosition=self._targets[n],
+                targetVelocity=float(np.clip(self._target_velocities[n], -vmax, vmax)),
+                positionGain=POSITION_GAIN, velocityGain=VELOCITY_GAIN, force=effort * scale,
+                maxVelocity=vmax)
+
+    def link_position(self, link: str) -> np.ndarray:
+        """World position [3] of a robot link's frame (forward kinematics of the current state)."""
+        if link not in self.link_index:
+            raise ValueError(f"unknown link {link!r}")
+        state = self.client.getLinkState(self.robot_id, self.link_index[link],
+                                         computeForwardKinematics=True)
+        return np.array(state[4])
+
+    # --- inherent uncertainty -------------------------------------------------------------------
+    def begin_push(self) -> PushNoise:
+        """Draw this push's friction and contact noise (NoiseConfig) and apply it.
+
+        Call once before each push, with the arm clear of the box. With noise off the world is
+        nominal and no random number is drawn.
+        """
+        cfg, noise = self.config, self.config.noise
+        pads = [cfg.box_table_friction] * 4
+        pusher = cfg.pusher_box_friction
+        offset = (0.0, 0.0)
+        in_patch = False
+        if noise.enabled:
+            x, y, _ = self.box_pose()
+            in_patch = noise.rough_patch.contains(x, y)
+            if in_patch:
+                pads = list(self.rng.uniform(*noise.rough_friction, size=4))
+            s = noise.friction_jitter
+            jitter = np.clip(1.0 + s * self.rng.standard_normal(2), 1.0 - 3 * s, 1.0 + 3 * s)
+            pads = [p * jitter[0] for p in pads]
+            pusher = pusher * jitter[1]
+            sigma = noise.contact_noise
+            d = np.clip(sigma * self.rng.standard_normal(2), -3 * sigma, 3 * sigma)
+            offset = (float(d[0]), float(d[1]))
+        self.noise = PushNoise(tuple(float(p) for p in pads), float(pusher), offset, in_patch)
+        self._apply_noise(self.noise)
+        return self.noise
+
+    def _apply_noise(self, noise: PushNoise) -> None:
+        c = self.client
+        for link, mu in enumerate(noise.pad_friction):
+            c.changeDynamics(self.box_id, link, lateralFriction=mu)
+        for arm in baxter_model.ARMS:
+            c.changeDynamics(self.robot_id, self.link_index[f"{arm}_pusher"],
+                             lateralFriction=noise.pusher_box_friction)
+        if noise.robot_offset != self._robot_offset:
+            c.resetBasePositionAndOrientation(self.robot_id, [noise.robot_offset[0],
+                                                              noise.robot_offset[1], 0.0],
+                                              [0.0, 0.0, 0.0, 1.0])
+            self._robot_offset = noise.robot_offset
+
+    # --- trajectories ---------------------------------------------------------------------------
+    def check_trajectory(self, names: Sequence[str], times: Sequence[float],
+                         positions) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Validate a joint trajectory; returns (names, times [P], positions [P, J]).
+
+        Raises ValueError naming the problem: unknown joints, joints of more than one arm,
+        non-finite values, times not strictly increasing from >= 0, positions beyond limits.
+        """
+        names = list(names)
+        if not names:
+            raise ValueError("trajectory names no joints")
+        if len(set(names)) != len(names):
+            raise ValueError(f"trajectory names a joint twice: {names}")
+        self._check_names(names)
+        arms = {n.split("_")[0] for n in names}
+        if not arms <= set(baxter_model.ARMS) or len(arms) != 1 or not all(
+                n in baxter_model.arm_joint_names(next(iter(arms))) for n in names):
+            raise ValueError(f"trajectory joints must all be arm joints of one arm, got {names}")
+        t = np.asarray(times, dtype=float).reshape(-1)
+        q = np.asarray(positions, dtype=float)
+        if t.size == 0:
+            raise ValueError("trajectory has no points")
+        if q.shape != (t.size, len(names)):
+            raise ValueError(f"positions must be [{t.size}, {len(names)}], got {list(q.shape)}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+            raise ValueError("trajectory holds non-finite times or positions")
+        if t[0] < 0.0 or np.any(np.diff(t) <= 0.0):
+            raise ValueError(f"times from start must be >= 0 and strictly increasing, got "
+                             f"{np.round(t, 4).tolist()}")
+        lim = self.joint_limits(names)
+        bad = (q < lim["lower"] - 1e-6) | (q > lim["upper"] + 1e-6)
+        if np.any(bad):
+            p, j = np.argwhere(bad)[0]
+            raise ValueError(f"point {p}: {names[j]} = {q[p, j]:.4f} rad is outside "
+                             f"[{lim['lower'][j]:.4f}, {lim['upper'][j]:.4f}]")
+        return names, t, q
+
+    def run_trajectory(self, names: Sequence[str], times: Sequence[float], positions,
+                       settle_time: float = 1.0, rest_time: float = 0.1,
+                       on_step: Optional[Callable[[], bool]] = None) -> TrajectoryOutcome:
+        """Follow a joint trajectory, then let the box settle; steps the world as it goes.
+
+        The targets are interpolated linearly from the current targets (at time 0) through the
+        points (times from start, s) and updated every step, rate-limited so that no joint is
+        asked to move faster than its URDF velocity limit (a too fast trajectory lags behind and
+        ``final_error`` says so). After the last point the world steps until the box has been at
+        rest for ``rest_time`` s (or it left the table), at most ``settle_time`` s.
+
+        Args:
+            names: J joints of one arm. times: [P]. positions: [P, J] rad.
+            on_step: called after every step; returning False aborts the run.
+        Raises:
+            ValueError if the trajectory is malformed (check_trajectory); nothing moves then.
+        """
+        names, t, q = self.check_trajectory(names, times, positions)
+        if not (math.isfinite(settle_time) and settle_time >= 0.0):
+            raise ValueError(f"settle_time must be finite and >= 0, got {settle_time!r}")
+        dt = self.config.time_step
+        lim = self.joint_limits(names)
+        indices = [self.joint_index[n] for n in names]
+        forces = (lim["effort"] * self.config.motor_force_scale).tolist()
+        max_step = lim["velocity"] * dt
+        q0 = np.array([self._targets[n] for n in names])
+        knots_t = np.concatenate([[0.0], t]) if t[0] > 0.0 else t
+        knots_q = np.vstack([q0, q]) if t[0] > 0.0 else q
+        start = self.steps
+        n_steps = int(math.ceil(knots_t[-1] / dt - 1e-9))
+        aborted = False
+        target = q0.copy()
+        step_times = np.minimum(np.arange(1, n_steps + 1) * dt, knots_t[-1])
+        wanted_all = np.column_stack([np.interp(step_times, knots_t, knots_q[:, j])
+                                      for j in range(len(names))])
+        for k in range(1, n_steps + 1):
+            # Rate-limit the target: no joint is asked to move faster than its URDF limit.
+            step = np.clip(wanted_all[k - 1] - target, -max_step, max_step)
+            target = target + step
+            self.client.setJointMotorControlArray(
+                self.robot_id, indices, pybullet.POSITION_CONTROL, targetPositions=target.tolist(),
+                targetVelocities=(step / dt if k < n_steps else np.zeros_like(step)).tolist(),
+                forces=forces, positionGains=[POSITION_GAIN] * len(names),
+                velocityGains=[VELOCITY_GAIN] * len(names))
+            self.step()
+            if on_step is not None and on_step() is False:
+                aborted = True
+                break
+        # Hold where the targets ended (the last point unless a joint was rate-limited).
+        self.set_joint_targets(names, np.clip(target, lim["lower"], lim["upper"]))
+        rest_steps_needed = max(1, int(round(rest_time / dt)))
+        rest_steps = 0
+        settled = False
+        settle_steps = int(math.ceil(settle_time / dt - 1e-9))
+        for _ in range(settle_steps if not aborted else 0):
+            self.step()
+            if on_step is not None and on_step() is False:
+                aborted = True
+                break
+            rest_steps = rest_steps + 1 if self.box_at_rest() else 0
+            if rest_steps >= rest_steps_needed or not self.box_on_table():
+                settled = rest_steps >= rest_steps_needed
+                break
+        _, q_now, _ = self.joint_state(names)
+        return TrajectoryOutcome(final_error=float(np.max(np.abs(q_now - q[-1]))),
+                                 duration=(self.steps - start) * dt, settled=settled,
+                                 box_on_table=self.box_on_table(), aborted=aborted)

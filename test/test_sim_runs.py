@@ -1,0 +1,112 @@
+"""Topic-level tests that need fresh simulator processes: reproducibility across runs, a box
+pushed off a (small) table, and scripts/launch_sim.sh start-up and shutdown."""
+import os
+import re
+import signal
+
+import pytest
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+from push_interfaces.msg import PushCommand, PushResult
+from push_interfaces.srv import ResetBox
+from push_sim.config import WorldConfig
+
+from ros_helpers import ROOT, wait_until
+
+COMMANDS = [(1.0, 0.0, 0.3), (0.0, 1.0, 0.5), (-0.6, 0.8, 0.7)]
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def start_pair(launch, sim_params, tag):
+    params = {"noise": False, "real_time_factor": 0.0}
+    params.update(sim_params)
+    sim = launch.start("sim_node", params=params, name=f"sim_node_{tag}")
+    ex = launch.start("executor_node", params={"use_sim_time": True}, name=f"executor_node_{tag}")
+    return sim, ex
+
+
+def push(graph, results, pub, cmd_id, action, length=0.05):
+    n = len(results)
+    pub.publish(PushCommand(id=cmd_id, direction_x=action[0], direction_y=action[1],
+                            contact=action[2], push_length=length))
+    res = results.wait_new(n, lambda r: r.command.id == cmd_id, timeout=60.0)
+    assert res is not None, f"no result for push {cmd_id}"
+    return res
+
+
+def reset(graph, client, pose):
+    req = ResetBox.Request()
+    req.pose = [float(v) for v in pose]
+    return graph.call(client, req, timeout=20.0)
+
+
+def test_same_seed_same_commands_same_final_pose(launch, graph):
+    poses = graph.collect(PoseStamped, "/box/pose")
+    results = graph.collect(PushResult, "/push_result")
+    pub = graph.publisher(PushCommand, "/push_command")
+    finals = []
+    for run in range(2):
+        sim, ex = start_pair(launch, {"seed": 7}, f"run{run}")
+        n = len(poses)
+        assert poses.wait_count(n + 2, timeout=30.0), sim.log()[-2000:]
+        assert wait_until(lambda: pub.get_subscription_count() == 1, 30.0), ex.log()[-2000:]
+        for k, action in enumerate(COMMANDS):
+            res = push(graph, results, pub, 10 * run + k + 1, action)
+            assert res.success, res.message
+        finals.append(list(res.pose_after))
+        assert ex.stop() == 0 and sim.stop() == 0
+        assert wait_until(lambda: pub.get_subscription_count() == 0, 10.0)
+    assert finals[0] == pytest.approx(finals[1], abs=1e-6)
+    moved = [a - b for a, b in zip(finals[0][:2], WorldConfig().initial_box_pose[:2])]
+    assert max(abs(v) for v in moved) > 0.03  # the box did move
+
+
+def test_box_pushed_off_small_table_reported(launch, graph):
+    on_table = graph.collect(Bool, "/sim/box_on_table", LATCHED)
+    results = graph.collect(PushResult, "/push_result")
+    pub = graph.publisher(PushCommand, "/push_command")
+    client = graph.client(ResetBox, "/sim/reset_box")
+    sim, ex = start_pair(launch, {"table_center": [0.6, -0.2], "table_size": [0.5, 0.5],
+                                  "initial_box_pose": [0.6, -0.2, 0.0]}, "small")
+    assert on_table.wait_for(lambda m: m and m[-1].data, timeout=30.0), sim.log()[-2000:]
+    assert wait_until(lambda: pub.get_subscription_count() == 1, 30.0), ex.log()[-2000:]
+    assert reset(graph, client, [0.76, -0.2, 0.0]).success
+    res = push(graph, results, pub, 1, (1.0, 0.0, 0.5), length=0.12)
+    assert res.status == PushResult.STATUS_BOX_OFF_TABLE and not res.success, res.message
+    assert on_table.wait_for(lambda m: not m[-1].data, timeout=10.0)
+    assert "fell off the table" in sim.log()
+    back = reset(graph, client, [0.6, -0.2, 0.0])
+    assert back.success, back.message
+    assert on_table.wait_for(lambda m: m[-1].data, timeout=10.0)
+    assert sim.alive() and ex.alive()
+
+
+def test_launch_script_starts_and_stops_both_nodes(launch, graph):
+    poses = graph.collect(PoseStamped, "/box/pose")
+    script = launch.start_command(["bash", str(ROOT / "scripts" / "launch_sim.sh"),
+                                   "--sim-param", "noise:=false"], name="launch_sim")
+    assert script.wait_for_log("executor_node pid", timeout=30.0), script.log()
+    pids = [int(p) for p in re.findall(r"pid (\d+)", script.log())[:2]]
+    assert len(pids) == 2
+    assert poses.wait_count(5, timeout=30.0), script.log()
+    commands = graph.publisher(PushCommand, "/push_command")
+    assert graph.wait_for_subscribers(commands, 1, timeout=30.0), script.log()  # executor up
+    for pid in pids:  # each node leads its own process group
+        assert os.getpgid(pid) == pid != script.pid
+    assert script.stop(timeout=20.0, sig=signal.SIGINT) == 0, script.log()
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert "stopped (status 0)" in script.log()
+
+
+def test_launch_script_fails_when_a_node_dies(launch):
+    script = launch.start_command(["bash", str(ROOT / "scripts" / "launch_sim.sh"),
+                                   "--sim-param", "initial_box_pose:=[5.0,0.0,0.0]"],
+                                  name="launch_sim_bad")
+    assert wait_until(lambda: not script.alive(), 60.0), script.log()
+    assert script.popen.returncode == 1
+    assert "sim_node" in script.log() and "would not lie on the table" in script.log()
