@@ -64,8 +64,11 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
     if len(data) < 3:
         raise CliError(f"only {len(data)} usable transitions in {', '.join(bags)}: need >= 3")
     train, val, test = data.split(SPLIT, seed=seed)
-    if len(test) == 0:
-        test = val if len(val) else train
+    held_out = "test"
+    if len(test) < 2:  # a tiny data set: evaluate on what is held out, else on the training rows
+        test, held_out = Transitions.concat([val, test]), "validation+test"
+        if len(test) < 2:
+            test, held_out = train, "training (too few transitions to hold any out)"
     info = {
         "bags": [{"path": str(Path(b).resolve()), "sha256": _sha256(Path(b))}
                  for b in bags if Path(b).exists()],
@@ -73,7 +76,7 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
         "transitions": len(data), "lesioned": removed, "lesion_regions": [list(r) for r in
                                                                           regions],
         "split": {"fractions": list(SPLIT), "seed": seed, "train": len(train),
-                  "validation": len(val), "test": len(test)},
+                  "validation": len(val), "test": len(test), "evaluated_on": held_out},
         "skipped": dict(report.skipped),
         "push_length": float(np.median(data.push_length)) if len(data) else None,
     }

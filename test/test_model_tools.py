@@ -180,7 +180,8 @@ def test_trainer_node_learns_from_a_replayed_bag(launch, graph, trained, tmp_pat
         "output": str(out), "epochs": 20, "members": 3, "hidden": [16], "min_transitions": 50})
     assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
     player = launch.start("bag_player", params={"bag": str(trained["bag"]), "rate": 50.0,
-                                                "topics": ["/push_result"]})
+                                                "topics": ["/push_result"],
+                                                "wait_for_subscribers": 1})
     assert wait_until(lambda: not player.alive(), 120.0), player.log()
     assert player.popen.returncode == 0, player.log()
     client = graph.client(Trigger, "/trainer/train")

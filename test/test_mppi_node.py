@@ -118,3 +118,15 @@ def test_failed_push_is_not_repeated(launch, graph):
     later_same = [d for d in dirs[1:] if np.dot(d, first) > 0.995]
     assert not later_same, dirs
     assert planner.alive()
+
+
+def test_plan_script_sends_goal_and_exits_with_final_status(launch, graph):
+    from ros_helpers import ROOT, wait_until
+    AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))
+    script = launch.start_command(
+        ["bash", str(ROOT / "scripts" / "plan.sh"), "--goal", "0.80", "-0.15", "0.0",
+         "--timeout", "120", "--param", "num_samples:=64", "--param", "decay_steps:=5"],
+        "plan_sh")
+    assert wait_until(lambda: not script.alive(), 150.0), script.log()
+    assert script.popen.returncode == 0, script.log()
+    assert "reached" in script.log()
