@@ -210,7 +210,9 @@ class BagPlayerNode(Node):
             self.get_logger().error(f"playback stopped after {self.played} messages: {exc}")
             self.rc = 1
         except Exception as exc:  # the context went away during shutdown, or a bad message
-            if not self._stop.is_set():
+            # SIGINT shuts the context down (rclpy's handler) before main() sets _stop: a
+            # publish that fails then is the shutdown, not an error.
+            if not self._stop.is_set() and self.context.ok():
                 self.get_logger().error(f"playback stopped after {self.played} messages: {exc}")
                 self.rc = 1
         finally:

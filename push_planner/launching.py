@@ -76,7 +76,7 @@ class NodeProcess:
         except ProcessLookupError:
             pass
 
-    def stop(self, timeout: float = 10.0, sig: int = _signal.SIGINT) -> Optional[int]:
+    def stop(self, timeout: float = 20.0, sig: int = _signal.SIGINT) -> Optional[int]:
         """SIGINT the group, wait up to ``timeout`` s, then SIGKILL. Returns the exit code."""
         if self.alive():
             self.send_signal(sig)

@@ -345,6 +345,8 @@ class SimNode(Node):
                     self.world.step()
                 self._publish()
             except Exception as exc:  # keep serving; a broken world shows in the log
+                if not self.context.ok():  # SIGINT shut the context down: we are stopping
+                    break
                 self.get_logger().error(f"physics step failed: {exc!r}")
                 time.sleep(0.1)
             self._pace(idle)
