@@ -35,16 +35,17 @@ def load_forward_model(path: str):
     """Load ``path``: a model file, or a built-in physics model; raises ValueError with the reason.
 
     ``physics`` is the pybullet physics baseline with planning settings (time step 1/120 s,
-    pusher at 0.25 m/s, 0.15 s settling, 20 solver iterations): about 7 times faster than
-    ``physics-accurate`` (PhysicsConfig's defaults, 1/240 s, 0.1 m/s) and within a few
-    millimetres of it on the same pushes, which is what MPPI's 42 model calls per push can afford.
+    pusher at 0.4 m/s, 0.08 s settling, 10 solver iterations): 0.09 s for N = 150 rows against
+    1.0 s for ``physics-accurate`` (PhysicsConfig's defaults: 1/240 s, 0.1 m/s, 0.3 s, 50), and
+    2.7 mm / 2.3 degrees from it on average over the same random pushes. MPPI makes 42 model calls
+    per push at the paper's setting, so only the planning settings are usable for it.
     """
     if path in (BUILTIN_PHYSICS, BUILTIN_PHYSICS_ACCURATE):
         from push_models.physics import PhysicsConfig, PhysicsModel
         if path == BUILTIN_PHYSICS_ACCURATE:
             return PhysicsModel(PhysicsConfig())
-        return PhysicsModel(PhysicsConfig(time_step=1.0 / 120.0, pusher_speed=0.25,
-                                          settle_time=0.15, solver_iterations=20))
+        return PhysicsModel(PhysicsConfig(time_step=1.0 / 120.0, pusher_speed=0.4,
+                                          settle_time=0.08, solver_iterations=10))
     from push_models.io import load_model
     return load_model(path)
 

@@ -212,7 +212,7 @@ def main(argv=None) -> int:
     p.add_argument("--data", default=str(ROOT / "data" / "demo"), help="bag folder (reused)")
     p.add_argument("--pushes", type=int, default=160, help="pushes to collect")
     p.add_argument("--workers", type=int, default=2, help="parallel simulations to collect with")
-    p.add_argument("--epochs", type=int, default=600, help="E-MDN epochs (paper: 3000)")
+    p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
     p.add_argument("--budget", type=int, default=20, help="push budget per run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--treatments", nargs="+", default=[k for _, k in TREATMENTS],
