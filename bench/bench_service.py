@@ -58,7 +58,12 @@ def main(argv=None) -> int:
         model = ServiceForwardModel(node, timeout=30.0)
         ex = SingleThreadedExecutor()
         ex.add_node(node)
-        threading.Thread(target=ex.spin, daemon=True).start()
+        def spin():
+            try:
+                ex.spin()
+            except Exception:  # noqa: BLE001 - the context shut down at the end of the bench
+                pass
+        threading.Thread(target=spin, daemon=True).start()
         if not model.available(wait=60.0):
             print("model_server did not come up", file=sys.stderr)
             return 1
@@ -90,6 +95,7 @@ def main(argv=None) -> int:
                 times.append(time.perf_counter() - t0)
             print(f"MPPI step (N=150, T=2, L=20), {name:<20}: median "
                   f"{np.median(times) * 1e3:8.1f} ms")
+        ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.shutdown()
         return 0
