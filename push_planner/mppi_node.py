@@ -413,7 +413,10 @@ class MPPINode(Node):
             self._service_model.available(wait=1.0)
             return
 
-        self._set_status(PlannerStatus.PHASE_PLANNING, "", **common)
+        if self._status.phase != PlannerStatus.PHASE_WAITING_FOR_MODEL:
+            # While the model is away, trying it again is still waiting: the phase changes
+            # when a prediction succeeds (to pushing).
+            self._set_status(PlannerStatus.PHASE_PLANNING, "", **common)
         t0 = time.perf_counter()
         try:
             action = self._mppi.step(pose, target)
