@@ -447,8 +447,8 @@ class MPPINode(Node):
                          f"contact {action[2]:.3f}, planned in {plan_time * 1e3:.1f} ms",
                          last_uncertainty=float(sigma), **common)
         self._cmd_pub.publish(cmd)
-        got = self._wait(lambda: command_id in self._results or self._task is not task,
-                         float(self._p("result_timeout")))
+        self._wait(lambda: command_id in self._results or self._task is not task,
+                   float(self._p("result_timeout")))
         with self._lock:
             result = self._results.pop(command_id, None)
             self._results.clear()
@@ -460,7 +460,6 @@ class MPPINode(Node):
                 self.get_logger().warning(self._status.message)
                 self._wait(lambda: False, 0.5)
             return
-        del got
         if result.success:
             task.pushes += 1
             self._mppi.clear_excluded_actions()
