@@ -11,6 +11,12 @@ import numpy as np
 MAX_ROWS = 100_000
 
 
+#: Largest magnitude accepted in a state or action value. States far outside the training data
+#: get an answer (with large uncertainty); beyond this the float32 models overflow, so such
+#: values are refused rather than answered with infinities.
+MAX_ABS = 1.0e6
+
+
 class RequestError(ValueError):
     """A malformed request; the message says what was given and what was expected."""
 
@@ -18,8 +24,8 @@ class RequestError(ValueError):
 def parse_request(states, actions, max_rows: int = MAX_ROWS):
     """Turn flat row-major arrays into ``([N, 3], [N, 3])`` float64 arrays or raise RequestError.
 
-    Refused: lengths that are not a multiple of 3, unequal N, N = 0, N > ``max_rows``, and any
-    non-finite value (NaN or infinity).
+    Refused: lengths that are not a multiple of 3, unequal N, N = 0, N > ``max_rows``, any
+    non-finite value (NaN or infinity), and any value beyond +-``MAX_ABS``.
     """
     s = _as_flat(states)
     a = _as_flat(actions)
@@ -40,6 +46,12 @@ def parse_request(states, actions, max_rows: int = MAX_ROWS):
         rows = np.flatnonzero(bad_s | bad_a)
         raise RequestError(
             f"non-finite values in {rows.size} row(s), first at row {int(rows[0])}: "
+            f"state {s.reshape(n, 3)[rows[0]].tolist()}, action {a.reshape(n, 3)[rows[0]].tolist()}")
+    big = (np.abs(s.reshape(n, 3)) > MAX_ABS).any(1) | (np.abs(a.reshape(n, 3)) > MAX_ABS).any(1)
+    if big.any():
+        rows = np.flatnonzero(big)
+        raise RequestError(
+            f"values beyond +-{MAX_ABS:g} in {rows.size} row(s), first at row {int(rows[0])}: "
             f"state {s.reshape(n, 3)[rows[0]].tolist()}, action {a.reshape(n, 3)[rows[0]].tolist()}")
     return s.reshape(n, 3), a.reshape(n, 3)
 

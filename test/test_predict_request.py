@@ -24,6 +24,7 @@ def test_valid_request_roundtrip():
     ([], [], "N = 0"),
     ([0.0, 0.0, float("nan")], [1.0, 0.0, 0.5], "non-finite"),
     ([0.0, 0.0, 0.0], [float("inf"), 0.0, 0.5], "non-finite"),
+    ([1e300, 0.0, 0.0], [1.0, 0.0, 0.5], "beyond"),
 ])
 def test_malformed_requests_are_refused_with_reason(states, actions, words):
     with pytest.raises(RequestError, match=words):
