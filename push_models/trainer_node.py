@@ -18,11 +18,11 @@ from rcl_interfaces.msg import (IntegerRange, Parameter, ParameterDescriptor, Pa
                                 ParameterValue)
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from push_planner.node_main import spin
 from push_models.base import set_torch_threads
 from push_interfaces.msg import PushResult
 from push_models.dataset import Transitions, skip_reason
@@ -164,13 +164,4 @@ def main(args=None):
     set_torch_threads()
     rclpy.init(args=args)
     node = TrainerNode()
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(node, num_threads=3)

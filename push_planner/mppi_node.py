@@ -24,11 +24,11 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
+from push_planner.node_main import spin
 from push_models.base import set_torch_threads
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_planner.mppi import MPPI, GammaSchedule, MPPIConfig
@@ -501,14 +501,4 @@ def main(args=None):
     set_torch_threads()
     rclpy.init(args=args)
     node = MPPINode()
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(node, num_threads=3)

@@ -22,10 +22,10 @@ from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from push_planner.node_main import spin
 from push_models.base import set_torch_threads
 from push_planner.path_optimizer import (Heatmap, PathOptimizerConfig, heatmap_from_model,
                                          optimise_path)
@@ -230,14 +230,4 @@ def main(args=None):
     set_torch_threads()
     rclpy.init(args=args)
     node = PathOptimizerNode()
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(node, num_threads=3)
