@@ -98,6 +98,20 @@ def delta_box_to_world(states: torch.Tensor, delta_mean: torch.Tensor, delta_var
     return torch.stack((nx, ny, nth), -1), torch.stack((wvx, wvy, vth.expand_as(wvx)), -1)
 
 
+def training_tensors(inputs, targets, dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """Check and convert a model's training arrays: inputs [n, 6] h = [x_t, u_t], targets [n, 3]
+    box-frame deltas, n >= 2, all finite. Raises ValueError naming the shapes given."""
+    X = torch.as_tensor(np.asarray(inputs, dtype=dtype))
+    Y = torch.as_tensor(np.asarray(targets, dtype=dtype))
+    if X.dim() != 2 or X.shape[1] != 6 or Y.dim() != 2 or Y.shape[1] != 3 \
+            or X.shape[0] != Y.shape[0] or X.shape[0] < 2:
+        raise ValueError(f"fit expects inputs [n, 6] and targets [n, 3] with n >= 2, got "
+                         f"{tuple(X.shape)} and {tuple(Y.shape)}")
+    if not (torch.isfinite(X).all() and torch.isfinite(Y).all()):
+        raise ValueError("fit: inputs/targets contain NaN or inf")
+    return X, Y
+
+
 def set_torch_threads() -> int:
     """Set torch's intra-op threads from ``PUSH_TORCH_THREADS`` (default 1) and return it.
 

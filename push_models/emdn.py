@@ -67,6 +67,7 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
+                              training_tensors,
                               scalar_uncertainty, wrap_angle_t)
 
 _LOG = logging.getLogger(__name__)
@@ -419,14 +420,7 @@ class EnsembleMDN(ForwardModel):
             row in normalised units with the 0.5 log(2 pi) constant per dimension),
             ``train_seconds``, ``steps``.
         """
-        X = torch.as_tensor(np.asarray(inputs, dtype=np.float32))
-        Y = torch.as_tensor(np.asarray(targets, dtype=np.float32))
-        if X.dim() != 2 or X.shape[1] != N_INPUTS or Y.dim() != 2 or Y.shape[1] != N_OUTPUTS \
-                or X.shape[0] != Y.shape[0] or X.shape[0] < 2:
-            raise ValueError(f"fit expects inputs [n, 6] and targets [n, 3] with n >= 2, got "
-                             f"{tuple(X.shape)} and {tuple(Y.shape)}")
-        if not (torch.isfinite(X).all() and torch.isfinite(Y).all()):
-            raise ValueError("fit: inputs/targets contain NaN or inf")
+        X, Y = training_tensors(inputs, targets, np.float32)
         x_std, y_std = X.std(0), Y.std(0)
         x_std = torch.where(x_std > 1e-8, x_std, torch.ones_like(x_std))
         y_std = torch.where(y_std > 1e-8, y_std, torch.ones_like(y_std))

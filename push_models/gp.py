@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
+                              training_tensors,
                               delta_box_to_world, scalar_uncertainty)
 
 _LOG = logging.getLogger(__name__)
@@ -218,14 +219,7 @@ class GaussianProcessModel(ForwardModel):
             ``hyperparameters`` (lengthscale [3, 6], outputscale [3], noise [3], normalised
             units).
         """
-        X = torch.as_tensor(np.asarray(inputs, dtype=np.float64))
-        Y = torch.as_tensor(np.asarray(targets, dtype=np.float64))
-        if X.dim() != 2 or X.shape[1] != N_INPUTS or Y.dim() != 2 or Y.shape[1] != N_OUTPUTS \
-                or X.shape[0] != Y.shape[0] or X.shape[0] < 2:
-            raise ValueError(f"fit expects inputs [n, 6] and targets [n, 3] with n >= 2, got "
-                             f"{tuple(X.shape)} and {tuple(Y.shape)}")
-        if not (torch.isfinite(X).all() and torch.isfinite(Y).all()):
-            raise ValueError("fit: inputs/targets contain NaN or inf")
+        X, Y = training_tensors(inputs, targets, np.float64)
         x_std, y_std = X.std(0), Y.std(0)
         self.x_mean, self.y_mean = X.mean(0), Y.mean(0)
         self.x_std = torch.where(x_std > 1e-12, x_std, torch.ones_like(x_std))

@@ -14,18 +14,16 @@ from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 from push_interfaces.msg import PlannerStatus, PushResult
 from push_interfaces.srv import ResetBox
+from push_planner.node_main import BackgroundNode
 from push_planner.ros_conversions import pose_to_state, state_to_pose_stamped
 from push_sim.geometry import wrap_angle
 
@@ -92,13 +90,11 @@ def _param(name: str, value) -> Parameter:
     return Parameter(name=name, value=v)
 
 
-class EpisodeClient:
+class EpisodeClient(BackgroundNode):
     """A client node in its own context, spun in a background thread. Use as a context manager."""
 
     def __init__(self, name: str = "episode_client"):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(name, context=self.context)
+        super().__init__(name)
         self._lock = threading.Condition()
         self._pose: Optional[np.ndarray] = None
         self._status: list[PlannerStatus] = []
@@ -114,29 +110,6 @@ class EpisodeClient:
         self.goal_pub = n.create_publisher(PoseStamped, "/goal_pose", 10)
         self.reset_client = n.create_client(ResetBox, "/sim/reset_box")
         self._param_clients: dict = {}
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(n)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - context shut down
-                break
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     # --- callbacks ------------------------------------------------------------------------
     def _on_pose(self, msg):

@@ -11,48 +11,22 @@ import threading
 import time
 from typing import Callable, Optional
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from push_planner.node_main import BackgroundNode
 from push_planner.launching import (LIB_DIR, ROOT, Launcher, NodeProcess,  # noqa: F401
                                     executable)
 
 
-class GraphClient:
+class GraphClient(BackgroundNode):
     """An rclpy node in the test process, spun in a background thread.
 
     Use as a context manager. All waits take a timeout.
     """
 
     def __init__(self, name: str = "test_client"):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down while spinning
-                break
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
+        super().__init__(name)
 
     # --- topics -----------------------------------------------------------------------------
     def collect(self, msg_type, topic: str, qos: QoSProfile | int = 10) -> "Collector":
