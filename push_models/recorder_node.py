@@ -14,6 +14,10 @@ Parameters (defaults from push_models.bags.RecorderConfig):
 QoS: per topic, chosen from the publishers' offered QoS as rosbag2 does: RELIABLE if every
 publisher is reliable (else BEST_EFFORT), TRANSIENT_LOCAL if every publisher is (else VOLATILE),
 KEEP_LAST ``qos_depth``. The offered profiles are stored in the bag.
+
+Publishes ``~/status`` (diagnostic_msgs/DiagnosticStatus, e.g. /recorder/status) after every
+flush: level OK or ERROR, the bag path, received and written counts per topic. It is the
+recorder's heartbeat: collector_node pauses its pushes when it stops.
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ from datetime import datetime
 from pathlib import Path
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -102,6 +107,7 @@ class RecorderNode(Node):
         self._subs = {}
         self._warned: set = set()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._status_pub = self.create_publisher(DiagnosticStatus, "~/status", 10)
         self._scan_timer = self.create_timer(cfg.topic_scan_period, self._scan)
         self._flush_timer = self.create_timer(cfg.flush_period, self._flush)
         self.get_logger().info(
@@ -203,9 +209,30 @@ class RecorderNode(Node):
     def _flush(self) -> None:
         try:
             self.writer.flush()
+            flushed = True
         except Exception as exc:
+            flushed = False
             self.get_logger().error(f"flush of {self.writer.path} failed: {exc}",
                                     throttle_duration_sec=5.0)
+        self._publish_status(flushed)
+
+    def _publish_status(self, flushed: bool) -> None:
+        """~/status after every flush: the heartbeat that says what reached the disk (the
+        collector pauses when it stops), with received and written counts per topic."""
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = str(self.writer.path)
+        ok = flushed and not self.write_errors
+        st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
+        st.message = (f"recording to {self.writer.path}" if ok else
+                      f"write or flush failed: {sum(self.write_errors.values())} messages "
+                      "not written" if self.write_errors else "flush failed")
+        st.values = [KeyValue(key="path", value=str(self.writer.path))]
+        for topic in sorted(set(self.wanted) | set(self.received)):
+            st.values += [KeyValue(key=f"{topic} received", value=str(self.received[topic])),
+                          KeyValue(key=f"{topic} written",
+                                   value=str(self.writer.counts.get(topic, 0)))]
+        self._status_pub.publish(st)
 
     def finish(self) -> int:
         """Close the bag and log the counts; 0 if every received message was written."""

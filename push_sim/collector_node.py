@@ -9,7 +9,14 @@ says so (box out of the workspace, a push out of reach, the box fell off, ...). 
 ``log_every`` successful pushes (pushes done, failures by reason, resets by reason, rate).
 
 With ``wait_for_recorder`` set to a node name (collect.sh: "recorder"), the first push waits
-until that node subscribes to /push_command and /push_result, so the bag misses nothing.
+until that node subscribes to /push_command and /push_result, so the bag misses nothing; and
+whenever that recorder leaves the graph later (it crashed or was killed), the collector pauses
+before the next push, says so, and goes on when a recorder of that name is back (a restarted
+recorder writes a new bag), so no push is made that no bag records. A push whose result comes
+back while the recorder is gone is not counted towards ``pushes``. "Gone": the node left the
+graph, or, once its ``<name>/status`` heartbeat (recorder_node publishes it after every flush)
+has been seen, no heartbeat for ``recorder_timeout`` seconds (a SIGKILLed participant stays in
+the DDS graph until its lease runs out, ~20 s).
 
 QoS: /push_command and /push_result RELIABLE, VOLATILE, KEEP_LAST 10 (one message per push; none
 may be lost).
@@ -23,6 +30,7 @@ from typing import Optional
 import numpy as np
 import rclpy
 from push_interfaces.msg import PushCommand, PushResult
+from diagnostic_msgs.msg import DiagnosticStatus
 from push_interfaces.srv import ResetBox
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -35,6 +43,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from push_sim.collection import (STATUS_BUSY, STATUS_NAMES, CollectionConfig, CollectionPlan,
                                  regions_from_flat)
 
+HEARTBEAT_MARGIN = 0.05  # s: a result this much older than a recorder heartbeat is on its disk
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
@@ -104,8 +113,12 @@ class CollectorNode(Node):
             description="id of the first PushCommand; later ones count up",
             integer_range=_int_range(1, 2**62), **ro))
         d("wait_for_recorder", "", ParameterDescriptor(
-            description="node name of a recorder to wait for before the first push (empty: "
-                        "do not wait)", **ro))
+            description="node name of a recorder to wait for before the first push and to "
+                        "pause for whenever it is gone (empty: do not wait)", **ro))
+        d("recorder_timeout", 2.0, ParameterDescriptor(
+            description="seconds without the recorder's status heartbeat after which it counts "
+                        "as gone (only once a heartbeat has been seen)",
+            floating_point_range=_float_range(0.1, 600.0)))
 
         gp = self._value
         cfg = CollectionConfig(
@@ -123,6 +136,11 @@ class CollectorNode(Node):
         self.log_every = int(gp("log_every"))
         self.next_id = int(gp("first_id"))
         self.recorder = gp("wait_for_recorder").strip()
+        self.recorder_timeout = float(gp("recorder_timeout"))
+        self._heartbeat: Optional[float] = None   # monotonic time of the last recorder status
+        if self.recorder:
+            name = self.recorder if self.recorder.startswith("/") else "/" + self.recorder
+            self.create_subscription(DiagnosticStatus, name + "/status", self._on_heartbeat, 10)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.cmd_pub = self.create_publisher(PushCommand, "/push_command", QOS)
@@ -141,6 +159,8 @@ class CollectorNode(Node):
         self._retry_at = 0.0
         self._t0 = time.monotonic()
         self._last_logged = 0
+        self._recorder_gone_since: Optional[float] = None
+        self._unconfirmed: list = []   # receive times of successes not yet confirmed on disk
         self.create_timer(0.02, self._tick)
         self.get_logger().info(
             f"collecting {cfg.pushes} pushes of {cfg.push_length:g} m (seed {gp('seed')}, reset "
@@ -195,18 +215,56 @@ class CollectorNode(Node):
             return "a subscriber of /push_command (executor_node)"
         if self.count_publishers("/push_result") < 1:
             return "a publisher of /push_result (executor_node)"
-        if self.recorder:
-            try:
-                subs = {name for name, _ in self.get_subscriber_names_and_types_by_node(
-                    self.recorder, "/")}
-            except Exception:  # the node is not in the graph yet
-                return f"node {self.recorder}"
-            missing = {"/push_command", "/push_result"} - subs
-            if missing:
-                return f"{self.recorder} subscribing to {', '.join(sorted(missing))}"
-            if self.cmd_pub.get_subscription_count() < 2:  # executor and recorder matched
-                return f"/push_command matching {self.recorder}"
+        return self._recorder_missing()
+
+    def _on_heartbeat(self, msg: DiagnosticStatus) -> None:
+        """The recorder flushed just before sending this: results that came more than
+        HEARTBEAT_MARGIN before it are on its disk."""
+        now = time.monotonic()
+        self._heartbeat = now
+        self._unconfirmed = [t for t in self._unconfirmed if t > now - HEARTBEAT_MARGIN]
+
+    def _recorder_missing(self) -> str:
+        """'' when no recorder is asked for or it records both topics, else what is missing."""
+        if not self.recorder:
+            return ""
+        if self._heartbeat is not None:
+            age = time.monotonic() - self._heartbeat
+            if age > self.recorder_timeout:
+                return f"a status heartbeat from {self.recorder} (none for {age:.1f} s)"
+        try:
+            subs = {name for name, _ in self.get_subscriber_names_and_types_by_node(
+                self.recorder, "/")}
+        except Exception:  # the node is not in the graph (yet, or any more)
+            return f"node {self.recorder}"
+        missing = {"/push_command", "/push_result"} - subs
+        if missing:
+            return f"{self.recorder} subscribing to {', '.join(sorted(missing))}"
+        if self.cmd_pub.get_subscription_count() < 2:  # executor and recorder matched
+            return f"/push_command matching {self.recorder}"
         return ""
+
+    def _recorder_ready(self, now: float) -> bool:
+        """Pause while the recorder is gone; log when it goes and when it is back."""
+        missing = self._recorder_missing()
+        if missing:
+            if self._recorder_gone_since is None:
+                self._recorder_gone_since = now
+                lost = len(self._unconfirmed)
+                self._unconfirmed = []
+                # successes the recorder never confirmed on disk do not count
+                self.plan.stats.successes -= lost
+                if lost:
+                    self.plan.stats.failures["unrecorded"] += lost
+                self.get_logger().warning(f"recorder lost (waiting for {missing}); pushes "
+                                          f"paused until it is back; {lost} push(es) since its "
+                                          "last heartbeat not counted")
+            return False
+        if self._recorder_gone_since is not None:
+            self.get_logger().info(f"recorder back after {now - self._recorder_gone_since:.1f} "
+                                   "s; pushes resume")
+            self._recorder_gone_since = None
+        return True
 
     def _tick(self) -> None:
         if self.rc is not None:
@@ -225,7 +283,8 @@ class CollectorNode(Node):
             elif self.phase == "resetting":
                 self._poll_reset(now)
             elif self.phase == "ready" and now >= self._retry_at:
-                self._next_push(now)
+                if self._recorder_ready(now):
+                    self._next_push(now)
             elif self.phase == "pushing":
                 self._poll_push(now)
         except Exception as exc:  # a bug here must end the run with a message, not hang it
@@ -263,6 +322,8 @@ class CollectorNode(Node):
             self._start_reset(self._reset_reason)
 
     def _next_push(self, now: float) -> None:
+        if self.plan.done and self._unconfirmed:
+            return  # the last pushes wait for the recorder's next heartbeat
         if self.plan.done:
             self._finish(0, f"collected {self.plan.stats.successes} successful pushes in "
                             f"{self._elapsed():.1f} s")
@@ -301,6 +362,15 @@ class CollectorNode(Node):
                 self._after_failure(self.plan.record_timeout())
             return
         self._pending_id, self._result = None, None
+        if result.success and self._recorder_missing():
+            # the recorder went away during this push: its bag may not hold the result, so the
+            # push does not count; the next one waits for the recorder
+            self.plan.stats.failures["unrecorded"] += 1
+            pose = np.asarray(result.pose_after, dtype=float)
+            if np.all(np.isfinite(pose)):
+                self.pose = pose
+            self.phase = "ready"
+            return
         if not result.success and result.status == STATUS_BUSY:
             self.plan.stats.failures["busy"] += 1
             self._retry_at = now + 0.5
@@ -310,6 +380,8 @@ class CollectorNode(Node):
         if all(math.isfinite(v) for v in pose):
             self.pose = pose
         reason = self.plan.record_result(result.success, result.status)
+        if result.success and self._heartbeat is not None:
+            self._unconfirmed.append(now)
         if not result.success:
             self.get_logger().info(f"push {result.command.id} failed: "
                                    f"{STATUS_NAMES.get(result.status, result.status)}: "

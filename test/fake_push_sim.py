@@ -4,10 +4,12 @@
 The box moves 0.8 push_length along the push direction and turns by (0.5 - contact) * 0.2 rad;
 every 7th command fails with STATUS_IK_FAILED (box untouched) and a push that would take the box
 centre off the table x [0.35, 1.15], y [-0.80, 0.40] reports STATUS_BOX_OFF_TABLE.
-Run: python test/fake_push_sim.py
+Run: python test/fake_push_sim.py [--push-time SECONDS]  (each result comes that long after its
+command; default 0, at once)
 """
 from __future__ import annotations
 
+import argparse
 import math
 
 import rclpy
@@ -23,8 +25,9 @@ TABLE = (0.35, 1.15, -0.80, 0.40)
 
 
 class FakeSim(Node):
-    def __init__(self):
+    def __init__(self, push_time: float = 0.0):
         super().__init__("fake_sim")
+        self.push_time = push_time
         self.pose = [0.62, -0.25, 0.0]
         self.commands = 0
         self.results = self.create_publisher(PushResult, "/push_result", QOS)
@@ -68,13 +71,24 @@ class FakeSim(Node):
             r.success = on_table
             r.status = PushResult.STATUS_SUCCESS if on_table else PushResult.STATUS_BOX_OFF_TABLE
         r.pose_after = list(self.pose)
-        r.header.stamp = self.get_clock().now().to_msg()
-        self.results.publish(r)
+        if self.push_time <= 0:
+            r.header.stamp = self.get_clock().now().to_msg()
+            self.results.publish(r)
+            return
+
+        def answer():
+            self.destroy_timer(timer)
+            r.header.stamp = self.get_clock().now().to_msg()
+            self.results.publish(r)
+        timer = self.create_timer(self.push_time, answer)
 
 
 def main():
-    rclpy.init()
-    node = FakeSim()
+    p = argparse.ArgumentParser()
+    p.add_argument("--push-time", type=float, default=0.0)
+    args, ros_args = p.parse_known_args()
+    rclpy.init(args=ros_args)
+    node = FakeSim(args.push_time)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
