@@ -26,6 +26,7 @@ from std_msgs.msg import String
 from push_models.base import set_torch_threads
 from push_interfaces.srv import PredictPush
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
+from push_models.service_qos import PREDICT_QOS
 
 BUILTIN_PHYSICS = "physics"
 BUILTIN_PHYSICS_ACCURATE = "physics-accurate"
@@ -94,7 +95,8 @@ class ModelServer(Node):
             self._publish_info(error="no model loaded")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._srv = self.create_service(PredictPush, "/forward_model/predict", self._on_predict)
+        self._srv = self.create_service(PredictPush, "/forward_model/predict", self._on_predict,
+                                        qos_profile=PREDICT_QOS)
         period = float(self.get_parameter("stats_period").value)
         if period > 0:
             self.create_timer(period, self._log_stats)

@@ -14,6 +14,7 @@ import torch
 from push_interfaces.srv import PredictPush
 from push_models.base import ForwardModel, Prediction
 from push_models.predict_request import from_field, to_field
+from push_models.service_qos import PREDICT_QOS
 
 
 class ModelUnavailable(RuntimeError):
@@ -28,7 +29,7 @@ class ServiceForwardModel(ForwardModel):
     def __init__(self, node, service_name: str = "/forward_model/predict",
                  timeout: float = 5.0, callback_group=None):
         self._node = node
-        self._client = node.create_client(PredictPush, service_name,
+        self._client = node.create_client(PredictPush, service_name, qos_profile=PREDICT_QOS,
                                           callback_group=callback_group)
         self.service_name = service_name
         self.timeout = timeout
