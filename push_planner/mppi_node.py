@@ -109,6 +109,9 @@ class MPPINode(Node):
         self._declare("push_budget", 30, "Most pushes for one goal.", ints=(1, 100000))
         self._declare("result_timeout", 60.0, "Seconds to wait for /push_result after a push.",
                       floats=(0.1, 3600.0))
+        self._declare("busy_backoff", 0.3, "Seconds to wait before replanning after the executor "
+                      "refused a push as busy (another planner's push is running).",
+                      floats=(0.0, 60.0))
         self._declare("workspace", [0.40, 1.10, -0.80, 0.40], "Goals outside [x_min, x_max, "
                       "y_min, y_max] (world, m) are refused.")
         self._declare("wait_for_waypoints", 0.0, "After a new goal, wait up to this many seconds "
@@ -122,6 +125,7 @@ class MPPINode(Node):
         self._pose: Optional[np.ndarray] = None
         self._pose_stamp = None
         self._pose_count = 0  # /box/pose messages received
+        self._goals_received = 0  # /goal_pose messages, numbered in the status messages
         self._fresh_after = 0  # plan only once _pose_count exceeds this (see _on_result)
         self._bad_poses = 0
         self._task: Optional[GoalTask] = None
@@ -262,14 +266,16 @@ class MPPINode(Node):
             self._wake.notify_all()
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        self._goals_received += 1
+        k = self._goals_received
         goal = pose_to_state(msg.pose)
         x_min, x_max, y_min, y_max = self._p("workspace")
         if goal is None:
-            self._refuse_goal("goal has non-finite values")
+            self._refuse_goal(f"goal #{k} refused: non-finite values or a zero quaternion")
             return
         if not (x_min <= goal[0] <= x_max and y_min <= goal[1] <= y_max):
-            self._refuse_goal(f"goal ({goal[0]:.3f}, {goal[1]:.3f}) lies outside the workspace "
-                              f"x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
+            self._refuse_goal(f"goal #{k} refused: ({goal[0]:.3f}, {goal[1]:.3f}) lies outside "
+                              f"the workspace x [{x_min}, {x_max}], y [{y_min}, {y_max}]")
             return
         with self._lock:
             self._generation += 1
@@ -278,9 +284,12 @@ class MPPINode(Node):
             self._wake.notify_all()
         self.get_logger().info(f"new goal x={goal[0]:.3f} y={goal[1]:.3f} "
                                f"theta={goal[2]:.3f} with {len(self._waypoints)} waypoints")
+        self._set_status(PlannerStatus.PHASE_PLANNING,
+                         f"goal #{k} accepted: x={goal[0]:.3f} y={goal[1]:.3f} "
+                         f"theta={goal[2]:.3f}", goal=[float(v) for v in goal])
 
     def _refuse_goal(self, reason: str) -> None:
-        self.get_logger().warning(f"refused goal: {reason}")
+        self.get_logger().warning(reason)
         self._set_status(PlannerStatus.PHASE_REFUSED_GOAL, reason)
 
     def _on_waypoints(self, msg: Path) -> None:
@@ -468,6 +477,8 @@ class MPPINode(Node):
                                       f"{result.message}; replanning without that action")
             if result.status != PushResult.STATUS_BUSY:
                 self._mppi.exclude_action(action)
+            else:  # another push is running (a second planner, say): let it finish first
+                self._wait(lambda: self._task is not task, float(self._p("busy_backoff")))
 
     def _current_target(self, task: GoalTask, pose: np.ndarray):
         tol = float(self._p("waypoint_tolerance"))

@@ -1,5 +1,7 @@
 """Faults on the running graph (real executables): the model server or the executor dies while
-the planner is pushing, and comes back."""
+the planner is pushing, and comes back; the box is reset under a running planner; a second
+planner shares the graph."""
+import math
 import signal
 
 import pytest
@@ -69,3 +71,63 @@ def test_executor_dies_mid_push_and_comes_back(launch, graph):
     ids = [c.id for c in commands.messages]
     assert len(ids) == len(set(ids))
     assert all(r.command.id != commands.messages[0].id for r in results.messages)
+
+
+def _first_points(markers) -> list:
+    """The first point (the planning pose) of every rollout line in a MarkerArray."""
+    return [(m.points[0].x, m.points[0].y) for m in markers.markers
+            if m.ns == "rollouts" and m.points]
+
+
+def test_sim_reset_while_planning_replans_from_the_new_pose(launch, graph):
+    from visualization_msgs.msg import MarkerArray
+
+    from push_interfaces.srv import ResetBox
+    rollouts = graph.collect(MarkerArray, "/planner/rollouts")
+    results = graph.collect(PushResult, "/push_result")
+    _, planner = start_graph(launch)
+    reset = graph.client(ResetBox, "/sim/reset_box")
+    send_goal(graph)
+    assert results.wait_count(1, 120.0), planner.log()[-2000:]
+    new_pose = (0.58, -0.42, 0.3)
+    response = graph.call(reset, ResetBox.Request(pose=list(new_pose)), timeout=60.0)
+    assert response is not None and response.success, response
+    after = len(rollouts)
+
+    def planned_from_new_pose(msgs):
+        return any(math.hypot(x - new_pose[0], y - new_pose[1]) < 0.01
+                   for m in msgs[after:] for x, y in _first_points(m))
+    assert rollouts.wait_for(planned_from_new_pose, 120.0), planner.log()[-2000:]
+    # and the pushes that follow start where the box was put, not where the planner left it
+    n = len(results)
+    assert results.wait_for(lambda r: any(
+        x.success and math.hypot(x.pose_before[0] - new_pose[0], x.pose_before[1] -
+                                 new_pose[1]) < 0.02 for x in r[n - 1:]), 120.0)
+    assert planner.alive()
+
+
+def test_second_planner_on_the_graph_gets_busy_refusals_and_no_push_runs_twice(launch, graph):
+    """Documented in msg_docs/graph.md: the executor runs one push at a time; a command that
+    arrives while one runs is refused with STATUS_BUSY, and that planner backs off and replans."""
+    commands = graph.collect(PushCommand, "/push_command")
+    results = graph.collect(PushResult, "/push_result")
+    _, planner_a = start_graph(launch)
+    planner_b = launch.start("mppi_node", name="planner_b", params=dict(PLANNER, seed=7))
+    send_goal(graph)
+
+    def enough(r):
+        return (sum(x.success for x in r) >= 4
+                and any(x.status == PushResult.STATUS_BUSY for x in r))
+    assert results.wait_for(enough, 240.0), (planner_a.log()[-1500:], planner_b.log()[-1500:])
+    busy = {x.command.id for x in results.messages if x.status == PushResult.STATUS_BUSY}
+    done = [x.command.id for x in results.messages if x.success]
+    assert len(done) == len(set(done))                # no push executed twice
+    assert not busy & set(done)                       # a refused command never ran later
+    ids = [c.id for c in commands.messages]
+    assert len(ids) == len(set(ids))                  # the two planners' ids never collide
+    # every executed push started where the previous one ended: they never overlapped
+    ok = [x for x in results.messages if x.success]
+    for prev, nxt in zip(ok, ok[1:]):
+        assert math.hypot(nxt.pose_before[0] - prev.pose_after[0],
+                          nxt.pose_before[1] - prev.pose_after[1]) < 0.01
+    assert planner_a.alive() and planner_b.alive()
