@@ -27,15 +27,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from push_models.base import set_torch_threads  # noqa: E402
 from push_models.emdn import EMDNConfig, EnsembleMDN  # noqa: E402
 from push_models.io import load_model, save_model  # noqa: E402
-from push_planner.launching import Launcher  # noqa: E402
+from push_planner.launching import Launcher, exit_on_sigterm  # noqa: E402
 from push_planner.mppi import MPPI, MPPIConfig  # noqa: E402
 
 
 def main(argv=None) -> int:
+    exit_on_sigterm()  # a terminated run still stops the nodes it started
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", help="model file to serve (default: untrained paper-size E-MDN)")
     p.add_argument("--requests", type=int, default=500)
     p.add_argument("--steps", type=int, default=10, help="MPPI steps to time")
+    p.add_argument("--json", type=Path, help="also write the numbers to this file")
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 80))
@@ -46,28 +48,18 @@ def main(argv=None) -> int:
         path = str(Path(tmp.name) / "emdn.pt")
         save_model(EnsembleMDN(EMDNConfig()), path)
     launcher = Launcher(Path(tmp.name) / "logs")
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    import threading
+    from push_planner.node_main import BackgroundNode
     from push_planner.service_model import ServiceForwardModel
+    client = None
     try:
         launcher.start("model_server", params={"model_path": path, "stats_period": 0.0})
-        rclpy.init()
-        node = Node("bench_service")
-        model = ServiceForwardModel(node, timeout=30.0)
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        def spin():
-            try:
-                ex.spin()
-            except Exception:  # noqa: BLE001 - the context shut down at the end of the bench
-                pass
-        threading.Thread(target=spin, daemon=True).start()
+        client = BackgroundNode("bench_service")
+        model = ServiceForwardModel(client.node, timeout=30.0)
         if not model.available(wait=60.0):
             print("model_server did not come up", file=sys.stderr)
             return 1
         rng = np.random.default_rng(0)
+        numbers = {"round_trip_ms": {}, "mppi_step_ms": {}}
         print(f"PredictPush round trip over DDS (loopback), model {path}")
         for n, reps in ((1, args.requests), (150, args.requests), (1500, max(50, args.requests // 10))):
             s = np.column_stack([rng.uniform(0.55, 0.7, n), rng.uniform(-0.4, -0.1, n),
@@ -83,6 +75,9 @@ def main(argv=None) -> int:
             lat = np.array(lat) * 1e3
             print(f"  N = {n:>5}: p50 {np.percentile(lat, 50):7.2f} ms   p99 "
                   f"{np.percentile(lat, 99):7.2f} ms   ({reps} requests)")
+            numbers["round_trip_ms"][str(n)] = {"p50": float(np.percentile(lat, 50)),
+                                                "p99": float(np.percentile(lat, 99)),
+                                                "requests": reps}
         local = load_model(path)
         state, goal = [0.6, -0.38, 0.0], [0.67, -0.12, 0.0]
         for name, m in (("in-process", local), ("through the service", model)):
@@ -95,11 +90,14 @@ def main(argv=None) -> int:
                 times.append(time.perf_counter() - t0)
             print(f"MPPI step (N=150, T=2, L=20), {name:<20}: median "
                   f"{np.median(times) * 1e3:8.1f} ms")
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.shutdown()
+            numbers["mppi_step_ms"][name] = float(np.median(times) * 1e3)
+        if args.json:
+            import json
+            args.json.write_text(json.dumps(numbers, indent=2))
         return 0
     finally:
+        if client is not None:
+            client.close()
         launcher.stop_all()
         tmp.cleanup()
 

@@ -79,24 +79,18 @@ def bench_world(pushes: int) -> dict:
 def bench_ros(pushes: int) -> dict:
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("PUSH_BENCH_DOMAIN_ID", "88")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
     from push_interfaces.msg import PushCommand, PushResult
     from push_interfaces.srv import ResetBox
     from push_planner.launching import Launcher
+    from push_planner.node_main import BackgroundNode
     from push_sim.sim_node import QOS_CLOCK
     from push_sim.executor_node import QOS_RELIABLE
 
     launcher = Launcher(Path(tempfile.mkdtemp(prefix="bench_sim_")))
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = Node("bench_sim", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    spin = threading.Thread(target=lambda: executor.spin(), daemon=True)
+    client = BackgroundNode("bench_sim")
+    node = client.node
     state = {"clock": None, "results": {}}
     cond = threading.Condition()
 
@@ -113,7 +107,6 @@ def bench_ros(pushes: int) -> dict:
     node.create_subscription(PushResult, "/push_result", on_result, QOS_RELIABLE)
     pub = node.create_publisher(PushCommand, "/push_command", QOS_RELIABLE)
     reset = node.create_client(ResetBox, "/sim/reset_box")
-    spin.start()
     out = {"push_wall_s": [], "rtf": [], "status": []}
     try:
         t0 = time.perf_counter()
@@ -151,9 +144,7 @@ def bench_ros(pushes: int) -> dict:
             out["status"].append(int(res.status))
     finally:
         launcher.stop_all()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        client.close()
     return out
 
 
@@ -187,6 +178,8 @@ def reach_map() -> None:
 
 
 def main(argv=None) -> int:
+    from push_planner.launching import exit_on_sigterm
+    exit_on_sigterm()  # a terminated run still stops the nodes it started
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pushes", type=int, default=8, help="pushes per part (default 8)")
     parser.add_argument("--skip-ros", action="store_true", help="only the world part")

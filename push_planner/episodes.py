@@ -206,16 +206,23 @@ class EpisodeClient(BackgroundNode):
                 raise RuntimeError(f"{node_name} refused {k}: {r.reason}")
 
     # --- an episode -----------------------------------------------------------------------
+    def planner_listening(self, planner: str = "mppi_node") -> bool:
+        """Whether node ``planner`` subscribes to /goal_pose and our publisher has matched every
+        subscriber (another subscriber, such as path_optimizer_node, is not enough)."""
+        infos = self.node.get_subscriptions_info_by_topic("/goal_pose")
+        return (any(i.node_name == planner for i in infos)
+                and self.goal_pub.get_subscription_count() >= len(infos))
+
     def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
-            reset: bool = True) -> Episode:
-        """Reset the box to ``start`` (unless ``reset`` is false), send ``goal``, record until
-        the planner reports a final phase for this goal."""
+            reset: bool = True, planner: str = "mppi_node") -> Episode:
+        """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
+        ``planner`` listens, record until the planner reports a final phase for this goal."""
         goal = np.asarray(goal, float)
         if reset:
             self.reset_box(start)
         start_pose = self.pose()
-        if not self.wait(lambda: self.goal_pub.get_subscription_count() > 0, 30.0):
-            raise TimeoutError("no subscriber on /goal_pose (is mppi_node running?)")
+        if not self.wait(lambda: self.planner_listening(planner), 30.0):
+            raise TimeoutError(f"{planner} does not subscribe to /goal_pose (is it running?)")
         with self._lock:
             n_status, n_results, n_roll = len(self._status), len(self._results), len(
                 self._rollouts)

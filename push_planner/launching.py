@@ -7,6 +7,7 @@ started in the background from a script would otherwise ignore it), and nothing 
 """
 from __future__ import annotations
 
+import atexit
 import os
 import signal as _signal
 import subprocess
@@ -102,14 +103,26 @@ class NodeProcess:
         return False
 
 
+def exit_on_sigterm() -> None:
+    """Make SIGTERM (and SIGHUP) raise SystemExit in the main thread, so that ``finally`` blocks
+    and :meth:`Launcher.stop_all` run and no started node outlives a terminated script (Python's
+    default for SIGTERM ends the process at once). Call it from a script's main()."""
+    def handler(signum, _frame):
+        raise SystemExit(128 + signum)
+    for sig in (_signal.SIGTERM, _signal.SIGHUP):
+        _signal.signal(sig, handler)
+
+
 class Launcher:
-    """Starts executables and remembers them, so that teardown ends every one."""
+    """Starts executables and remembers them, so that teardown ends every one (also at
+    interpreter exit, for a caller that forgot :meth:`stop_all`)."""
 
     def __init__(self, log_dir: Path, env: Optional[dict] = None):
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
         self.processes: list[NodeProcess] = []
+        atexit.register(self.stop_all)
 
     def start(self, exe: str, params: Optional[dict] = None, args: Optional[list[str]] = None,
               name: Optional[str] = None, remap: Optional[dict] = None,

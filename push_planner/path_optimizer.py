@@ -285,6 +285,11 @@ class PathResult:
 
     @property
     def best_cost(self) -> float:
+        """The cost of ``best_waypoints``: never above :attr:`initial_cost`."""
+        return float(min(self.cost_history))
+
+    @property
+    def best_cost(self) -> float:
         return float(min(self.cost_history))
 
 

@@ -208,15 +208,18 @@ class PathOptimizerNode(Node):
         path = Path()
         path.header.stamp = stamp
         path.header.frame_id = "world"
-        wps = result.waypoints
+        # the lowest-cost path seen: on a flat heat map the noisy updates only random-walk, and
+        # the last iterate can be worse than the straight line it started from
+        wps = result.best_waypoints if result.best_waypoints is not None else result.waypoints
         for i, xy in enumerate(wps):
             theta = goal[2]
             path.poses.append(state_to_pose_stamped([xy[0], xy[1], theta], stamp))
         path.poses[-1] = state_to_pose_stamped(goal, stamp)
         self._path_pub.publish(path)
         self.get_logger().info(
-            f"path of {len(wps)} waypoints: uncertainty cost {result.initial_cost:.4f} -> "
-            f"{result.cost:.4f} in {result.iterations} iterations "
+            f"path of {len(wps)} waypoints: cost {result.initial_cost:.4f} (straight line) -> "
+            f"{result.best_cost:.4f} (best of {result.iterations} iterations; last "
+            f"{result.cost:.4f}) "
             f"(heat map {t1 - t0:.2f} s, optimisation {time.perf_counter() - t1:.2f} s)")
 
     def shutdown(self):

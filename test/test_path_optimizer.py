@@ -223,3 +223,19 @@ def test_refuses_ends_outside_bounds_and_bad_arguments():
         optimise_path(START, GOAL, blob, cfg, rng=0)
     with pytest.raises(TypeError, match="sigma"):
         optimise_path(START, GOAL, np.zeros((3, 3)), cfg)
+
+
+def test_on_a_flat_map_the_best_path_is_the_straight_line_the_last_may_have_wandered():
+    """No gradient to follow: the noisy updates random-walk the waypoints, and only the
+    smoothness term tells paths apart. The best path (what path_optimizer_node publishes)
+    stays the straight line; the last iterate is worse."""
+    flat = Heatmap(np.full((5, 5), 0.02), np.linspace(LO[0], HI[0], 5),
+                   np.linspace(LO[1], HI[1], 5))
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, num_waypoints=12, smoothness_weight=1.0,
+                              max_iterations=200, epsilon=0.0)
+    start, goal = (LO[0] + 0.1, LO[1] + 0.1), (HI[0] - 0.1, HI[1] - 0.1)
+    r = optimise_path(start, goal, flat, cfg, rng=np.random.default_rng(5))
+    straight = np.linspace(start, goal, 12)
+    assert r.cost > r.initial_cost                  # the last iterate wandered off
+    assert r.best_cost == r.initial_cost
+    np.testing.assert_allclose(r.best_waypoints, straight)
