@@ -3,6 +3,11 @@
 For each cell of a grid of box positions, the scalar uncertainty (base module) is averaged
 over ``n_actions`` Monte-Carlo random actions (direction uniform on the unit circle, contact
 ~ U[0, 1]), i.e. the action is marginalised out, as for the paper's Fig. "ensembleResults".
+By default every cell uses the same action (and yaw) samples, common random numbers: the
+differences between cells are then the model's, not the Monte-Carlo draw's (with a fresh draw
+per cell, 32 actions leave a cell-to-cell noise of several per cent of the mean).
+``component="epistemic"`` maps the part of the uncertainty due to lack of data alone
+(``Prediction.sigma_epistemic``) instead of the total sigma-hat.
 All cells and actions go through the model as one batch (split into chunks of at most
 ``max_rows`` rows only to bound memory), with no Python loop over cells.
 """
@@ -13,12 +18,13 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
-from push_models.base import ForwardModel
+from push_models.base import DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, scalar_uncertainty
 
 
 def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union[int, tuple] = 50,
                         theta: Optional[float] = 0.0, n_actions: int = 32,
-                        rng: Optional[np.random.Generator] = None, max_rows: int = 1 << 17):
+                        rng: Optional[np.random.Generator] = None, max_rows: int = 1 << 17,
+                        common_samples: bool = True, component: str = "total"):
     """Mean scalar uncertainty over random actions on a grid of box positions.
 
     Args:
@@ -30,6 +36,9 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
         n_actions: Monte-Carlo actions per cell (>= 1).
         rng: numpy Generator (default: seed 0).
         max_rows: largest batch handed to ``model.predict`` at once.
+        common_samples: the same ``n_actions`` (action, yaw) samples in every cell (default);
+            False draws them afresh per cell.
+        component: "total" (sigma-hat, the paper's) or "epistemic" (lack-of-data part only).
     Returns:
         grid [H, W] float64 (row i is y = ys[i], column j is x = xs[j]; metres), xs [W], ys [H]
         (cell centres).
@@ -42,6 +51,8 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
         raise ValueError(f"n_actions must be >= 1, got {n_actions}")
     if not (x_range[1] > x_range[0] and y_range[1] > y_range[0]):
         raise ValueError(f"ranges must be (low, high) with low < high, got {x_range}, {y_range}")
+    if component not in ("total", "epistemic"):
+        raise ValueError(f"component must be 'total' or 'epistemic', got {component!r}")
     rng = rng if rng is not None else np.random.default_rng(0)
     dx = (x_range[1] - x_range[0]) / nx
     dy = (y_range[1] - y_range[0]) / ny
@@ -50,15 +61,24 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
     gx, gy = np.meshgrid(xs, ys)                                           # [H, W]
     n_rows = nx * ny * n_actions
     cell_xy = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), n_actions, axis=0)
-    th = rng.uniform(-np.pi, np.pi, n_rows) if theta is None else np.full(n_rows, float(theta))
-    phi = rng.uniform(-np.pi, np.pi, n_rows)
-    actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n_rows)])
+    n_draw = n_actions if common_samples else n_rows
+    th = rng.uniform(-np.pi, np.pi, n_draw) if theta is None else np.full(n_draw, float(theta))
+    phi = rng.uniform(-np.pi, np.pi, n_draw)
+    actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n_draw)])
+    if common_samples:
+        th, actions = np.tile(th, nx * ny), np.tile(actions, (nx * ny, 1))
     states = torch.as_tensor(np.column_stack([cell_xy, th]), dtype=torch.float32)
     actions = torch.as_tensor(actions, dtype=torch.float32)
     unc = torch.empty(n_rows, dtype=torch.float64)
     with torch.no_grad():
         for start in range(0, n_rows, max_rows):
             sl = slice(start, start + max_rows)
-            unc[sl] = model.predict(states[sl], actions[sl]).uncertainty.double()
+            pred = model.predict(states[sl], actions[sl])
+            if component == "total":
+                unc[sl] = pred.uncertainty.double()
+            else:
+                unc[sl] = scalar_uncertainty(torch.as_tensor(pred.sigma_epistemic).double(),
+                                             getattr(model, "angle_length_scale",
+                                                     DEFAULT_ANGLE_LENGTH_SCALE))
     grid = unc.view(ny, nx, n_actions).mean(-1).numpy()
     return grid, xs, ys

@@ -25,7 +25,8 @@ import numpy as np
 
 from push_planner import demo
 from push_planner.demo import StepFailed, run_logged, say
-from push_planner.launching import ROOT, Launcher
+from push_planner.episodes import weighted_cost
+from push_planner.launching import ROOT, Launcher, exit_on_sigterm
 
 TABLE_X, TABLE_Y = (0.53, 0.74), (-0.52, 0.02)   # heat-map extent: the box workspace and a margin
 LESIONS = {
@@ -72,10 +73,12 @@ def train_on(kind, transitions, args, path: Path):
     return model
 
 
-def heatmap(model, args):
+def heatmap(model, args, component: str = "total"):
+    """The heat map on the table: ``args.actions`` (action, yaw) samples, the same in every cell."""
     from push_models.heatmap import uncertainty_heatmap
     return uncertainty_heatmap(model, TABLE_X, TABLE_Y, args.resolution, theta=None,
-                               n_actions=args.actions, rng=np.random.default_rng(args.seed))
+                               n_actions=args.actions, rng=np.random.default_rng(args.seed),
+                               component=component)
 
 
 # --- Experiment 1 ---------------------------------------------------------------------------
@@ -87,35 +90,41 @@ def exp1(args) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     data_dir = collect_data(args, folder, "exp1", cover_evenly=True)
     data, _ = read_transitions([data_dir])
-    results, rows = {}, []
+    results, rows, rows_epi = {}, [], []
     for name, region in LESIONS.items():
         kept, removed = data.lesion([region])
         results[name] = {"region": region, "removed": removed, "kept": len(kept)}
         for kind in ("emdn", "gp"):
             say(f"exp1: {kind} on the data lesioned at {name} {region} ({removed} removed)")
             model = train_on(kind, kept, args, folder / "models" / f"{kind}_{name}.pt")
-            grid, xs, ys = heatmap(model, args)
-            np.save(folder / f"heatmap_{kind}_{name}.npy", grid)
-            results[name][kind] = region_ratio(grid, xs, ys, [region])
-            if kind == "emdn":
-                rows.append({"states": kept.states, "next_states": kept.next_states,
-                             "regions": [region], "grid": grid, "xs": xs, "ys": ys,
-                             "title": f"lesion '{name}'"})
+            for component in ("total", "epistemic"):
+                grid, xs, ys = heatmap(model, args, component)
+                tag = "" if component == "total" else "_epistemic"
+                np.save(folder / f"heatmap_{kind}_{name}{tag}.npy", grid)
+                results[name][kind + tag] = region_ratio(grid, xs, ys, [region])
+                if kind == "emdn":
+                    (rows if component == "total" else rows_epi).append(
+                        {"states": kept.states, "next_states": kept.next_states,
+                         "regions": [region], "grid": grid, "xs": xs, "ys": ys,
+                         "title": f"lesion '{name}'"})
     lesion_figure(folder / "lesions_emdn.png", rows)
+    lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi)
     md = ["# Experiment 1: uncertainty where data are missing", "",
           f"{len(data)} pushes over the table ({data_dir}); seed {args.seed}; E-MDN M=10, 3x20, "
-          f"{args.epochs} epochs; heat map: mean sigma-hat over {args.actions} random actions "
-          f"and random yaw per cell.", "",
-          "| lesion | region (x0, x1, y0, y1) | removed | E-MDN inside / outside (mm) | ratio "
-          "| GP inside / outside (mm) | ratio |", "|---|---|---|---|---|---|---|"]
+          f"{args.epochs} epochs; heat map: mean sigma-hat over {args.actions} random (action, "
+          f"yaw) samples, the same samples in every cell; resolution {args.resolution}.", "",
+          "| lesion | region (x0, x1, y0, y1) | removed | uncertainty | E-MDN inside / outside "
+          "(mm) | ratio | GP inside / outside (mm) | ratio |", "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
-        e, g = r["emdn"], r["gp"]
-        md.append(f"| {name} | {r['region']} | {r['removed']} | {e['mean_inside'] * 1e3:.2f} / "
-                  f"{e['mean_outside'] * 1e3:.2f} | {e['ratio']:.2f} | "
-                  f"{g['mean_inside'] * 1e3:.2f} / {g['mean_outside'] * 1e3:.2f} | "
-                  f"{g['ratio']:.2f} |")
-    md += ["", "Target: ratio >= 2 (the lesioned region at least twice as uncertain). Figure: "
-           "lesions_emdn.png"]
+        for tag, label in (("", "total (paper)"), ("_epistemic", "epistemic only")):
+            e, g = r["emdn" + tag], r["gp" + tag]
+            md.append(f"| {name} | {r['region']} | {r['removed']} | {label} | "
+                      f"{e['mean_inside'] * 1e3:.2f} / {e['mean_outside'] * 1e3:.2f} | "
+                      f"{e['ratio']:.2f} | {g['mean_inside'] * 1e3:.2f} / "
+                      f"{g['mean_outside'] * 1e3:.2f} | {g['ratio']:.2f} |")
+    md += ["", "Target: ratio >= 2 (the lesioned region at least twice as uncertain). Figures: "
+           "lesions_emdn.png (total sigma-hat, as the paper), lesions_emdn_epistemic.png (the "
+           "ensemble's disagreement alone)."]
     out = {"experiment": 1, "seed": args.seed, "epochs": args.epochs, "pushes": len(data),
            "lesions": results}
     write_results(folder, "exp1", out, "\n".join(md) + "\n")
@@ -144,24 +153,48 @@ def exp2(args) -> dict:
         for r in rows:
             r["seed"] = seed
         all_rows += rows
-    md = ["# Experiment 2: Table I over seeds", "", f"seeds {list(args.seeds)}; Q = diag(1.5, "
-          "1.5, 0.01), N = 150, T = 2, L = 20, h = 1, rho = 1, dt = 0.05.", "",
-          "| Treatment | Pose | final cost mean +- sd | pushes mean +- sd | reached | paper final "
-          "/ steps |", "|---|---|---|---|---|---|"]
+    md = exp2_markdown(list(args.seeds), all_rows)
+    out = {"experiment": 2, "seeds": list(args.seeds), "runs": all_rows}
+    write_results(folder, "exp2", out, md)
+    return out
+
+
+PAPER_BEST = 0.057   # Table I's best final cost (MPPI-E-MDN, Pose 1, on the real Baxter)
+
+
+def exp2_markdown(seeds, rows) -> str:
+    """Experiment 2's table over seeds (also: ``exp2_markdown(**json.load(exp2.json))``-style
+    regeneration from saved runs)."""
+    md = ["# Experiment 2: Table I over seeds", "", f"seeds {list(seeds)}; Q = diag(1.5, "
+          "1.5, 0.01), N = 150, T = 2, L = 20, h = 1, rho = 1, dt = 0.05; a run ends when the "
+          "box is within 2 cm and 0.2 rad of the goal (reached) or after the push budget.", "",
+          "| Treatment | Pose | initial cost | final cost mean +- sd | final / initial | pushes "
+          f"mean +- sd | reached | pushes until cost <= {PAPER_BEST} | paper initial / final / "
+          "steps |", "|---|---|---|---|---|---|---|---|---|"]
     for name, _ in demo.TREATMENTS:
         for pose in demo.POSES:
-            rs = [r for r in all_rows if r["treatment"] == name and r["pose"] == pose]
+            rs = [r for r in rows if r["treatment"] == name and r["pose"] == pose]
             if not rs:
                 continue
+            goal = demo.POSES[pose][1]
             fc = np.array([r["final_cost"] for r in rs])
+            ic = np.array([r["initial_cost"] for r in rs])
             pu = np.array([r["pushes"] for r in rs])
+            first = []
+            for r in rs:
+                costs = [weighted_cost(p, goal, demo.Q_TABLE) for p in r["poses"]]
+                first.append(next((i for i, c in enumerate(costs) if c <= PAPER_BEST), None))
+            hit = [k for k in first if k is not None]
             p = demo.PAPER[(name, pose)]
-            md.append(f"| {name} | {pose} | {fc.mean():.3f} +- {fc.std():.3f} | {pu.mean():.1f}"
-                      f" +- {pu.std():.1f} | {sum(r['reached'] for r in rs)}/{len(rs)} | "
-                      f"{p[1]:.3f} / {p[2]} |")
-    out = {"experiment": 2, "seeds": list(args.seeds), "runs": all_rows}
-    write_results(folder, "exp2", out, "\n".join(md) + "\n")
-    return out
+            md.append(f"| {name} | {pose} | {ic.mean():.3f} | {fc.mean():.3f} +- {fc.std():.3f}"
+                      f" | {(fc / ic).mean():.3f} | {pu.mean():.1f} +- {pu.std():.1f} | "
+                      f"{sum(r['reached'] for r in rs)}/{len(rs)} | "
+                      f"{', '.join(str(k) for k in hit) or '-'}"
+                      f"{'' if len(hit) == len(rs) else f' ({len(rs) - len(hit)} never)'} | "
+                      f"{p[0]:.3f} / {p[1]:.3f} / {p[2]} |")
+    md += ["", f"The paper's final / initial cost ratio is {0.057 / 0.795:.3f} at best "
+           f"(E-MDN, Pose 1) and {0.255 / 0.764:.3f} at worst (GP, Pose 1)."]
+    return "\n".join(md) + "\n"
 
 
 # --- Experiments 3 and 4 ------------------------------------------------------------------------
@@ -214,8 +247,21 @@ def exp3(args, shared=None) -> dict:
     runs = {}
     common = {"file": "experiment3.yaml", "push_budget": args.budget, "seed": args.seed,
               "position_tolerance": 0.03, "angle_tolerance": 3.14}
-    for label, params in (("gamma 115 for 150 pushes", dict(common)),
-                          ("gamma 0", dict(common, gamma=0.0))):
+    # (label, planner parameters, the label of the gamma = 0 run it is compared with)
+    paper, paper0 = "paper: gamma 115 for 150 pushes, h 2", "paper: gamma 0, h 2"
+    variants = [(paper, dict(common), paper0), (paper0, dict(common, gamma=0.0), None)]
+    if args.gamma_sim > 0:
+        # The paper's gamma = 115 and h = 2 were set for its Box2D world's units. Here sigma-hat
+        # is in metres (a few mm to cm) while a push changes the goal cost by ~0.01, so 115 sigma
+        # swamps the goal term, and with h = 2 over N = 10 samples the normalised weights are
+        # nearly uniform (best / worst = e^2), so the mean of ten random directions is pushed.
+        # The scaled pair keeps everything else and sets gamma and h for these units.
+        h = float(args.h_sim)
+        scaled = f"scaled: gamma {args.gamma_sim:g} for 150 pushes, h {h:g}"
+        scaled0 = f"scaled: gamma 0, h {h:g}"
+        variants += [(scaled, dict(common, gamma=float(args.gamma_sim), temperature=h), scaled0),
+                     (scaled0, dict(common, gamma=0.0, temperature=h), None)]
+    for label, params, _ in variants:
         say(f"exp3: {label}")
         launcher = _run_graph(args, folder, model_path, params)
         try:
@@ -225,13 +271,15 @@ def exp3(args, shared=None) -> dict:
         finally:
             launcher.stop_all()
         runs[label] = dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached,
-                           poses=ep.poses.tolist(), message=ep.message)
+                           attempts=ep.attempts, poses=ep.poses.tolist(), message=ep.message,
+                           parameters={k: v for k, v in params.items() if k != "file"})
     paths_over_heatmap(folder / "exp3_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, start=START3, goal=GOAL3,
                        title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)")
     out = {"experiment": 3, "seed": args.seed, "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment3.yaml", "runs": runs}
-    write_results(folder, "exp3", out, _paths_md("Experiment 3", runs, "gamma 0"))
+    write_results(folder, "exp3", out, _paths_md("Experiment 3", runs,
+                                                 {k: b for k, _, b in variants if b}))
     return out
 
 
@@ -244,6 +292,8 @@ def exp4(args, shared=None) -> dict:
     runs, waypoints = {}, None
     common = {"file": "experiment4.yaml", "push_budget": args.budget, "seed": args.seed,
               "position_tolerance": 0.03, "angle_tolerance": 3.14}
+    if args.h_sim > 0:  # h scaled to this world's costs, as in exp3's scaled pair
+        common["temperature"] = float(args.h_sim)
     for label, optimiser in (("Algorithm 2 waypoints", True), ("straight (no waypoints)", False)):
         say(f"exp4: {label}")
         params = dict(common) if optimiser else dict(common, wait_for_waypoints=0.0)
@@ -257,35 +307,45 @@ def exp4(args, shared=None) -> dict:
         finally:
             launcher.stop_all()
         runs[label] = dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached,
-                           poses=ep.poses.tolist(), message=ep.message)
+                           attempts=ep.attempts, poses=ep.poses.tolist(), message=ep.message,
+                           parameters={k: v for k, v in params.items() if k != "file"})
     paths_over_heatmap(folder / "exp4_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
                        start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI")
     out = {"experiment": 4, "seed": args.seed, "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment4.yaml",
            "waypoints": None if waypoints is None else waypoints.tolist(), "runs": runs}
-    write_results(folder, "exp4", out, _paths_md("Experiment 4", runs,
-                                                 "straight (no waypoints)"))
+    write_results(folder, "exp4", out, _paths_md("Experiment 4", runs, {
+        "Algorithm 2 waypoints": "straight (no waypoints)"}))
     return out
 
 
-def _paths_md(title, runs, baseline) -> str:
+def _paths_md(title, runs, baselines: dict) -> str:
+    """The table of executed paths; ``baselines``: run label -> the label it is compared with."""
     md = [f"# {title}", "", f"start {START3}, goal {GOAL3}; the region {CROSSING} was left out "
-          "of the training data.", "", "| run | summed uncertainty (m) | mean (mm) | length (m) "
-          "| pushes | final error (m) | reached |", "|---|---|---|---|---|---|---|"]
+          "of the training data; uncertainty = the heat map (mean sigma-hat over random actions) "
+          "at every pose of the executed path.", "", "| run | summed uncertainty (m) | mean (mm)"
+          " | length (m) | pushes (attempts) | final error (m) | reached |",
+          "|---|---|---|---|---|---|---|"]
     for k, v in runs.items():
         md.append(f"| {k} | {v['summed_uncertainty']:.4f} | {v['mean_uncertainty'] * 1e3:.2f} |"
-                  f" {v['length']:.3f} | {v['pushes']} | {v['final_position_error']:.3f} | "
-                  f"{'yes' if v['reached'] else 'no'} |")
-    base = runs[baseline]["mean_uncertainty"]
-    for k, v in runs.items():
-        if k != baseline and base > 0:
-            md.append(f"\n{k}: mean uncertainty {100 * (1 - v['mean_uncertainty'] / base):.0f}% "
-                      f"below {baseline} (target: >= 30% while reaching the goal).")
+                  f" {v['length']:.3f} | {v['pushes']} ({v.get('attempts', '?')}) | "
+                  f"{v['final_position_error']:.3f} | {'yes' if v['reached'] else 'no'} |")
+    md.append("")
+    for k, baseline in baselines.items():
+        base = runs[baseline]["mean_uncertainty"]
+        v = runs[k]
+        if base > 0:
+            below = 100 * (1 - v["mean_uncertainty"] / base)
+            ok = below >= 30 and v["reached"]
+            md.append(f"- {k}: mean uncertainty {below:.0f}% below {baseline}'s; "
+                      f"{'reached' if v['reached'] else 'did not reach'} the goal (target: >= 30% "
+                      f"below while reaching the goal: {'met' if ok else 'not met'}).")
     return "\n".join(md) + "\n"
 
 
 def main(argv=None) -> int:
+    exit_on_sigterm()  # a terminated run still stops the nodes it started
     p = argparse.ArgumentParser(prog="experiments.sh", description=__doc__.split("\n\n")[0])
     p.add_argument("which", choices=("exp1", "exp2", "exp3", "exp4", "all"))
     p.add_argument("--out", default=str(ROOT / "results" / "experiments"))
@@ -298,6 +358,11 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--resolution", type=int, default=30)
     p.add_argument("--actions", type=int, default=32)
+    p.add_argument("--gamma-sim", type=float, default=2.0,
+                   help="exp3: a second pair of runs (this gamma and 0) with gamma and h scaled "
+                        "to this world's metres, beside the paper's pair; 0 leaves it out")
+    p.add_argument("--h-sim", type=float, default=10.0,
+                   help="exp3 scaled pair and exp4: the temperature h (normalised PI^2 form)")
     p.add_argument("--smoothness", type=float, default=1.0,
                    help="Algorithm 2's optional smoothness weight (0 = the paper's cost)")
     args = p.parse_args(argv)

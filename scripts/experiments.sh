@@ -3,7 +3,7 @@
 #
 # Usage: scripts/experiments.sh exp1|exp2|exp3|exp4|all [--out DIR] [--data DIR] [--pushes N]
 #            [--workers K] [--epochs E] [--budget B] [--seed S] [--seeds S...] [--resolution R]
-#            [--actions A] [--smoothness W]
+#            [--actions A] [--smoothness W] [--gamma-sim G] [--h-sim H]
 # Results (JSON, Markdown, PNG) go to results/experiments/<exp>/ unless --out says otherwise.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,7 +16,7 @@ case "$1" in
 esac
 for arg in "${@:2}"; do
   case "$arg" in
-    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--seeds|--resolution|--actions|--smoothness) ;;
+    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--seeds|--resolution|--actions|--smoothness|--gamma-sim|--h-sim) ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "experiments.sh: unknown option '$arg'" >&2; usage >&2; exit 2 ;;
   esac

@@ -106,6 +106,39 @@ def test_heatmap_averages_uncertainty_over_random_actions_in_one_batch():
         uncertainty_heatmap(model, (0, 1), (0, 1), 0)
 
 
+class ActionNoise(ForwardModel):
+    """sigma grows with the push direction's angle and with x; the epistemic part is a fixed
+    fraction of it."""
+
+    model_type = "action_noise"
+
+    def predict(self, states, actions):
+        phi = torch.atan2(actions[:, 1], actions[:, 0]).abs()
+        s = (0.01 + 0.01 * phi + 0.05 * (states[:, 0] + 1.0)).unsqueeze(1).expand(-1, 3)
+        sigma = s.contiguous()
+        return Prediction(states.clone(), sigma, 0.25 * sigma, scalar_uncertainty(sigma))
+
+
+def test_heatmap_common_samples_leave_only_the_models_differences_between_cells():
+    model = ActionNoise()
+    grid, xs, ys = uncertainty_heatmap(model, (-0.5, 0.5), (0.0, 0.4), (6, 5), theta=None,
+                                       n_actions=16, rng=np.random.default_rng(3))
+    # the same 16 actions in every cell: rows equal, columns differ by the model's x-term only
+    np.testing.assert_allclose(grid, np.broadcast_to(grid[0], grid.shape), rtol=1e-6)
+    factor = math.sqrt(2.0 + 0.01)  # sqrt(1 + 1 + 0.1^2): the same sigma on x, y and theta
+    np.testing.assert_allclose(np.diff(grid[0]), 0.05 * np.diff(xs) * factor, rtol=1e-4)
+    fresh, _, _ = uncertainty_heatmap(model, (-0.5, 0.5), (0.0, 0.4), (6, 5), theta=None,
+                                      n_actions=16, rng=np.random.default_rng(3),
+                                      common_samples=False)
+    assert np.abs(fresh - fresh[0]).max() > 1e-3    # per-cell draws differ from row to row
+    epi, _, _ = uncertainty_heatmap(model, (-0.5, 0.5), (0.0, 0.4), (6, 5), theta=None,
+                                    n_actions=16, rng=np.random.default_rng(3),
+                                    component="epistemic")
+    np.testing.assert_allclose(epi, 0.25 * grid, rtol=1e-5)
+    with pytest.raises(ValueError, match="component"):
+        uncertainty_heatmap(model, (0, 1), (0, 1), 2, component="aleatoric")
+
+
 def test_synthetic_world_rotation_sense_and_noise():
     w = SyntheticPushWorld()
     d = w.clean_delta(np.zeros((2, 3)), [[1, 0, 0.0], [1, 0, 1.0]])
