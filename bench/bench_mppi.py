@@ -233,6 +233,7 @@ def main(argv: Optional[Sequence[str]] = None,
     p.add_argument("--clock", default="wall", choices=("wall", "cpu"),
                    help="wall: perf_counter; cpu: process CPU time (robust to other processes "
                         "on a shared machine; use with --threads 1)")
+    p.add_argument("--json", help="also write the rows and verdicts to this file")
     p.add_argument("--settings", default="",
                    help="comma list of N:T:L, e.g. 150:2:20,4000:20:20 (default: the three rows)")
     args = p.parse_args(argv)
@@ -266,7 +267,7 @@ def main(argv: Optional[Sequence[str]] = None,
         header += f" | {name + ' ms':>12}"
     LOG.info(groups)
     LOG.info(header)
-    verdicts = []
+    verdicts, rows = [], []
     for N, T, L in settings:
         rounds = args.rounds or (30 if N * T <= 2000 else 10 if N * T <= 20000 else 3)
         row = bench_setting(lean, N, T, L, rounds=rounds, stat=args.stat, clock=args.clock,
@@ -281,10 +282,15 @@ def main(argv: Optional[Sequence[str]] = None,
                 f"{_fmt_ms(row['floor_lean'])} | {_fmt_ms(row['ours'])} | "
                 f"{_fmt_ms(row['ptmppi_predict'])} {_fmt_ms(row['ptmppi_lean'])} | "
                 f"{sp_full:>7.2f}x {sp_lean:>7.2f}x | {fr_full:>6.2f}x {fr_lean:>6.2f}x")
+        row.update(N=N, T=T, L=L, speedup_predict=sp_full, speedup_lean=sp_lean,
+                   floor_ratio_predict=fr_full, floor_ratio_lean=fr_lean,
+                   bound_lean=row["ptmppi_predict"] / row["floor_lean"])
         for name, fn in extra.items():
             r = bench_setting(fn, N, T, L, rounds=rounds, floors={}, stat=args.stat,
                               clock=args.clock)
             line += f" | {_fmt_ms(r['ours']):>12}"
+            row[f"ours_via_{name}"] = r["ours"]
+        rows.append(row)
         LOG.info(line)
         verdicts.append((f"N={N} T={T} L={L}: ours <= {TARGET_FLOOR_RATIO:g} x floor(predict)",
                          fr_full <= TARGET_FLOOR_RATIO, f"{fr_full:.2f}x"))
@@ -305,6 +311,13 @@ def main(argv: Optional[Sequence[str]] = None,
     LOG.info("targets:")
     for text, ok, value in verdicts:
         LOG.info("  %-62s %8s  %s", text, value, "" if ok is None else ("ok" if ok else "MISS"))
+    if args.json:
+        import json
+        with open(args.json, "w") as fh:
+            json.dump({"threads": torch.get_num_threads(), "clock": args.clock,
+                       "stat": args.stat, "pytorch_mppi": _pytorch_mppi_version(),
+                       "rows": rows, "verdicts": [{"target": t, "ok": ok, "value": v}
+                                                  for t, ok, v in verdicts]}, fh, indent=2)
     return 0 if all(ok for _, ok, _ in verdicts if ok is not None) else 1
 
 

@@ -238,6 +238,10 @@ def _run_graph(args, folder, model_path, planner_params, optimiser: bool = False
     return launcher
 
 
+# Experiment 2's planner (its Q, N, L, rho; h from --h-sim), which reaches goals on this arm
+EXP2_PLANNER = {"q_diag": [1.5, 1.5, 0.01], "num_samples": 150, "decay_steps": 20, "rho": 1.0}
+
+
 def exp3(args, shared=None) -> dict:
     from push_planner.episodes import EpisodeClient
     from push_planner.figures import paths_over_heatmap
@@ -253,14 +257,16 @@ def exp3(args, shared=None) -> dict:
     if args.gamma_sim > 0:
         # The paper's gamma = 115 and h = 2 were set for its Box2D world's units. Here sigma-hat
         # is in metres (a few mm to cm) while a push changes the goal cost by ~0.01, so 115 sigma
-        # swamps the goal term, and with h = 2 over N = 10 samples the normalised weights are
-        # nearly uniform (best / worst = e^2), so the mean of ten random directions is pushed.
-        # The scaled pair keeps everything else and sets gamma and h for these units.
-        h = float(args.h_sim)
-        scaled = f"scaled: gamma {args.gamma_sim:g} for 150 pushes, h {h:g}"
-        scaled0 = f"scaled: gamma 0, h {h:g}"
-        variants += [(scaled, dict(common, gamma=float(args.gamma_sim), temperature=h), scaled0),
-                     (scaled0, dict(common, gamma=0.0, temperature=h), None)]
+        # swamps the goal term; Q = diag(0.5, 0.5, 0.5) weighs a radian like half a metre (the
+        # paper's box was pushed at its centre of rotation and did not turn; ours turns), so the
+        # planner trades position for orientation; and N = 10 samples with L = 0 and rho = 2
+        # (perturbations of sd 3.2 on unit actions) push in nearly random directions. The scaled
+        # pair plans as in Experiment 2 (which reaches goals on this arm) with a gamma for metres.
+        scaled = f"Exp. 2 planner, gamma {args.gamma_sim:g} for 150 pushes"
+        scaled0 = "Exp. 2 planner, gamma 0"
+        planner = dict(common, **EXP2_PLANNER, temperature=float(args.h_sim))
+        variants += [(scaled, dict(planner, gamma=float(args.gamma_sim)), scaled0),
+                     (scaled0, dict(planner, gamma=0.0), None)]
     for label, params, _ in variants:
         say(f"exp3: {label}")
         launcher = _run_graph(args, folder, model_path, params)
@@ -292,8 +298,8 @@ def exp4(args, shared=None) -> dict:
     runs, waypoints = {}, None
     common = {"file": "experiment4.yaml", "push_budget": args.budget, "seed": args.seed,
               "position_tolerance": 0.03, "angle_tolerance": 3.14}
-    if args.h_sim > 0:  # h scaled to this world's costs, as in exp3's scaled pair
-        common["temperature"] = float(args.h_sim)
+    if args.h_sim > 0:  # plan as exp3's scaled pair (Experiment 2's sampling, which works here)
+        common.update(EXP2_PLANNER, temperature=float(args.h_sim))
     for label, optimiser in (("Algorithm 2 waypoints", True), ("straight (no waypoints)", False)):
         say(f"exp4: {label}")
         params = dict(common) if optimiser else dict(common, wait_for_waypoints=0.0)
@@ -359,10 +365,13 @@ def main(argv=None) -> int:
     p.add_argument("--resolution", type=int, default=30)
     p.add_argument("--actions", type=int, default=32)
     p.add_argument("--gamma-sim", type=float, default=2.0,
-                   help="exp3: a second pair of runs (this gamma and 0) with gamma and h scaled "
-                        "to this world's metres, beside the paper's pair; 0 leaves it out")
-    p.add_argument("--h-sim", type=float, default=10.0,
-                   help="exp3 scaled pair and exp4: the temperature h (normalised PI^2 form)")
+                   help="exp3: a second pair of runs (this gamma and 0) with Experiment 2's "
+                        "planner and a gamma for this world's metres, beside the paper's pair; 0 "
+                        "leaves it out")
+    p.add_argument("--h-sim", type=float, default=1.0,
+                   help="exp3's second pair and exp4 plan with Experiment 2's planner (Q = diag("
+                        "1.5, 1.5, 0.01), N = 150, L = 20, rho = 1) and this h; 0: exp4 keeps "
+                        "config/experiment4.yaml")
     p.add_argument("--smoothness", type=float, default=1.0,
                    help="Algorithm 2's optional smoothness weight (0 = the paper's cost)")
     args = p.parse_args(argv)

@@ -1,0 +1,200 @@
+"""Write bench/RESULTS.md from the JSON files that bench/run_all.sh collected.
+
+Run: ``python -m bench.report OUT_DIR [--results bench/RESULTS.md]`` (run_all.sh does it). Each
+section is one benchmark of the earlier issues; every figure with a target in an issue is shown
+with its ratio against that target and "met" or "MISSED". A benchmark whose JSON is missing
+(it failed: its log is next to it) is listed as such, not left out.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Optional
+
+TRAIN_TARGET_S = 120.0          # issue 5: E-MDN at the paper's setting, under 2 minutes
+
+
+def _load(folder: Path, name: str) -> Optional[object]:
+    path = folder / f"{name}.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())
+
+
+def machine() -> list[str]:
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = "?"
+    try:
+        kb = int(Path("/proc/meminfo").read_text().split()[1])
+        mem = f"{kb / 2**20:.0f} GiB"
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import torch
+        torch_v = torch.__version__
+    except ImportError:
+        torch_v = "?"
+    return [f"- CPU: {cpu}, {os.cpu_count()} logical cores; memory {mem}",
+            f"- OS: {platform.platform()}; Python {platform.python_version()}; torch {torch_v}; "
+            f"RMW {os.environ.get('RMW_IMPLEMENTATION', '?')}",
+            f"- commit {_git('rev-parse', '--short', 'HEAD')}"
+            f"{' (with uncommitted changes)' if _git('status', '--porcelain') else ''}"]
+
+
+def _git(*args) -> str:
+    try:
+        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10,
+                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "**MISSED**"
+
+
+def _med(values) -> float:
+    return statistics.median(values) if values else float("nan")
+
+
+def section_sim(d) -> list[str]:
+    w = d["world"]
+    out = ["## Simulation (`bench/bench_sim.py`)", "",
+           "| figure | value |", "|---|---|",
+           f"| IK + trajectory planning per push | {_med(w['plan_s']):.3f} s |",
+           f"| physics of one push (world alone) | {_med(w['run_s']):.3f} s |",
+           f"| sim steps per second while pushing / idle | {_med(w['steps_per_s']):.0f} / "
+           f"{w['bare_steps_per_s']:.0f} |",
+           f"| real-time factor while pushing (world alone) | {_med(w['rtf']):.1f} |"]
+    if "ros" in d:
+        r = d["ros"]
+        out += [f"| one push, command to result through sim_node + executor_node (wall) | "
+                f"{_med(r['push_wall_s']):.2f} s |",
+                f"| real-time factor through the nodes | {_med(r['rtf']):.1f} |",
+                f"| start-up until serving | {r['startup_s']:.1f} s |"]
+    return out + ["", "No target in the issue; the numbers are reported."]
+
+
+def section_collect(rows) -> list[str]:
+    out = ["## Data collection (`bench/bench_collect.py`)", "",
+           "| workers | pushes | pushes/min end to end | pushes/min while collecting | "
+           "MB per 1000 pushes |", "|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['workers']} | {r['pushes']} | {r['pushes_per_min_end_to_end']:.0f} | "
+                   f"{r['pushes_per_min_collecting']:.0f} | "
+                   f"{r['bag_mb_per_1000_pushes']:.1f} |")
+    return out + ["", "No target in the issue; the numbers are reported."]
+
+
+def section_models(d) -> list[str]:
+    out = ["## Models (`bench/bench_models.py`)", "", "| figure | value | target | |",
+           "|---|---|---|---|"]
+    if "emdn_train" in d:
+        t = d["emdn_train"]
+        full = t["epochs"] == 3000
+        secs = t["seconds"] if full else t["projected_3000_epochs_s"]
+        value = (f"{secs:.0f} s" if full else f"{t['seconds']:.0f} s for {t['epochs']} epochs, "
+                 f"{secs:.0f} s projected to 3000")
+        out.append(f"| E-MDN training at the paper's setting (326 transitions, M=10, 3x20, batch "
+                   f"5, 3000 epochs, adversarial) | {value} | < {TRAIN_TARGET_S:.0f} s "
+                   f"({secs / TRAIN_TARGET_S:.2f} of it) | {_verdict(secs < TRAIN_TARGET_S)} |")
+    if "gp_train" in d:
+        out.append(f"| GP training, {d['gp_train']['n']} points (exact, gpytorch) | "
+                   f"{d['gp_train']['seconds']:.1f} s | - | |")
+    lat = d.get("latency_us", {})
+    for key in sorted(k for k in lat if not k.endswith(".min")):
+        name, n = key.split("@")
+        out.append(f"| predict latency, {name}, N={n} | {lat[key]:.0f} us "
+                   f"(min {lat.get(key + '.min', float('nan')):.0f}) | - | |")
+    for n, s in sorted(d.get("physics_s", {}).items(), key=lambda kv: int(kv[0])):
+        out.append(f"| PhysicsModel predict, N={n} (accurate settings) | {s * 1e3:.1f} ms | - | |")
+    return out
+
+
+def section_service(d) -> list[str]:
+    out = ["## PredictPush over DDS (`bench/bench_service.py`)", "",
+           "| figure | p50 | p99 |", "|---|---|---|"]
+    for n, r in sorted(d["round_trip_ms"].items(), key=lambda kv: int(kv[0])):
+        out.append(f"| round trip, N={n} ({r['requests']} requests) | {r['p50']:.2f} ms | "
+                   f"{r['p99']:.2f} ms |")
+    for name, ms in d["mppi_step_ms"].items():
+        out.append(f"| MPPI step N=150, T=2, L=20, model {name} | {ms:.1f} ms (median) | |")
+    return out + ["", "Under load (8 clients x 1000 requests) see `PUSH_TEST_SLOW=1 "
+                  "scripts/test.sh test/test_load.py`: it prints p50/p99 and requires every "
+                  "reply (issue 8)."]
+
+
+def section_mppi(d) -> list[str]:
+    out = [f"## MPPI against pytorch_mppi {d['pytorch_mppi']} (`bench/bench_mppi.py`)", "",
+           f"One control step (L + 1 iterations of T model calls), E-MDN M=10 3x20, "
+           f"{d['threads']} thread, {d['stat']} of interleaved rounds, {d['clock']} clock.", "",
+           "| N | T | L | ours ms | pytorch_mppi ms | speedup | floor (model calls alone) ms "
+           "| ours / floor | bound: pytorch_mppi / floor |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['ours'] * 1e3:.2f} | "
+                   f"{r['ptmppi_lean'] * 1e3:.2f} | {r['speedup_lean']:.2f}x | "
+                   f"{r['floor_lean'] * 1e3:.2f} | {r['floor_ratio_lean']:.2f}x | "
+                   f"{r['bound_lean']:.2f}x |")
+    out += ["", "| target (issue 6) | value | |", "|---|---|---|"]
+    for v in d["verdicts"]:
+        if v["ok"] is None:
+            continue
+        out.append(f"| {v['target']} | {v['value']} | {_verdict(v['ok'])} |")
+    out += ["", "pytorch_mppi drives the same model path (`lean`: predict_mean_uncertainty) and "
+            "cost. No controller that makes the same T (L + 1) model calls can be faster than "
+            "the floor, so the last column bounds the speedup any such controller can show."]
+    return out
+
+
+SECTIONS = (("sim", section_sim), ("collect", section_collect), ("models", section_models),
+            ("service", section_service), ("mppi", section_mppi))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("folder", type=Path, help="where run_all.sh put the JSON files and logs")
+    p.add_argument("--results", type=Path,
+                   default=Path(__file__).resolve().with_name("RESULTS.md"))
+    p.add_argument("--seconds", type=float, default=None, help="wall time of the whole run")
+    args = p.parse_args(argv)
+    now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = ["# Benchmark results", "",
+             f"Generated by `bench/run_all.sh` on {now}"
+             + (f" in {args.seconds / 60:.1f} min" if args.seconds else "") + ". Do not edit: "
+             "run it again.", "", "Machine:", *machine()]
+    load = _load(args.folder, "loadavg")
+    if load:
+        lines.append(f"- load average before / after: {load['before'][0]:.2f} / "
+                     f"{load['after'][0]:.2f} (other processes inflate every figure)")
+    lines.append("")
+    failed = []
+    for name, fn in SECTIONS:
+        data = _load(args.folder, name)
+        if data is None:
+            failed.append(name)
+            lines += [f"## {name}: no result", "", f"The benchmark failed; see "
+                      f"`{args.folder / (name + '.log')}`.", ""]
+            continue
+        lines += fn(data) + [""]
+    args.results.write_text("\n".join(lines))
+    print(f"wrote {args.results}" + (f" ({len(failed)} benchmark(s) failed: "
+                                     f"{', '.join(failed)})" if failed else ""))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# Every benchmark of the project in one run, and bench/RESULTS.md from their numbers.
+#
+# Usage: bench/run_all.sh [--out DIR] [--quick]
+#   --out DIR  where the JSON files and logs go (default: a new folder under /tmp)
+#   --quick    fewer pushes, epochs and rounds (a smoke run; the figures are rougher)
+# Runs, one after the other so that they do not share the 2 cores: sim (bench_sim), data
+# collection (bench_collect, 1 and 2 workers), models (bench_models: E-MDN training at the
+# paper's setting, GP, predict latency, physics), the PredictPush service (bench_service) and MPPI
+# against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
+# still run, RESULTS.md says which failed, and the exit status is 1.
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; }
+OUT="" QUICK=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) [ $# -ge 2 ] || { usage >&2; exit 2; }; OUT="$2"; shift 2 ;;
+    --quick) QUICK=1; shift ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "run_all.sh: unknown option '$1'" >&2; usage >&2; exit 2 ;;
+  esac
+done
+bash "$ROOT/scripts/setup.sh" || exit 1
+# shellcheck disable=SC1091
+. "$ROOT/scripts/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${PUSH_BENCH_DOMAIN_ID:-88}"
+export PUSH_BENCH_DOMAIN_ID="$ROS_DOMAIN_ID"
+OUT="${OUT:-$(mktemp -d /tmp/push_bench.XXXXXX)}"
+mkdir -p "$OUT"
+cd "$ROOT"
+if [ "$QUICK" = 1 ]; then
+  SIM=(--pushes 3) COLLECT=(--pushes 10 --workers 1 2) MODELS=(--epochs 100)
+  SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3)
+else
+  SIM=(--pushes 8) COLLECT=(--pushes 40 --workers 1 2) MODELS=()
+  SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12)
+fi
+python -c 'import json, os, sys; json.dump({"before": os.getloadavg()}, open(sys.argv[1], "w"))' \
+  "$OUT/loadavg.json"
+t0=$(date +%s)
+failed=()
+run() {  # name, command...
+  local name="$1"; shift
+  echo "[run_all $(date +%H:%M:%S)] $name: $*"
+  if ! "$@" > "$OUT/$name.log" 2>&1; then
+    echo "[run_all] $name FAILED; log: $OUT/$name.log" >&2
+    tail -5 "$OUT/$name.log" >&2
+    failed+=("$name")
+  fi
+}
+run sim python bench/bench_sim.py "${SIM[@]}" --json "$OUT/sim.json"
+run collect python bench/bench_collect.py "${COLLECT[@]}" --json "$OUT/collect.json"
+run models python bench/bench_models.py "${MODELS[@]}" --json "$OUT/models.json"
+run service python bench/bench_service.py "${SERVICE[@]}" --json "$OUT/service.json"
+# bench_mppi exits 1 when a target is missed: the JSON says which, so that is no failure here
+run mppi bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ "${MPPI[@]}" \
+  --json "$OUT/mppi.json"
+python - "$OUT/loadavg.json" <<'PY'
+import json, os, sys
+d = json.load(open(sys.argv[1])); d["after"] = os.getloadavg(); json.dump(d, open(sys.argv[1], "w"))
+PY
+python -m bench.report "$OUT" --seconds "$(( $(date +%s) - t0 ))"
+rc=$?
+echo "[run_all] logs and JSON in $OUT"
+[ ${#failed[@]} -eq 0 ] && [ $rc -eq 0 ] || exit 1
