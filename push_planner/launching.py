@@ -58,6 +58,7 @@ class NodeProcess:
         self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
                                       start_new_session=True, cwd=str(ROOT))
         self.pid = self.popen.pid
+        self._stopped = False
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -78,7 +79,12 @@ class NodeProcess:
             pass
 
     def stop(self, timeout: float = 20.0, sig: int = _signal.SIGINT) -> Optional[int]:
-        """SIGINT the group, wait up to ``timeout`` s, then SIGKILL. Returns the exit code."""
+        """SIGINT the group, wait up to ``timeout`` s, then SIGKILL. Returns the exit code.
+
+        Once stopped, later calls (Launcher.stop_all at exit, say) only return the code: the
+        group id may belong to another process by then."""
+        if self._stopped:
+            return self.popen.returncode
         if self.alive():
             self.send_signal(sig)
             try:
@@ -89,6 +95,7 @@ class NodeProcess:
         # Children of a node that left them behind: end the group in any case.
         self.send_signal(_signal.SIGKILL)
         self._log.close()
+        self._stopped = True
         return self.popen.returncode
 
     def wait_for_log(self, text: str, timeout: float) -> bool:

@@ -25,9 +25,9 @@ def start_graph(launch):
     return server, planner
 
 
-def send_goal(graph):
+def send_goal(graph, planners: int = 1):
     pub = graph.publisher(PoseStamped, "/goal_pose")
-    assert graph.wait_for_subscribers(pub, 1, 30.0)
+    assert graph.wait_for_subscribers(pub, planners, 30.0)
     pub.publish(state_to_pose_stamped(GOAL, graph.node.get_clock().now().to_msg()))
 
 
@@ -113,7 +113,7 @@ def test_second_planner_on_the_graph_gets_busy_refusals_and_no_push_runs_twice(l
     results = graph.collect(PushResult, "/push_result")
     _, planner_a = start_graph(launch)
     planner_b = launch.start("mppi_node", name="planner_b", params=dict(PLANNER, seed=7))
-    send_goal(graph)
+    send_goal(graph, planners=2)  # both must have the goal
 
     def enough(r):
         return (sum(x.success for x in r) >= 4
