@@ -1,63 +1,25 @@
 """Load on the model server: concurrent clients, every request answered.
 
-The default run sends 8 clients x 50 requests of N = 150; PUSH_TEST_SLOW=1 sends the full
-8 x 1000 and prints p50/p99. Clients and server use push_models.service_qos.PREDICT_QOS
-(KEEP_LAST 100: with the default 10, about 1 % of replies were lost under this load). A request
-whose answer does not come within 5 s would be sent again once and counted; none may need it.
+8 client processes (test/load_client.py) send 50 requests of N = 150 each (PUSH_TEST_SLOW=1:
+1000; PUSH_LOAD_REQUESTS=n: n) and print p50/p99. Clients and server use
+push_models.service_qos.PREDICT_QOS (KEEP_LAST 100: with the default 10, about 1 % of replies
+were lost under this load). A request whose answer does not come within 5 s would be sent again
+once and counted; none may need it.
 """
+import json
 import os
-import threading
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 
-from push_interfaces.srv import PredictPush
-from push_models.predict_request import to_field
-from push_models.service_qos import PREDICT_QOS
+from ros_helpers import wait_until
 
-REQUESTS = 1000 if os.environ.get("PUSH_TEST_SLOW") == "1" else 50
+REQUESTS = int(os.environ.get("PUSH_LOAD_REQUESTS",
+                              1000 if os.environ.get("PUSH_TEST_SLOW") == "1" else 50))
 CLIENTS = 8
-
-
-def client_worker(index, n_requests, out):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = Node(f"load_client_{index}", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    cli = node.create_client(PredictPush, "/forward_model/predict", qos_profile=PREDICT_QOS)
-    rng = np.random.default_rng(index)
-    lat, errors, retries = [], [], []
-    try:
-        if not cli.wait_for_service(timeout_sec=30.0):
-            errors.append("service not available")
-            return
-        for k in range(n_requests):
-            s = np.column_stack([rng.uniform(0.55, 0.7, 150), rng.uniform(-0.4, -0.1, 150),
-                                 np.full(150, float(k))])
-            a = np.column_stack([np.ones(150), np.zeros(150), rng.uniform(0, 1, 150)])
-            req = PredictPush.Request(states=to_field(s), actions=to_field(a))
-            t0 = time.perf_counter()
-            r = None
-            for attempt in range(2):
-                future = cli.call_async(req)
-                ex.spin_until_future_complete(future, timeout_sec=5.0)
-                r = future.result()
-                if r is not None:
-                    break
-                cli.remove_pending_request(future)
-                retries.append(k)
-            if r is None or not r.success or len(r.mean) != 450:
-                errors.append(f"request {k}: {None if r is None else r.message}")
-                continue
-            lat.append(time.perf_counter() - t0)
-    finally:
-        out[index] = (lat, errors, retries)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+CLIENT = Path(__file__).with_name("load_client.py")   # one client per process
 
 
 def test_eight_concurrent_clients_get_every_answer(launch, tmp_path):
@@ -66,14 +28,15 @@ def test_eight_concurrent_clients_get_every_answer(launch, tmp_path):
     path = tmp_path / "emdn.pt"
     save_model(EnsembleMDN(EMDNConfig()), path)
     server = launch.start("model_server", params={"model_path": str(path)})
+    clients = [launch.start_command([sys.executable, str(CLIENT), str(i), str(REQUESTS)],
+                                    name=f"load_client_{i}") for i in range(CLIENTS)]
+    assert wait_until(lambda: not any(c.alive() for c in clients), 60.0 + REQUESTS * 1.0), \
+        [c.log()[-500:] for c in clients]
     out = {}
-    threads = [threading.Thread(target=client_worker, args=(i, REQUESTS, out))
-               for i in range(CLIENTS)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=600.0)
-    assert len(out) == CLIENTS
+    for i, c in enumerate(clients):
+        assert c.popen.returncode == 0, c.log()[-2000:]
+        d = json.loads(c.log().strip().splitlines()[-1])
+        out[i] = (d["latencies"], d["errors"], d["retries"])
     errors = [e for _, errs, _ in out.values() for e in errs]
     assert not errors, errors[:5]
     lat = np.concatenate([np.array(v) for v, _, _ in out.values()]) * 1e3
