@@ -16,6 +16,7 @@ half a box diagonal: a rotation of 1 rad moves the box corners about that far).
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -159,3 +160,31 @@ class ForwardModel(abc.ABC):
     def describe(self) -> dict:
         """JSON-serialisable description (type, config, training metadata)."""
         return {"type": self.model_type, "angle_length_scale": self.angle_length_scale}
+
+
+def check_config(config, checks) -> None:
+    """Raise ValueError for the first failed ``(field, ok, expected)`` check of a config
+    dataclass, naming the class, the field, its value and what was expected."""
+    for name, ok, expected in checks:
+        if not ok:
+            raise ValueError(f"{type(config).__name__}.{name}={getattr(config, name)!r}: "
+                             f"expected {expected}")
+
+
+def config_from_dict(cls, d: dict):
+    """``cls(**d)`` for a config dataclass, refusing unknown keys with the known ones listed."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(d) - names
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown fields {sorted(unknown)}; known {sorted(names)}")
+    return cls(**d)
+
+
+def check_predict_rows(states, actions) -> None:
+    """What every ForwardModel.predict takes: torch tensors states [N, 3] and actions [N, 3]."""
+    if not (isinstance(states, torch.Tensor) and isinstance(actions, torch.Tensor)):
+        raise TypeError(f"predict expects torch tensors, got {type(states).__name__} and "
+                        f"{type(actions).__name__} (use predict_numpy for arrays)")
+    if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
+        raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
+                         f"{tuple(states.shape)} and {tuple(actions.shape)}")

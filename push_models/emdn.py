@@ -67,8 +67,8 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              training_tensors,
-                              scalar_uncertainty, wrap_angle_t)
+                              check_config, check_predict_rows, config_from_dict,
+                              scalar_uncertainty, training_tensors, wrap_angle_t)
 
 _LOG = logging.getLogger(__name__)
 
@@ -130,9 +130,7 @@ class EMDNConfig:
             ("min_sigma", self.min_sigma > 0, "> 0"),
             ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
         ]
-        for name, ok, expected in checks:
-            if not ok:
-                raise ValueError(f"EMDNConfig.{name}={getattr(self, name)!r}: expected {expected}")
+        check_config(self, checks)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -141,11 +139,7 @@ class EMDNConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "EMDNConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"EMDNConfig: unknown fields {sorted(unknown)}; known {sorted(names)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
 
 class EnsembleMDN(ForwardModel):
@@ -390,7 +384,7 @@ class EnsembleMDN(ForwardModel):
 
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """Next states and uncertainties (ForwardModel). states, actions [N, 3]."""
-        _check_rows(states, actions)
+        check_predict_rows(states, actions)
         with torch.no_grad():
             st = states.float()
             mean, var, epi = self._combine_t(st, actions.float())
@@ -484,15 +478,6 @@ def _world_var_t(c2, s2, var_t):
     (the diagonal of R diag(v) R^T; the angle's variance is unchanged)."""
     vx, vy, vt = var_t.unbind(-2)
     return torch.stack((torch.addcmul(c2 * vx, s2, vy), torch.addcmul(s2 * vx, c2, vy), vt), -1)
-
-
-def _check_rows(states, actions):
-    if not (isinstance(states, torch.Tensor) and isinstance(actions, torch.Tensor)):
-        raise TypeError(f"predict expects torch tensors, got {type(states).__name__} and "
-                        f"{type(actions).__name__} (use predict_numpy for arrays)")
-    if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
-        raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
-                         f"{tuple(states.shape)} and {tuple(actions.shape)}")
 
 
 class _Trainer:

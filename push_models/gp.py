@@ -39,8 +39,8 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              training_tensors,
-                              delta_box_to_world, scalar_uncertainty)
+                              check_config, check_predict_rows, config_from_dict,
+                              delta_box_to_world, scalar_uncertainty, training_tensors)
 
 _LOG = logging.getLogger(__name__)
 
@@ -105,20 +105,14 @@ class GPConfig:
             ("predict_dtype", self.predict_dtype in _DTYPES, f"one of {tuple(_DTYPES)}"),
             ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
         ]
-        for name, ok, expected in checks:
-            if not ok:
-                raise ValueError(f"GPConfig.{name}={getattr(self, name)!r}: expected {expected}")
+        check_config(self, checks)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "GPConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"GPConfig: unknown fields {sorted(unknown)}; known {sorted(names)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
 
 def _make_kernel(name: str, batch: torch.Size):
@@ -439,12 +433,7 @@ class GaussianProcessModel(ForwardModel):
 
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """Next states and uncertainties (ForwardModel). states, actions [N, 3]."""
-        if not (isinstance(states, torch.Tensor) and isinstance(actions, torch.Tensor)):
-            raise TypeError(f"predict expects torch tensors, got {type(states).__name__} and "
-                            f"{type(actions).__name__} (use predict_numpy for arrays)")
-        if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
-            raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
-                             f"{tuple(states.shape)} and {tuple(actions.shape)}")
+        check_predict_rows(states, actions)
         with torch.no_grad():
             mean, var, epi = self._predict_delta_t(states, actions)
             st = states.to(mean.dtype)

@@ -52,6 +52,7 @@ import torch
 from pybullet_utils.bullet_client import BulletClient
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
+                              check_config, check_predict_rows, config_from_dict,
                               scalar_uncertainty)
 from push_sim.geometry import apply_delta_box, push_stroke_world, rotation, wrap_angle
 
@@ -112,10 +113,7 @@ class PhysicsConfig:
             ("contact_sigma", self.contact_sigma >= 0, ">= 0"),
             ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
         ]
-        for name, ok, expected in checks:
-            if not ok:
-                raise ValueError(
-                    f"PhysicsConfig.{name}={getattr(self, name)!r}: expected {expected}")
+        check_config(self, checks)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -139,12 +137,7 @@ class PhysicsConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "PhysicsConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"PhysicsConfig: unknown fields {sorted(unknown)}; "
-                             f"known {sorted(names)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
 
 class PhysicsModel(ForwardModel):
@@ -340,12 +333,7 @@ class PhysicsModel(ForwardModel):
 
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """Next states (ForwardModel). states, actions [N, 3] tensors; runs on the CPU."""
-        if not (isinstance(states, torch.Tensor) and isinstance(actions, torch.Tensor)):
-            raise TypeError(f"predict expects torch tensors, got {type(states).__name__} and "
-                            f"{type(actions).__name__} (use predict_numpy for arrays)")
-        if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
-            raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
-                             f"{tuple(states.shape)} and {tuple(actions.shape)}")
+        check_predict_rows(states, actions)
         s = states.detach().cpu().double().numpy()
         mean, var = self.predict_delta_numpy(s, actions.detach().cpu().double().numpy())
         nxt = apply_delta_box(s, mean)

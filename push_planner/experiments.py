@@ -221,6 +221,13 @@ def _path_numbers(poses, heat, goal) -> dict:
             "pushes": len(p) - 1}
 
 
+def _path_run(ep, heat, params) -> dict:
+    """One executed path of Experiment 3 or 4: its numbers, poses and planner parameters."""
+    return dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached, attempts=ep.attempts,
+                poses=ep.poses.tolist(), message=ep.message,
+                parameters={k: v for k, v in params.items() if k != "file"})
+
+
 def _run_graph(args, folder, model_path, planner_params, optimiser: bool = False):
     launcher = Launcher(folder / "logs")
     launcher.start("sim_node", params={"seed": args.seed, "real_time_factor": 0.0})
@@ -276,9 +283,7 @@ def exp3(args, shared=None) -> dict:
                 ep = client.run(START3, GOAL3, timeout=args.budget * 30.0)
         finally:
             launcher.stop_all()
-        runs[label] = dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached,
-                           attempts=ep.attempts, poses=ep.poses.tolist(), message=ep.message,
-                           parameters={k: v for k, v in params.items() if k != "file"})
+        runs[label] = _path_run(ep, heat, params)
     paths_over_heatmap(folder / "exp3_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, start=START3, goal=GOAL3,
                        title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)")
@@ -312,9 +317,7 @@ def exp4(args, shared=None) -> dict:
                     waypoints = client.waypoints(timeout=10.0)
         finally:
             launcher.stop_all()
-        runs[label] = dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached,
-                           attempts=ep.attempts, poses=ep.poses.tolist(), message=ep.message,
-                           parameters={k: v for k, v in params.items() if k != "file"})
+        runs[label] = _path_run(ep, heat, params)
     paths_over_heatmap(folder / "exp4_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
                        start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI")
