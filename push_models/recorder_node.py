@@ -16,7 +16,8 @@ publisher is reliable (else BEST_EFFORT), TRANSIENT_LOCAL if every publisher is 
 KEEP_LAST ``qos_depth``. The offered profiles are stored in the bag.
 
 Publishes ``~/status`` (diagnostic_msgs/DiagnosticStatus, e.g. /recorder/status) after every
-flush: level OK or ERROR, the bag path, received and written counts per topic. It is the
+flush: level OK or ERROR, the bag path, received and written counts and matched publishers per
+topic. It is the
 recorder's heartbeat: collector_node pauses its pushes when it stops.
 """
 from __future__ import annotations
@@ -229,9 +230,12 @@ class RecorderNode(Node):
                       "not written" if self.write_errors else "flush failed")
         st.values = [KeyValue(key="path", value=str(self.writer.path))]
         for topic in sorted(set(self.wanted) | set(self.received)):
+            sub = self._subs.get(topic)
             st.values += [KeyValue(key=f"{topic} received", value=str(self.received[topic])),
                           KeyValue(key=f"{topic} written",
-                                   value=str(self.writer.counts.get(topic, 0)))]
+                                   value=str(self.writer.counts.get(topic, 0))),
+                          KeyValue(key=f"{topic} publishers",
+                                   value=str(sub.get_publisher_count() if sub else 0))]
         self._status_pub.publish(st)
 
     def finish(self) -> int:

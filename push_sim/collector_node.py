@@ -138,6 +138,7 @@ class CollectorNode(Node):
         self.recorder = gp("wait_for_recorder").strip()
         self.recorder_timeout = float(gp("recorder_timeout"))
         self._heartbeat: Optional[float] = None   # monotonic time of the last recorder status
+        self._matched_beats = 0   # heartbeats in a row that report both topics matched
         if self.recorder:
             name = self.recorder if self.recorder.startswith("/") else "/" + self.recorder
             self.create_subscription(DiagnosticStatus, name + "/status", self._on_heartbeat, 10)
@@ -219,9 +220,16 @@ class CollectorNode(Node):
 
     def _on_heartbeat(self, msg: DiagnosticStatus) -> None:
         """The recorder flushed just before sending this: results that came more than
-        HEARTBEAT_MARGIN before it are on its disk."""
+        HEARTBEAT_MARGIN before it are on its disk. It also says whether the recorder has matched
+        publishers on both topics (a restarted recorder needs a moment to subscribe, while the
+        killed one still looks subscribed in the DDS graph); two such heartbeats in a row count
+        as matched."""
         now = time.monotonic()
         self._heartbeat = now
+        values = {kv.key: kv.value for kv in msg.values}
+        matched = all(values.get(f"{t} publishers", "0") not in ("", "0")
+                      for t in ("/push_command", "/push_result"))
+        self._matched_beats = self._matched_beats + 1 if matched else 0
         self._unconfirmed = [t for t in self._unconfirmed if t > now - HEARTBEAT_MARGIN]
 
     def _recorder_missing(self) -> str:
@@ -232,6 +240,9 @@ class CollectorNode(Node):
             age = time.monotonic() - self._heartbeat
             if age > self.recorder_timeout:
                 return f"a status heartbeat from {self.recorder} (none for {age:.1f} s)"
+            if self._matched_beats < 2:
+                return f"{self.recorder} matching /push_command and /push_result"
+            return ""
         try:
             subs = {name for name, _ in self.get_subscriber_names_and_types_by_node(
                 self.recorder, "/")}

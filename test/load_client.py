@@ -29,6 +29,16 @@ def main(index: int, n_requests: int) -> dict:
         if not cli.wait_for_service(timeout_sec=30.0):
             errors.append("service not available")
             return {"latencies": lat, "errors": errors, "retries": retries}
+        # A reply to a request sent before the server's reply writer has matched this client
+        # is lost (wait_for_service only sees the request side): warm up until one is answered.
+        warm = PredictPush.Request(states=to_field(np.zeros((1, 3))),
+                                   actions=to_field(np.array([[1.0, 0.0, 0.5]])))
+        for _ in range(30):
+            future = cli.call_async(warm)
+            ex.spin_until_future_complete(future, timeout_sec=1.0)
+            if future.result() is not None:
+                break
+            cli.remove_pending_request(future)
         for k in range(n_requests):
             s = np.column_stack([rng.uniform(0.55, 0.7, 150), rng.uniform(-0.4, -0.1, 150),
                                  np.full(150, float(k))])
