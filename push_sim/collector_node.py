@@ -115,7 +115,7 @@ class CollectorNode(Node):
         d("wait_for_recorder", "", ParameterDescriptor(
             description="node name of a recorder to wait for before the first push and to "
                         "pause for whenever it is gone (empty: do not wait)", **ro))
-        d("recorder_timeout", 2.0, ParameterDescriptor(
+        d("recorder_timeout", 5.0, ParameterDescriptor(
             description="seconds without the recorder's status heartbeat after which it counts "
                         "as gone (only once a heartbeat has been seen)",
             floating_point_range=_float_range(0.1, 600.0)))

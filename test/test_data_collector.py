@@ -74,7 +74,7 @@ def test_recorder_killed_mid_collection_pauses_the_collector_until_a_new_recorde
     commands = graph.collect(PushCommand, "/push_command")
     col = launch.start("collector_node", params={
         "pushes": 60, "seed": 4, "reset_every": 10, "wait_for_recorder": "recorder",
-        "log_every": 10, "startup_timeout": 30.0})
+        "recorder_timeout": 2.0, "log_every": 10, "startup_timeout": 30.0})
     assert wait_until(lambda: readable(first) >= 10, timeout=60.0), col.log()
     rec.stop(sig=signal.SIGKILL)
     assert wait_until(lambda: "recorder lost" in col.log(), timeout=30.0), col.log()
