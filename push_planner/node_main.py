@@ -3,11 +3,19 @@
 ``main`` of each node builds its node (after ``rclpy.init``) and hands it to :func:`spin`, which
 spins it in a MultiThreadedExecutor until SIGINT or an external shutdown, then calls the node's
 ``shutdown()`` (if it has one: it stops the node's own threads), destroys it and shuts rclpy down.
+If the process has not ended ``EXIT_GRACE`` s after the stop began (a thread blocked in a callback
+or in DDS), faulthandler prints every thread's stack to the log and ends it with status 1, so a
+stop never hangs and the log says where it was stuck.
 """
 from __future__ import annotations
 
+import faulthandler
+
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+
+EXIT_GRACE = 10.0   # s from the stop (SIGINT or external shutdown) to a forced exit
 
 
 def spin(node, num_threads: int = 3) -> None:
@@ -18,6 +26,9 @@ def spin(node, num_threads: int = 3) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # Armed until the interpreter exits: it also covers non-daemon threads that would keep
+        # the process alive after this function returns.
+        faulthandler.dump_traceback_later(EXIT_GRACE, exit=True)
         stop = getattr(node, "shutdown", None)
         if callable(stop):
             stop()

@@ -392,7 +392,14 @@ class ExecutorNode(Node):
         future = self._execute.call_async(request)
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
+        deadline = time.monotonic() + timeout
+        while not done.wait(0.1) and not self._shutting_down and time.monotonic() < deadline:
+            pass
+        if self._shutting_down and not done.is_set():
+            future.cancel()
+            return self._result(cmd, PushResult.STATUS_EXECUTION_FAILED,
+                                "executor shutting down while the arm moved", before, before)
+        if not done.is_set():
             future.cancel()
             return self._result(cmd, PushResult.STATUS_EXECUTION_FAILED,
                                 f"the arm did not finish within {timeout:.0f} s", before, before)

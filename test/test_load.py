@@ -5,6 +5,8 @@
 push_models.service_qos.PREDICT_QOS (KEEP_LAST 100: with the default 10, about 1 % of replies
 were lost under this load). Each client first warms up until one reply comes back. A request
 whose answer does not come within 5 s is sent again once and counted; at most 1 % may need it.
+The client keeps listening for the first reply, so a late reply (repaired by the reliable
+protocol) is told apart from one that never comes; both numbers are printed.
 """
 import json
 import os
@@ -32,11 +34,12 @@ def test_eight_concurrent_clients_get_every_answer(launch, tmp_path):
                                     name=f"load_client_{i}") for i in range(CLIENTS)]
     assert wait_until(lambda: not any(c.alive() for c in clients), 60.0 + REQUESTS * 1.0), \
         [c.log()[-500:] for c in clients]
-    out = {}
+    out, lost = {}, 0
     for i, c in enumerate(clients):
         assert c.popen.returncode == 0, c.log()[-2000:]
         d = json.loads(c.log().strip().splitlines()[-1])
         out[i] = (d["latencies"], d["errors"], d["retries"])
+        lost += len(d["lost"])
     errors = [e for _, errs, _ in out.values() for e in errs]
     assert not errors, errors[:5]
     lat = np.concatenate([np.array(v) for v, _, _ in out.values()]) * 1e3
@@ -48,7 +51,8 @@ def test_eight_concurrent_clients_get_every_answer(launch, tmp_path):
         f"{retried} replies lost: {[(i, r) for i, (_, _, r) in out.items() if r]}"
     print(f"\n{CLIENTS} clients x {REQUESTS} requests (N = 150): p50 "
           f"{np.percentile(lat, 50):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms, "
-          f"{retried} answered only after a retry")
+          f"{retried} not answered within 5 s and sent again, {lost} of them never answered "
+          f"(the rest late, not lost)")
     assert server.alive()
     assert server.stop() == 0
 

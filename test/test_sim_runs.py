@@ -1,12 +1,15 @@
 """Topic-level tests that need fresh simulator processes: reproducibility across runs, a box
-pushed off a (small) table, and scripts/launch_sim.sh start-up and shutdown."""
+pushed off a (small) table, scripts/launch_sim.sh start-up and shutdown, and an executor
+stopped in the middle of a push."""
 import os
 import re
 import signal
+import time
 
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from push_interfaces.msg import PushCommand, PushResult
@@ -110,3 +113,23 @@ def test_launch_script_fails_when_a_node_dies(launch):
     assert wait_until(lambda: not script.alive(), 60.0), script.log()
     assert script.popen.returncode == 1
     assert "sim_node" in script.log() and "would not lie on the table" in script.log()
+
+
+def test_executor_stopped_mid_push_exits_promptly(launch, graph):
+    # Real time: a 0.12 m push takes seconds of wall time, so SIGINT lands while the arm moves
+    # (the executor's push thread is waiting on the sim's trajectory service).
+    joints = graph.collect(JointState, "/joint_states")
+    results = graph.collect(PushResult, "/push_result")
+    pub = graph.publisher(PushCommand, "/push_command")
+    sim, ex = start_pair(launch, {"real_time_factor": 1.0}, "slow")
+    assert wait_until(lambda: pub.get_subscription_count() == 1, 30.0), ex.log()[-2000:]
+    assert joints.wait_count(3, timeout=30.0), sim.log()[-2000:]
+    pub.publish(PushCommand(id=1, direction_x=1.0, direction_y=0.0, contact=0.5, push_length=0.12))
+    start = list(joints.last.position)
+    assert joints.wait_for(lambda m: max(abs(a - b) for a, b in zip(m[-1].position, start)) > 1e-3,
+                           30.0), ex.log()[-2000:]   # the arm is moving
+    assert not any(r.command.id == 1 for r in results.messages)
+    t0 = time.monotonic()
+    assert ex.stop(timeout=20.0) == 0, ex.log()[-3000:]
+    assert time.monotonic() - t0 < 5.0, ex.log()[-3000:]
+    assert sim.alive()
