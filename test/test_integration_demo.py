@@ -33,3 +33,21 @@ def test_demo_unknown_option_prints_usage(tmp_path):
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2
     assert "unknown option '--frobnicate'" in r.stderr and "Usage" in r.stderr
+
+
+def test_demo_failing_step_is_named_with_its_log(launch, tmp_path):
+    # The data folder cannot be created (a file stands where its parent should be): the
+    # collection step fails; the demo names it, points at its log and exits 1.
+    (tmp_path / "not_a_dir").write_text("")
+    out = tmp_path / "results"
+    env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
+    demo = launch.start_command(
+        ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data",
+         str(tmp_path / "not_a_dir" / "data"), "--pushes", "5", "--workers", "1"], "demo_fail",
+        env=env)
+    assert wait_until(lambda: not demo.alive(), 120.0), demo.log()[-3000:]
+    log = demo.log()
+    assert demo.popen.returncode == 1, log[-3000:]
+    assert "demo: step 'collect' failed: exit code" in log, log[-3000:]
+    collect_log = out / "logs" / "collect.log"
+    assert f"demo: its log is {collect_log}" in log and collect_log.stat().st_size > 0

@@ -1,0 +1,42 @@
+"""Experiment 1 lesions with the target x_{t+1} in the world frame (absolute) instead of
+the box-frame change. Heat map = mean over action/yaw samples of sqrt(var_x + var_y) of the raw
+model output (total and epistemic).
+
+Run: python -m bench.exp1_checks.world_frame_target '{"centre": [0.60, 0.68, -0.30, -0.18]}' 1000
+"""
+import json
+import sys
+
+import numpy as np
+import torch
+from push_models.dataset import read_transitions
+from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.gp import GPConfig, GaussianProcessModel as GPModel
+from push_planner.experiments import TABLE_X, TABLE_Y
+from push_planner.launching import ROOT
+torch.manual_seed(0)
+lesions = json.loads(sys.argv[1]); epochs = int(sys.argv[2])
+data, _ = read_transitions([ROOT / 'data' / 'exp1'])
+rng = np.random.default_rng(0)
+R, A = 30, 32
+xs = np.linspace(*TABLE_X, R); ys = np.linspace(*TABLE_Y, R)
+acts = rng.normal(size=(A, 2)); acts /= np.linalg.norm(acts, axis=1, keepdims=True)
+acts = np.column_stack([acts, rng.uniform(0, 1, A)]); yaws = rng.uniform(-np.pi, np.pi, A)
+gx, gy = np.meshgrid(xs, ys, indexing="xy")
+S = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), A, 0)
+S = np.column_stack([S, np.tile(yaws, R * R)]); U = np.tile(acts, (R * R, 1))
+inside_cell = lambda reg: ((gx >= reg[0]) & (gx <= reg[1]) & (gy >= reg[2]) & (gy <= reg[3]))
+for name, reg in lesions.items():
+    kept, removed = data.lesion([tuple(reg)])
+    X = kept.inputs(); Y = kept.next_states.copy()
+    for kind in ("emdn", "gp"):
+        m = EnsembleMDN(EMDNConfig(epochs=epochs)) if kind == "emdn" else GPModel(GPConfig())
+        m.fit(X, Y)
+        _, var, epi = m.predict_delta(torch.tensor(S), torch.tensor(U))
+        out = []
+        for lab, v in (("total", var), ("epistemic", epi)):
+            v = v.double().numpy()
+            sig = np.sqrt(v[:, 0] + v[:, 1]).reshape(R * R, A).mean(1).reshape(R, R)
+            ins = inside_cell(reg)
+            out.append(f"{lab} {sig[ins].mean()*1e3:.1f}/{sig[~ins].mean()*1e3:.1f}={sig[ins].mean()/sig[~ins].mean():.2f}")
+        print(name, reg, removed, kind, *out, flush=True)
