@@ -2,7 +2,8 @@
 same pose, in the pybullet world alone (no nodes).
 
 Run: python -m bench.exp1_checks.rough_patch_spread '{"rough_friction": [0.02, 2.0]}' 10
-(the JSON overrides NoiseConfig fields; {} for the defaults).
+(the JSON overrides NoiseConfig fields, {} for the defaults; an optional third argument, JSON
+too, overrides WorldConfig fields, e.g. '{"pusher_box_friction": 0.05}').
 """
 import json
 import sys
@@ -17,7 +18,9 @@ from push_sim.world import PushWorld
 
 kw = json.loads(sys.argv[1]) if len(sys.argv) > 1 else {}
 n = int(sys.argv[2]) if len(sys.argv) > 2 else 12
-cfg = WorldConfig(noise=replace(NoiseConfig(), **{k: tuple(v) if isinstance(v, list) else v for k, v in kw.items()}))
+world_kw = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
+cfg = WorldConfig(noise=replace(NoiseConfig(), **{k: tuple(v) if isinstance(v, list) else v
+                                                  for k, v in kw.items()}), **world_kw)
 kin = BaxterKinematics()
 patch = cfg.noise.rough_patch
 starts = {"inside": [sum(patch.x) / 2, sum(patch.y) / 2, 0.0], "outside": [0.60, -0.42, 0.0]}
