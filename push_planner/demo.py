@@ -29,7 +29,7 @@ import numpy as np
 
 from push_planner.episodes import EpisodeClient, weighted_cost
 from push_planner.figures import push_sequence_figure
-from push_planner.launching import ROOT, Launcher, exit_on_sigterm
+from push_planner.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
 
 LOG = logging.getLogger("demo")
 Q_TABLE = (1.5, 1.5, 0.01)  # the paper's Experiment 2 Q: Table I's weighted error
@@ -208,6 +208,7 @@ def render_strip(args, out: Path, row: dict) -> Path:
 
 def main(argv=None) -> int:
     exit_on_sigterm()  # a terminated run still stops the nodes it started
+    restore_sigint()   # and the steps it starts can be stopped with SIGINT
     p = argparse.ArgumentParser(prog="demo.sh", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=str(ROOT / "results" / "demo"), help="results folder")
     p.add_argument("--data", default=str(ROOT / "data" / "demo"), help="bag folder (reused)")

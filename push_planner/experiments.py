@@ -26,7 +26,7 @@ import numpy as np
 from push_planner import demo
 from push_planner.demo import StepFailed, run_logged, say
 from push_planner.episodes import weighted_cost
-from push_planner.launching import ROOT, Launcher, exit_on_sigterm
+from push_planner.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
 
 TABLE_X, TABLE_Y = (0.53, 0.74), (-0.52, 0.02)   # heat-map extent: the box workspace and a margin
 LESIONS = {
@@ -354,6 +354,7 @@ def _paths_md(title, runs, baselines: dict) -> str:
 
 
 def main(argv=None) -> int:
+    restore_sigint()
     exit_on_sigterm()  # a terminated run still stops the nodes it started
     p = argparse.ArgumentParser(prog="experiments.sh", description=__doc__.split("\n\n")[0])
     p.add_argument("which", choices=("exp1", "exp2", "exp3", "exp4", "all"))

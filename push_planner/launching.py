@@ -11,6 +11,7 @@ import atexit
 import os
 import signal as _signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 from typing import Optional
@@ -110,6 +111,19 @@ class NodeProcess:
         return False
 
 
+def restore_sigint() -> None:
+    """Give SIGINT back its default meaning if this process started with it ignored.
+
+    A process started in the background of a non-interactive shell (as CI runners start test
+    suites) begins with SIGINT ignored, Python then leaves it ignored, and every process it
+    starts inherits that across exec: a launcher script cannot even trap it (bash refuses to
+    trap a signal ignored on entry), so the SIGINT that should stop it and its nodes is lost.
+    Called by :class:`Launcher`; call it before starting processes some other way."""
+    if (threading.current_thread() is threading.main_thread()
+            and _signal.getsignal(_signal.SIGINT) == _signal.SIG_IGN):
+        _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+
+
 def exit_on_sigterm() -> None:
     """Make SIGTERM (and SIGHUP) raise SystemExit in the main thread, so that ``finally`` blocks
     and :meth:`Launcher.stop_all` run and no started node outlives a terminated script (Python's
@@ -129,6 +143,7 @@ class Launcher:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
         self.processes: list[NodeProcess] = []
+        restore_sigint()
         atexit.register(self.stop_all)
 
     def start(self, exe: str, params: Optional[dict] = None, args: Optional[list[str]] = None,

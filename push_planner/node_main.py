@@ -1,8 +1,13 @@
-"""The one way our multi-threaded nodes run and stop (ROS glue; STYLE 2).
+"""The one way our nodes run and stop (ROS glue; STYLE 2).
 
 ``main`` of each node builds its node (after ``rclpy.init``) and hands it to :func:`spin`, which
-spins it in a MultiThreadedExecutor until SIGINT or an external shutdown, then calls the node's
-``shutdown()`` (if it has one: it stops the node's own threads), destroys it and shuts rclpy down.
+spins it until SIGINT, SIGTERM or an external shutdown, then calls the node's ``shutdown()`` (if
+it has one: it stops the node's own threads), destroys it and shuts rclpy down.
+
+Stopping does not rely on rclpy's own SIGINT handling: with it, an executor_node that was
+SIGINTed while it took its 200 messages a second was seen to go on spinning (its context never
+shut down, no KeyboardInterrupt), and had to be killed. Here SIGINT and SIGTERM set a flag, and
+the executor waits at most ``SPIN_PERIOD`` s at a time, so the flag is seen within that.
 If the process has not ended ``EXIT_GRACE`` s after the stop began (a thread blocked in a callback
 or in DDS), faulthandler prints every thread's stack to the log and ends it with status 1, so a
 stop never hangs and the log says where it was stuck.
@@ -10,28 +15,42 @@ stop never hangs and the log says where it was stuck.
 from __future__ import annotations
 
 import faulthandler
+import signal
+import threading
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
+from rclpy.signals import uninstall_signal_handlers
 
-
-EXIT_GRACE = 10.0   # s from the stop (SIGINT or external shutdown) to a forced exit
+SPIN_PERIOD = 0.1   # s, the longest wait before the stop flag is looked at again
+EXIT_GRACE = 10.0   # s from the stop (signal or external shutdown) to a forced exit
 
 
 def spin(node, num_threads: int = 3) -> None:
-    executor = MultiThreadedExecutor(num_threads=num_threads)
+    """Spin ``node`` (``num_threads`` > 1: a MultiThreadedExecutor, 1: single-threaded)."""
+    executor = (MultiThreadedExecutor(num_threads=num_threads) if num_threads > 1
+                else SingleThreadedExecutor())
     executor.add_node(node)
+    stop = threading.Event()
+    uninstall_signal_handlers()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     try:
-        executor.spin()
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - an RCLError when the context ended under the wait
+        if node.context.ok() and not stop.is_set():
+            raise
     finally:
         # Armed until the interpreter exits: it also covers non-daemon threads that would keep
         # the process alive after this function returns.
         faulthandler.dump_traceback_later(EXIT_GRACE, exit=True)
-        stop = getattr(node, "shutdown", None)
-        if callable(stop):
-            stop()
+        shutdown = getattr(node, "shutdown", None)
+        if callable(shutdown):
+            shutdown()
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()

@@ -457,7 +457,7 @@ class ExecutorNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = ExecutorNode()
-    spin(node, num_threads=3)
+    spin(node, num_threads=1)  # every callback is short: one thread costs a fifth of the CPU
 
 
 if __name__ == "__main__":

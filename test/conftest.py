@@ -20,6 +20,13 @@ else:
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
 
 
+def pytest_configure(config):
+    # A suite started in the background (CI) begins with SIGINT ignored, and every process a
+    # test starts would inherit that: scripts could not be stopped with SIGINT.
+    from push_planner.launching import restore_sigint
+    restore_sigint()
+
+
 def pytest_report_header(config):
     return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")

@@ -46,3 +46,12 @@ def test_sigterm_on_a_launching_script_stops_its_nodes(tmp_path):
         for pid in (node_pid, proc.pid):
             if pid and not _gone(pid):
                 os.killpg(pid, signal.SIGKILL)
+
+
+def test_restore_sigint_undoes_an_inherited_ignore():
+    code = ("import signal; from push_planner.launching import restore_sigint; "
+            "print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN); restore_sigint(); "
+            "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)")
+    out = subprocess.run(["bash", "-c", "trap '' INT; exec \"$@\"", "x", sys.executable, "-c", code],
+                         capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["True", "True"], out.stdout + out.stderr

@@ -87,10 +87,15 @@ def test_box_pushed_off_small_table_reported(launch, graph):
     assert sim.alive() and ex.alive()
 
 
-def test_launch_script_starts_and_stops_both_nodes(launch, graph):
+@pytest.mark.parametrize("sigint_ignored", [False, True])
+def test_launch_script_starts_and_stops_both_nodes(launch, graph, sigint_ignored):
+    # sigint_ignored: started as a CI runner or a background shell starts it, with SIGINT
+    # ignored; the script must still stop (and stop its nodes) on SIGINT.
     poses = graph.collect(PoseStamped, "/box/pose")
-    script = launch.start_command(["bash", str(ROOT / "scripts" / "launch_sim.sh"),
-                                   "--sim-param", "noise:=false"], name="launch_sim")
+    cmd = ["bash", str(ROOT / "scripts" / "launch_sim.sh"), "--sim-param", "noise:=false"]
+    if sigint_ignored:
+        cmd = ["bash", "-c", "trap '' INT; exec \"$@\"", "ignore_sigint"] + cmd
+    script = launch.start_command(cmd, name="launch_sim")
     assert script.wait_for_log("executor_node pid", timeout=30.0), script.log()
     pids = [int(p) for p in re.findall(r"pid (\d+)", script.log())[:2]]
     assert len(pids) == 2
