@@ -240,7 +240,10 @@ class CollectorNode(Node):
             age = time.monotonic() - self._heartbeat
             if age > self.recorder_timeout:
                 return f"a status heartbeat from {self.recorder} (none for {age:.1f} s)"
-            if self._matched_beats < 2:
+            # Matched publishers gate resuming after a loss only: a restarted recorder needs a
+            # moment to subscribe. While recording goes on, a heartbeat that reports a topic
+            # unmatched for a moment (seen on a loaded machine) is no loss: its counts go on.
+            if self._recorder_gone_since is not None and self._matched_beats < 2:
                 return f"{self.recorder} matching /push_command and /push_result"
             return ""
         try:
@@ -261,6 +264,7 @@ class CollectorNode(Node):
         if missing:
             if self._recorder_gone_since is None:
                 self._recorder_gone_since = now
+                self._matched_beats = 0   # only heartbeats after the loss count for resuming
                 lost = len(self._unconfirmed)
                 self._unconfirmed = []
                 # successes the recorder never confirmed on disk do not count
