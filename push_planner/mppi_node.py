@@ -112,6 +112,11 @@ class MPPINode(Node):
         self._declare("busy_backoff", 0.3, "Seconds to wait before replanning after the executor "
                       "refused a push as busy (another planner's push is running).",
                       floats=(0.0, 60.0))
+        self._declare("replan_distance", 0.005, "If the box moved more than this (m) while a "
+                      "push was being planned (reset, knocked), the plan is dropped and made again "
+                      "from where the box is.", floats=(0.0, 1.0))
+        self._declare("replan_angle", 0.05, "The same for the box's turn (rad).",
+                      floats=(0.0, 3.2))
         self._declare("workspace", [0.40, 1.10, -0.80, 0.40], "Goals outside [x_min, x_max, "
                       "y_min, y_max] (world, m) are refused.")
         self._declare("wait_for_waypoints", 0.0, "After a new goal, wait up to this many seconds "
@@ -437,6 +442,18 @@ class MPPINode(Node):
             self._wait(lambda: self._stop.is_set(), 1.0)
             return
         plan_time = time.perf_counter() - t0
+        with self._lock:
+            now = None if self._pose is None else self._pose.copy()
+        if now is not None:
+            moved = float(np.hypot(*(now[:2] - pose[:2])))
+            turned = abs(float(wrap_angle(now[2] - pose[2])))
+            if moved > self._p("replan_distance") or turned > self._p("replan_angle"):
+                # Planned from a pose the box has left: do not send it; plan again (the
+                # shifted action sequence stays as the warm start).
+                self._mppi.push_count = max(0, self._mppi.push_count - 1)
+                self.get_logger().info(f"the box moved {moved:.3f} m, {turned:.3f} rad while "
+                                       "the push was planned; planning again from where it is")
+                return
         if self._p("publish_rollouts"):
             self._publish_rollouts(pose)
         with self._lock:

@@ -90,9 +90,16 @@ def test_sim_reset_while_planning_replans_from_the_new_pose(launch, graph):
     send_goal(graph)
     assert results.wait_count(1, 120.0), planner.log()[-2000:]
     new_pose = (0.58, -0.42, 0.3)
-    response = graph.call(reset, ResetBox.Request(pose=list(new_pose)), timeout=60.0)
-    assert response is not None and response.success, response
     after = len(rollouts)
+    # The sim refuses a reset while the arm moves: then try again once that push has ended.
+    for _attempt in range(10):
+        done = len(results)
+        response = graph.call(reset, ResetBox.Request(pose=list(new_pose)), timeout=60.0)
+        assert response is not None, "no answer from /sim/reset_box"
+        if response.success or "running" not in response.message:
+            break
+        assert results.wait_count(done + 1, 60.0), planner.log()[-2000:]
+    assert response.success, response
 
     def planned_from_new_pose(msgs):
         return any(math.hypot(x - new_pose[0], y - new_pose[1]) < 0.01
