@@ -529,4 +529,4 @@ def main(args=None):
     set_torch_threads()
     rclpy.init(args=args)
     node = MPPINode()
-    spin(node, num_threads=1)  # every callback is short: one thread costs a fifth of the CPU
+    spin(node, num_threads=1)  # every callback is short: one thread is enough
