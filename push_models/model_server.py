@@ -18,12 +18,12 @@ from collections import deque
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult, IntegerRange
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from push_models.base import set_torch_threads
+from push_planner.node_main import spin
 from push_interfaces.srv import PredictPush
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 from push_models.service_qos import PREDICT_QOS
@@ -192,10 +192,4 @@ def main(args=None):
     set_torch_threads()
     rclpy.init(args=args)
     node = ModelServer()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin(node, num_threads=1)  # one request at a time: the model is not shared across threads
