@@ -12,6 +12,7 @@ import json
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,9 @@ def test_eight_concurrent_clients_get_every_answer(launch, tmp_path):
     # in some suite runs, none in 8 x 1000 alone), so retries are bounded, not forbidden.
     assert retried <= 0.01 * CLIENTS * REQUESTS, \
         f"{retried} replies lost: {[(i, r) for i, (_, _, r) in out.items() if r]}"
+    if retried:  # shown in the warnings summary, also without -s (CI logs)
+        warnings.warn(f"{retried} PredictPush requests not answered within 5 s and sent again, "
+                      f"{lost} of them never answered")
     print(f"\n{CLIENTS} clients x {REQUESTS} requests (N = 150): p50 "
           f"{np.percentile(lat, 50):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms, "
           f"{retried} not answered within 5 s and sent again, {lost} of them never answered "
