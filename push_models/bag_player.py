@@ -179,7 +179,10 @@ class BagPlayerNode(Node):
                     return False
                 now = time.monotonic()
                 if self.clock and now >= next_clock:
-                    self._publish_clock(t0_bag + int((now - t0_wall) * self.rate * 1e9))
+                    # Never past the message that is due: a late wake-up (loaded machine) would
+                    # otherwise run the clock ahead of messages not yet published.
+                    self._publish_clock(min(stamp, t0_bag + int((now - t0_wall) * self.rate
+                                                                * 1e9)))
                     next_clock += self.clock_period
                 if now >= due:
                     break
