@@ -492,6 +492,11 @@ class MPPI:
         self.push_count += 1
         return u0.numpy().astype(np.float64)
 
+    def retract_push(self) -> None:
+        """The push of the last :meth:`step` was not sent: it does not count on the gamma
+        schedule's clock (the shifted sequence stays as the warm start)."""
+        self.push_count = max(0, self.push_count - 1)
+
     def _avoid_excluded(self, u0: torch.Tensor) -> torch.Tensor:
         r = self._config.exclusion_radius
         if float(torch.cdist(u0.view(1, 3), self._excluded).min()) >= r:

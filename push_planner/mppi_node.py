@@ -395,8 +395,7 @@ class MPPINode(Node):
         goal = task.goal
         cost = self.goal_cost(pose, goal)
         target, index = self._current_target(task, pose)
-        pos_err = float(np.hypot(*(pose[:2] - goal[:2])))
-        ang_err = abs(float(wrap_angle(pose[2] - goal[2])))
+        pos_err, ang_err = _pose_gap(pose, goal)
         common = dict(goal=goal.tolist(), target=target.tolist(), waypoint_index=index,
                       pushes=task.pushes, cost=cost)
         if index < 0 and pos_err <= self._p("position_tolerance") \
@@ -436,7 +435,7 @@ class MPPINode(Node):
             action = self._mppi.step(pose, target)
             sigma = self._mppi.chosen_uncertainty()
         except ModelUnavailable as exc:
-            self._mppi.push_count = max(0, self._mppi.push_count - 1)
+            self._mppi.retract_push()
             self._set_status(PlannerStatus.PHASE_WAITING_FOR_MODEL, str(exc), **common)
             self.get_logger().warning(f"model unavailable: {exc}", throttle_duration_sec=5.0)
             self._wait(lambda: self._stop.is_set(), 1.0)
@@ -445,12 +444,10 @@ class MPPINode(Node):
         with self._lock:
             now = None if self._pose is None else self._pose.copy()
         if now is not None:
-            moved = float(np.hypot(*(now[:2] - pose[:2])))
-            turned = abs(float(wrap_angle(now[2] - pose[2])))
+            moved, turned = _pose_gap(now, pose)
             if moved > self._p("replan_distance") or turned > self._p("replan_angle"):
-                # Planned from a pose the box has left: do not send it; plan again (the
-                # shifted action sequence stays as the warm start).
-                self._mppi.push_count = max(0, self._mppi.push_count - 1)
+                # Planned from a pose the box has left: do not send it; plan again.
+                self._mppi.retract_push()
                 self.get_logger().info(f"the box moved {moved:.3f} m, {turned:.3f} rad while "
                                        "the push was planned; planning again from where it is")
                 return
@@ -523,6 +520,11 @@ class MPPINode(Node):
         with self._lock:
             self._wake.notify_all()
         self._thread.join(timeout=5.0)
+
+
+def _pose_gap(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Distance (m) and absolute wrapped angle (rad) between two poses (x, y, theta)."""
+    return float(np.hypot(*(a[:2] - b[:2]))), abs(float(wrap_angle(a[2] - b[2])))
 
 
 def main(args=None):

@@ -16,9 +16,7 @@
 # Exit status: 0 done; 1 a process failed (the message names it and its log); 2 bad usage.
 # Everything started is stopped on exit, Ctrl-C or SIGTERM.
 set -euo pipefail
-# Started with SIGINT ignored (in the background of a non-interactive shell, as CI runners do),
-# bash could not trap it: run again with SIGINT at its default, so that SIGINT stops what we start.
-if trap -p INT | grep -q "''"; then exec env --default-signal=INT bash "$0" "$@"; fi
+. "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { sed -n "2,8p" "$0" | sed "s/^# \{0,1\}//" >&2; exit "${1:-2}"; }

@@ -10,9 +10,7 @@
 # Ctrl-C or SIGTERM stops both (SIGINT to each process group, then SIGKILL after 10 s).
 # Exit status: 0 after a clean stop; 1 if a node died or did not stop cleanly; 2 for bad usage.
 set -uo pipefail
-# Started with SIGINT ignored (in the background of a non-interactive shell, as CI runners do),
-# bash could not trap it: run again with SIGINT at its default, so that SIGINT stops what we start.
-if trap -p INT | grep -q "''"; then exec env --default-signal=INT bash "$0" "$@"; fi
+. "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"

@@ -9,9 +9,7 @@
 # Needs a running graph (scripts/launch_sim.sh and scripts/serve_model.sh in the same
 # ROS_DOMAIN_ID). Everything this script starts is stopped when it ends.
 set -euo pipefail
-# Started with SIGINT ignored (in the background of a non-interactive shell, as CI runners do),
-# bash could not trap it: run again with SIGINT at its default, so that SIGINT stops what we start.
-if trap -p INT | grep -q "''"; then exec env --default-signal=INT bash "$0" "$@"; fi
+. "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
 goal=() optimise=0 params_file="" timeout_s=600 extra=()

@@ -3,9 +3,7 @@
 #   scripts/serve_model.sh MODEL_FILE|physics [extra ROS parameters, e.g. max_rows:=5000]
 # Exits with model_server's exit code (0 after a clean shutdown).
 set -euo pipefail
-# Started with SIGINT ignored (in the background of a non-interactive shell, as CI runners do),
-# bash could not trap it: run again with SIGINT at its default, so that SIGINT stops what we start.
-if trap -p INT | grep -q "''"; then exec env --default-signal=INT bash "$0" "$@"; fi
+. "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 if [ $# -lt 1 ] || [ "$1" = "-h" ] || [ "$1" = "--help" ]; then
   sed -n '2,4p' "$0"; [ $# -ge 1 ] && exit 0 || exit 2

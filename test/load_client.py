@@ -67,7 +67,7 @@ def main(index: int, n_requests: int) -> dict:
             lat.append(time.perf_counter() - t0)
         # Give each first request that needed a retry 5 s more: a reply that comes is late, one
         # that does not is lost.
-        deadline = time.monotonic() + (5.0 if any(not f.done() for _, f in stale) else 0.0)
+        deadline = time.monotonic() + 5.0
         while any(not f.done() for _, f in stale) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         lost = [k for k, f in stale if not f.done()]

@@ -12,6 +12,7 @@ import torch
 from push_models.dataset import read_transitions
 from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.gp import GPConfig, GaussianProcessModel as GPModel
+from push_models.heatmap_cli import region_ratio
 from push_planner.experiments import TABLE_X, TABLE_Y
 from push_planner.launching import ROOT
 torch.manual_seed(0)
@@ -25,7 +26,6 @@ acts = np.column_stack([acts, rng.uniform(0, 1, A)]); yaws = rng.uniform(-np.pi,
 gx, gy = np.meshgrid(xs, ys, indexing="xy")
 S = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), A, 0)
 S = np.column_stack([S, np.tile(yaws, R * R)]); U = np.tile(acts, (R * R, 1))
-inside_cell = lambda reg: ((gx >= reg[0]) & (gx <= reg[1]) & (gy >= reg[2]) & (gy <= reg[3]))
 for name, reg in lesions.items():
     kept, removed = data.lesion([tuple(reg)])
     X = kept.inputs(); Y = kept.next_states.copy()
@@ -37,6 +37,7 @@ for name, reg in lesions.items():
         for lab, v in (("total", var), ("epistemic", epi)):
             v = v.double().numpy()
             sig = np.sqrt(v[:, 0] + v[:, 1]).reshape(R * R, A).mean(1).reshape(R, R)
-            ins = inside_cell(reg)
-            out.append(f"{lab} {sig[ins].mean()*1e3:.1f}/{sig[~ins].mean()*1e3:.1f}={sig[ins].mean()/sig[~ins].mean():.2f}")
+            r = region_ratio(sig, xs, ys, [tuple(reg)])
+            out.append(f"{lab} {r['mean_inside']*1e3:.1f}/{r['mean_outside']*1e3:.1f}"
+                       f"={r['ratio']:.2f}")
         print(name, reg, removed, kind, *out, flush=True)
