@@ -2,9 +2,11 @@
 bag size per 1000 pushes (extrapolated), through scripts/collect.sh with the real simulation.
 
     python bench/bench_collect.py [--pushes 40] [--workers 1 2] [--storage mcap]
-                                  [--compression none|zstd] [--keep DIR] [--json FILE]
+                                  [--compression none|zstd] [--worlds baxter planar]
+                                  [--keep DIR] [--json FILE]
 
-For each worker count it runs ``scripts/collect.sh --pushes P --workers K`` once and reports:
+For each world and worker count it runs ``scripts/collect.sh --pushes P --workers K --world W``
+once and reports (with both worlds, also the planar world's rate over the Baxter world's):
   * end-to-end: P / (wall time of the whole script, start-up and shutdown included);
   * collecting: P / (time from the first collector starting to push to the last one finishing),
     from the collectors' logs (the sustained rate a long collection approaches);
@@ -45,10 +47,10 @@ def _collector_window(log: Path) -> tuple[float, float]:
 
 
 def run(pushes: int, workers: int, storage: str, out: Path, domain: int,
-        compression: str = "none") -> dict:
+        compression: str = "none", world: str = "baxter") -> dict:
     cmd = ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes", str(pushes), "--workers",
            str(workers), "--storage", storage, "--compression", compression, "--out", str(out),
-           "--seed", "1", "--domain", str(domain)]
+           "--seed", "1", "--domain", str(domain), "--world", world]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
     wall = time.monotonic() - t0
@@ -66,7 +68,7 @@ def run(pushes: int, workers: int, storage: str, out: Path, domain: int,
     for bag in data["bags"]:
         for name, t in bag["topics"].items():
             topics[name] = topics.get(name, 0) + t["count"]
-    return {"workers": workers, "pushes": pushes, "transitions": data["transitions"],
+    return {"world": world, "workers": workers, "pushes": pushes, "transitions": data["transitions"],
             "wall_s": wall, "collecting_s": collecting,
             "pushes_per_min_end_to_end": 60.0 * pushes / wall,
             "pushes_per_min_collecting": 60.0 * pushes / collecting,
@@ -81,6 +83,7 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--compression", choices=("none", "zstd"), default="none")
+    p.add_argument("--worlds", nargs="+", choices=("baxter", "planar"), default=["baxter"])
     p.add_argument("--keep", type=Path, help="keep the bags under this (new) folder")
     p.add_argument("--json", type=Path, help="write the results here")
     args = p.parse_args(argv)
@@ -88,14 +91,22 @@ def main(argv=None) -> int:
     base.mkdir(parents=True, exist_ok=True)
     domain = 60 + os.getpid() % 30
     results = []
+    for world in args.worlds:
+        for k in args.workers:
+            r = run(args.pushes, k, args.storage, base / f"{world}_workers_{k}", domain,
+                    args.compression, world)
+            results.append(r)
+            print(f"{world} world, workers {k}: {r['pushes']} pushes ({r['transitions']} transitions) in "
+                  f"{r['wall_s']:.1f} s wall ({r['pushes_per_min_end_to_end']:.1f}/min end to "
+                  f"end, {r['pushes_per_min_collecting']:.1f}/min while collecting); bags "
+                  f"{r['bag_bytes'] / 1e6:.2f} MB = {r['bag_mb_per_1000_pushes']:.2f} MB per "
+                  f"1000 pushes; messages per push {r['messages_per_push']}", flush=True)
     for k in args.workers:
-        r = run(args.pushes, k, args.storage, base / f"workers_{k}", domain, args.compression)
-        results.append(r)
-        print(f"workers {k}: {r['pushes']} pushes ({r['transitions']} transitions) in "
-              f"{r['wall_s']:.1f} s wall ({r['pushes_per_min_end_to_end']:.1f}/min end to end, "
-              f"{r['pushes_per_min_collecting']:.1f}/min while collecting); bags "
-              f"{r['bag_bytes'] / 1e6:.2f} MB = {r['bag_mb_per_1000_pushes']:.2f} MB per 1000 "
-              f"pushes; messages per push {r['messages_per_push']}", flush=True)
+        rate = {r["world"]: r["pushes_per_min_collecting"] for r in results
+                if r["workers"] == k}
+        if "baxter" in rate and "planar" in rate:
+            print(f"workers {k}: planar / Baxter pushes per minute while collecting: "
+                  f"{rate['planar'] / rate['baxter']:.1f}x (target >= 10x)", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     if not args.keep:

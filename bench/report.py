@@ -91,13 +91,83 @@ def section_sim(d) -> list[str]:
 
 def section_collect(rows) -> list[str]:
     out = ["## Data collection (`bench/bench_collect.py`)", "",
-           "| workers | pushes | pushes/min end to end | pushes/min while collecting | "
-           "MB per 1000 pushes |", "|---|---|---|---|---|"]
+           "| world | workers | pushes | pushes/min end to end | pushes/min while collecting | "
+           "MB per 1000 pushes |", "|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['workers']} | {r['pushes']} | {r['pushes_per_min_end_to_end']:.0f} | "
+        out.append(f"| {r.get('world', 'baxter')} | {r['workers']} | {r['pushes']} | "
+                   f"{r['pushes_per_min_end_to_end']:.0f} | "
                    f"{r['pushes_per_min_collecting']:.0f} | "
                    f"{r['bag_mb_per_1000_pushes']:.1f} |")
-    return out + ["", "No target in the issue; the numbers are reported."]
+    out += ["", "| target (issue 13) | value | |", "|---|---|---|"]
+    for k in sorted({r["workers"] for r in rows}):
+        rate = {r.get("world", "baxter"): r["pushes_per_min_collecting"] for r in rows
+                if r["workers"] == k}
+        if "baxter" in rate and "planar" in rate:
+            ratio = rate["planar"] / rate["baxter"]
+            out.append(f"| planar world >= 10x the Baxter world's pushes per minute ({k} "
+                       f"worker(s), while collecting) | {ratio:.1f}x | {_verdict(ratio >= 10)} |")
+    return out
+
+
+def section_zones(rows) -> list[str]:
+    out = ["## Outcome spread inside and outside the unpredictable zone (`bench/bench_zones.py`)",
+           "", "The same push repeated from one pose; spread = sqrt(s_x^2 + s_y^2 + "
+           "(0.1 m/rad s_theta)^2).", "",
+           "| world | where | pose | action | repeats | spread mm | s_theta deg |",
+           "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['world']} | {r['where']} | {r['pose']} | {r['action']} | "
+                   f"{r.get('repeats', '-')} | {r['spread_mm']:.1f} | {r['stheta_deg']:.1f} |")
+    out += ["", "| target (issue 13) | value | |", "|---|---|---|"]
+    for world in sorted({r["world"] for r in rows}):
+        ins = [r["spread_mm"] for r in rows if r["world"] == world and r["where"] == "inside"]
+        outs = [r["spread_mm"] for r in rows if r["world"] == world and r["where"] == "outside"]
+        if ins and outs:
+            a, b = statistics.mean(ins), statistics.mean(outs)
+            out.append(f"| {world}: spread inside >= 3x outside and >= 8 mm | {a:.1f} / "
+                       f"{b:.1f} mm = {a / b:.1f}x | {_verdict(a >= 3 * b and a >= 8)} |")
+    return out
+
+
+def section_box2d(d) -> list[str]:
+    out = ["## Box2D baseline model (`bench/bench_box2d.py`)", "", "| figure | value | |",
+           "|---|---|---|"]
+    for n, ms in sorted(d["latency_ms"].items(), key=lambda kv: int(kv[0])):
+        ok = "" if n != "150" else f"target <= 50 ms: {_verdict(ms <= 50.0)}"
+        out.append(f"| predict, N={n} | {ms:.1f} ms | {ok} |")
+    f = d.get("vs_fine")
+    if f:
+        out.append(f"| default stepping against 1/240 s, 50/50 iterations | {f['pos_mean_mm']:.2f}"
+                   f" mm / {f['ang_mean_deg']:.2f} deg mean | |")
+    f = d.get("vs_physics")
+    if f:
+        out.append(f"| against the pybullet physics model at nominal friction | "
+                   f"{f['pos_mean_mm']:.1f} mm / {f['ang_mean_deg']:.1f} deg mean | |")
+    return out
+
+
+def section_world_models(rows) -> list[str]:
+    out = ["## Forward models in the world with zones (`bench/bench_world_models.py`)", ""]
+    for r in rows:
+        h = r["heatmap"]
+        out += [f"### {r['world']} world: {r['pushes']} pushes (protocol even"
+                f"{', through the centre' if r.get('through_centre') else ''}), E-MDN M=10 3x20, "
+                f"{r['epochs']} epochs", "",
+                "| sigma-hat heat map | inside the zone | clear of it | ratio | |",
+                "|---|---|---|---|---|",
+                f"| total | {h['total']['inside_mm']:.1f} mm | {h['total']['outside_mm']:.1f} mm "
+                f"| {h['total']['ratio']:.2f} | target >= 2: {_verdict(h['total']['ratio'] >= 2)} |",
+                f"| epistemic | {h['epistemic']['inside_mm']:.1f} mm | "
+                f"{h['epistemic']['outside_mm']:.1f} mm | {h['epistemic']['ratio']:.2f} | |", "",
+                "| test pushes starting | n | E-MDN error mm (pos mm / yaw deg) | Box2D error mm "
+                "(pos mm / yaw deg) | E-MDN sigma-hat mm |", "|---|---|---|---|---|"]
+        for g, e in r["errors"].items():
+            out.append(f"| {g} | {e['n']} | {e['emdn']['scalar_mm']:.1f} ({e['emdn']['pos_mm']:.1f}"
+                       f" / {e['emdn']['yaw_deg']:.1f}) | {e['box2d']['scalar_mm']:.1f} "
+                       f"({e['box2d']['pos_mm']:.1f} / {e['box2d']['yaw_deg']:.1f}) | "
+                       f"{e['emdn_sigma_hat_mm']:.1f} |")
+        out.append("")
+    return out[:-1]
 
 
 def section_models(d) -> list[str]:
@@ -160,8 +230,10 @@ def section_mppi(d) -> list[str]:
     return out
 
 
-SECTIONS = (("sim", section_sim), ("collect", section_collect), ("models", section_models),
-            ("service", section_service), ("mppi", section_mppi))
+SECTIONS = (("sim", section_sim), ("collect", section_collect), ("zones", section_zones),
+            ("models", section_models), ("box2d", section_box2d),
+            ("world_models", section_world_models), ("service", section_service),
+            ("mppi", section_mppi))
 
 
 def main(argv=None) -> int:

@@ -5,9 +5,10 @@
 #   --out DIR  where the JSON files and logs go (default: a new folder under /tmp)
 #   --quick    fewer pushes, epochs and rounds (a smoke run; the figures are rougher)
 # Runs, one after the other so that they do not share the 2 cores: sim (bench_sim), data
-# collection (bench_collect, 1 and 2 workers), models (bench_models: E-MDN training at the
-# paper's setting, GP, predict latency, physics), the PredictPush service (bench_service) and MPPI
-# against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
+# collection (bench_collect, both worlds, 1 and 2 workers), the zone spread (bench_zones),
+# models (bench_models: E-MDN training at the paper's setting, GP, predict latency, physics), the
+# Box2D baseline (bench_box2d), the models in the world with zones (bench_world_models), the
+# PredictPush service (bench_service) and MPPI against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
 # still run, RESULTS.md says which failed, and the exit status is 1.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -32,10 +33,12 @@ mkdir -p "$OUT"
 cd "$ROOT"
 if [ "$QUICK" = 1 ]; then
   SIM=(--pushes 3) COLLECT=(--pushes 10 --workers 1 2) MODELS=(--epochs 100)
-  SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3)
+  SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3) ZONES=(--repeats 4)
+  WORLD_MODELS=(--pushes 200 100 --epochs 100 --through-centre)
 else
   SIM=(--pushes 8) COLLECT=(--pushes 40 --workers 1 2) MODELS=()
   SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12)
+  ZONES=(--repeats 20) WORLD_MODELS=(--pushes 800 400 --epochs 3000 --through-centre)
 fi
 python -c 'import json, os, sys; json.dump({"before": os.getloadavg()}, open(sys.argv[1], "w"))' \
   "$OUT/loadavg.json"
@@ -51,8 +54,13 @@ run() {  # name, command...
   fi
 }
 run sim python bench/bench_sim.py "${SIM[@]}" --json "$OUT/sim.json"
-run collect python bench/bench_collect.py "${COLLECT[@]}" --json "$OUT/collect.json"
+run collect python bench/bench_collect.py "${COLLECT[@]}" --worlds baxter planar \
+  --json "$OUT/collect.json"
+run zones python -m bench.bench_zones "${ZONES[@]}" --json "$OUT/zones.json"
 run models python bench/bench_models.py "${MODELS[@]}" --json "$OUT/models.json"
+run box2d python bench/bench_box2d.py --vs-physics --json "$OUT/box2d.json"
+run world_models python -m bench.bench_world_models "${WORLD_MODELS[@]}" \
+  --json "$OUT/world_models.json"
 run service python bench/bench_service.py "${SERVICE[@]}" --json "$OUT/service.json"
 # bench_mppi exits 1 when a target is missed: the JSON says which, so that is no failure here
 run mppi bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ "${MPPI[@]}" \

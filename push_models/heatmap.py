@@ -19,12 +19,14 @@ import numpy as np
 import torch
 
 from push_models.base import DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, scalar_uncertainty
+from push_sim.geometry import centre_contact
 
 
 def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union[int, tuple] = 50,
                         theta: Optional[float] = 0.0, n_actions: int = 32,
                         rng: Optional[np.random.Generator] = None, max_rows: int = 1 << 17,
-                        common_samples: bool = True, component: str = "total"):
+                        common_samples: bool = True, component: str = "total",
+                        through_centre: bool = False, half_extents=(0.08, 0.05)):
     """Mean scalar uncertainty over random actions on a grid of box positions.
 
     Args:
@@ -39,6 +41,9 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
         common_samples: the same ``n_actions`` (action, yaw) samples in every cell (default);
             False draws them afresh per cell.
         component: "total" (sigma-hat, the paper's) or "epistemic" (lack-of-data part only).
+        through_centre: each sampled push's line passes through the box centre (contact from
+            push_sim.geometry.centre_contact with ``half_extents`` (a, b), m), the actions of
+            data collected that way; default: contact ~ U[0, 1].
     Returns:
         grid [H, W] float64 (row i is y = ys[i], column j is x = xs[j]; metres), xs [W], ys [H]
         (cell centres).
@@ -65,6 +70,8 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
     th = rng.uniform(-np.pi, np.pi, n_draw) if theta is None else np.full(n_draw, float(theta))
     phi = rng.uniform(-np.pi, np.pi, n_draw)
     actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n_draw)])
+    if through_centre:
+        actions[:, 2] = centre_contact(actions[:, :2], half_extents)
     if common_samples:
         th, actions = np.tile(th, nx * ny), np.tile(actions, (nx * ny, 1))
     states = torch.as_tensor(np.column_stack([cell_xy, th]), dtype=torch.float32)

@@ -5,7 +5,7 @@ int, float, bool, list and dict::
 
     {"format": "push_model",            # marks a push model file
      "format_version": 1,               # int; files from a newer version are refused
-     "type": "emdn" | "gp" | "physics", # dispatch key of the factory below
+     "type": "emdn" | "gp" | "physics" | "box2d",  # dispatch key of the factory below
      "config": "<JSON of the model's config dataclass>",
      "metadata": "<JSON of the trainer's metadata dict: bags, hashes, counts, losses, ...>",
      "tensors": {name: torch.Tensor}}   # weights and normalisation statistics
@@ -37,10 +37,12 @@ class ModelFileError(ValueError):
 
 
 def _model_classes() -> dict:
+    from push_models.box2d_model import Box2DModel
     from push_models.emdn import EnsembleMDN
     from push_models.gp import GaussianProcessModel
     from push_models.physics import PhysicsModel
-    return {"emdn": EnsembleMDN, "gp": GaussianProcessModel, "physics": PhysicsModel}
+    return {"emdn": EnsembleMDN, "gp": GaussianProcessModel, "physics": PhysicsModel,
+            "box2d": Box2DModel}
 
 
 def model_types() -> tuple:
@@ -52,7 +54,7 @@ def save_model(model: ForwardModel, path, metadata: Optional[dict] = None) -> Pa
     """Write ``model`` to ``path`` (one file, atomically).
 
     Args:
-        model: an EnsembleMDN, GaussianProcessModel or PhysicsModel.
+        model: an EnsembleMDN, GaussianProcessModel, PhysicsModel or Box2DModel.
         path: destination file (its folder must exist).
         metadata: JSON-serialisable dict (bag files and hashes, transition counts, epochs, seed,
             final losses, held-out metrics, ...); merged over ``model.metadata``.

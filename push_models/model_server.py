@@ -4,8 +4,9 @@ Service ``/forward_model/predict`` (push_interfaces/PredictPush): N states and a
 model's mean next state, total and epistemic sigma and the scalar uncertainty out. Topic
 ``/forward_model/info`` (std_msgs/String, JSON, latched): the loaded model's description.
 
-Parameter ``model_path``: a model file written by push_train (or ``physics`` for the built-in
-pybullet physics model). Setting it at run time loads the new file first and switches atomically
+Parameter ``model_path``: a model file written by push_train, ``box2d`` for the built-in Box2D
+baseline (nominal parameters), or ``physics`` for the pybullet physics model (the world's own
+engine and nominal friction). Setting it at run time loads the new file first and switches atomically
 when it loaded; a bad file is refused with the reason and the old model keeps serving.
 """
 from __future__ import annotations
@@ -30,6 +31,7 @@ from push_models.service_qos import PREDICT_QOS
 
 BUILTIN_PHYSICS = "physics"
 BUILTIN_PHYSICS_ACCURATE = "physics-accurate"
+BUILTIN_BOX2D = "box2d"
 
 
 def load_forward_model(path: str):
@@ -40,7 +42,14 @@ def load_forward_model(path: str):
     1.0 s for ``physics-accurate`` (PhysicsConfig's defaults: 1/240 s, 0.1 m/s, 0.3 s, 50), and
     2.7 mm / 2.3 degrees from it on average over the same random pushes. MPPI makes 42 model calls
     per push at the paper's setting, so only the planning settings are usable for it.
+
+    ``box2d`` is the paper's MPPI-Box2D baseline (push_models.box2d_model): a planar Box2D push
+    with the world's nominal box and friction numbers and nothing else (not an oracle), about
+    26 ms for N = 150 rows. A box2d model fitted on data (push_train --model box2d) is a file.
     """
+    if path == BUILTIN_BOX2D:
+        from push_models.box2d_model import Box2DConfig, Box2DModel
+        return Box2DModel(Box2DConfig.from_world_config())
     if path in (BUILTIN_PHYSICS, BUILTIN_PHYSICS_ACCURATE):
         from push_models.physics import PhysicsConfig, PhysicsModel
         if path == BUILTIN_PHYSICS_ACCURATE:
@@ -58,8 +67,9 @@ class ModelServer(Node):
         super().__init__("model_server")
         self.declare_parameter(
             "model_path", "", ParameterDescriptor(
-                description="Model file to serve (written by push_train), or 'physics' "
-                            "('physics-accurate') for the built-in pybullet physics model. "
+                description="Model file to serve (written by push_train), 'box2d' for the "
+                            "built-in Box2D baseline, or 'physics' ('physics-accurate') for the "
+                            "built-in pybullet physics model. "
                             "Empty: no model, every request is answered success=false until "
                             "one is set."))
         self.declare_parameter(

@@ -99,7 +99,10 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                 members: Optional[int] = None, hidden: Optional[Sequence[int]] = None,
                 batch_size: Optional[int] = None, adversarial: bool = True,
                 progress: bool = True):
-    """Train an ``emdn`` or ``gp`` on ``train``; returns (model, history)."""
+    """Train an ``emdn`` or ``gp``, or fit a ``box2d`` model's friction and torque factor, on
+    ``train``; returns (model, history). For box2d, ``epochs`` caps the Nelder-Mead
+    simulations after the grid (default 40), the push length is the data's median and the
+    history is the fit record (push_models.box2d_model.fit_box2d)."""
     from push_models import training
     if kind == "emdn":
         from push_models.emdn import EMDNConfig
@@ -133,7 +136,15 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
         finally:
             if bar is not None:
                 bar.close()
-    raise CliError(f"unknown model type {kind!r}: use emdn or gp")
+    if kind == "box2d":
+        from push_models.box2d_model import Box2DConfig, fit_box2d
+        if len(train) < 2:
+            raise CliError(f"box2d: only {len(train)} training transitions, need >= 2")
+        config = Box2DConfig.from_world_config(push_length=float(np.median(train.push_length)))
+        kw = {} if epochs is None else {"max_evals": epochs}
+        model = fit_box2d(train.inputs(), train.targets(), config, **kw)
+        return model, model.metadata["fit"]
+    raise CliError(f"unknown model type {kind!r}: use emdn, gp or box2d")
 
 
 def format_metrics(name: str, m: dict) -> str:
@@ -154,11 +165,12 @@ def train_main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="push_train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--bags", nargs="+", required=True, help="bag directories or files")
-    p.add_argument("--model", choices=("emdn", "gp"), required=True)
+    p.add_argument("--model", choices=("emdn", "gp", "box2d"), required=True)
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX",
                    help="drop transitions that start in these rectangles (m, world)")
-    p.add_argument("--epochs", type=int, help="E-MDN epochs (default 3000) or GP iterations")
+    p.add_argument("--epochs", type=int, help="E-MDN epochs (default 3000), GP iterations or "
+                   "box2d fit simulations (default 40)")
     p.add_argument("--members", type=int, help="E-MDN ensemble size M (default 10)")
     p.add_argument("--hidden", help="E-MDN hidden layers, e.g. 20,20,20 (default) or 25")
     p.add_argument("--batch-size", type=int, help="E-MDN batch size (default 5)")
@@ -204,7 +216,7 @@ def train_main(argv=None) -> int:
 def eval_main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="push_eval", description="Evaluate forward models on the "
                                 "held-out transitions of bags, side by side.")
-    p.add_argument("--model", nargs="+", required=True, help="model files (or 'physics')")
+    p.add_argument("--model", nargs="+", required=True, help="model files (or 'physics', 'box2d')")
     p.add_argument("--bags", nargs="+", required=True)
     p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX")
     p.add_argument("--split", choices=("test", "all"), default="test",

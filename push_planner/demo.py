@@ -4,9 +4,9 @@
    bags from an earlier run in the same data folder are reused.
 2. Trains the E-MDN and the GP on them (push_train).
 3. Starts the graph: sim_node, executor_node, model_server, mppi_node (the paper's Experiment 2
-   parameters), and for each forward model (physics, E-MDN, GP) pushes the box from the two start
-   poses of Experiment 2 to their goals (Pose 1: same orientation, another position; Pose 2: the
-   goal turned 90 degrees anticlockwise).
+   parameters), and for each forward model (the Box2D baseline, E-MDN, GP) pushes the box from
+   the two start poses of Experiment 2 to their goals (Pose 1: same orientation, another
+   position; Pose 2: the goal turned 90 degrees anticlockwise).
 4. Writes the paper's Table I for this run (Markdown and CSV), one push-sequence figure per run,
    and a short strip of frames of the Baxter pushing rendered by pybullet's headless renderer.
 
@@ -28,19 +28,28 @@ from pathlib import Path
 import numpy as np
 
 from push_planner.episodes import EpisodeClient, weighted_cost
-from push_planner.figures import push_sequence_figure
+from push_planner.figures import push_sequence_figure, surface_regions
 from push_planner.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
 
 LOG = logging.getLogger("demo")
 Q_TABLE = (1.5, 1.5, 0.01)  # the paper's Experiment 2 Q: Table I's weighted error
-# Experiment 2's two start poses and goals, inside the simulated Baxter's reachable workspace.
+# Experiment 2's two start poses and goals per world: inside the simulated Baxter's reachable
+# workspace, and in the planar world clear of its unpredictable zone (y -0.16 .. 0.16).
 POSES = {
-    "Pose 1": ((0.60, -0.38, 0.0), (0.67, -0.12, 0.0)),
-    "Pose 2": ((0.60, -0.38, 0.0), (0.67, -0.12, np.pi / 2)),
+    "baxter": {"Pose 1": ((0.60, -0.38, 0.0), (0.67, -0.12, 0.0)),
+               "Pose 2": ((0.60, -0.38, 0.0), (0.67, -0.12, np.pi / 2))},
+    "planar": {"Pose 1": ((-0.30, -0.30, 0.0), (0.05, -0.30, 0.0)),
+               "Pose 2": ((-0.30, -0.30, 0.0), (0.05, -0.30, np.pi / 2))},
 }
-TREATMENTS = (("MPPI-Physics", "physics"), ("MPPI-E-MDN", "emdn"), ("MPPI-GP", "gp"))
-PAPER = {("MPPI-Physics", "Pose 1"): (0.800, 0.112, 13), ("MPPI-E-MDN", "Pose 1"): (0.795, 0.057, 8),
-         ("MPPI-GP", "Pose 1"): (0.764, 0.255, 12), ("MPPI-Physics", "Pose 2"): (0.766, 0.097, 12),
+# Goals outside this [x_min, x_max, y_min, y_max] (m) are refused by mppi_node, per world.
+PLANNER_WORKSPACE = {"baxter": [0.40, 1.10, -0.80, 0.40], "planar": [-0.55, 0.55, -0.45, 0.45]}
+# The paper's three rows, and the pybullet physics model (the world's own engine with nominal
+# friction: nearly an oracle, about 5 s of model time per push) on request.
+TREATMENTS = (("MPPI-Box2D", "box2d"), ("MPPI-E-MDN", "emdn"), ("MPPI-GP", "gp"),
+              ("MPPI-Physics", "physics"))
+DEFAULT_TREATMENTS = ("box2d", "emdn", "gp")
+PAPER = {("MPPI-Box2D", "Pose 1"): (0.800, 0.112, 13), ("MPPI-E-MDN", "Pose 1"): (0.795, 0.057, 8),
+         ("MPPI-GP", "Pose 1"): (0.764, 0.255, 12), ("MPPI-Box2D", "Pose 2"): (0.766, 0.097, 12),
          ("MPPI-E-MDN", "Pose 2"): (0.768, 0.079, 8), ("MPPI-GP", "Pose 2"): (0.729, 0.072, 9)}
 
 
@@ -99,12 +108,14 @@ def collect(args, out: Path) -> None:
         stale = data.with_name(data.name + f".incomplete-{int(time.time())}")
         data.rename(stale)
         say(f"step 1/4: {data} held only {have} pushes; moved it to {stale}")
+    robot = "Baxter(s)" if args.world == "baxter" else "planar world(s)"
     say(f"step 1/4: collecting {args.pushes} random pushes with {args.workers} simulated "
-        f"Baxter(s) into {data} (rosbag2, MCAP)")
+        f"{robot} into {data} (rosbag2, MCAP)")
     t0 = time.monotonic()
     run_logged("collect", ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes",
                            str(args.pushes), "--out", str(data), "--workers", str(args.workers),
-                           "--seed", str(args.seed)], out / "logs" / "collect.log",
+                           "--seed", str(args.seed), "--world", args.world],
+               out / "logs" / "collect.log",
                timeout=args.pushes * 12 + 120)
     say(f"          {count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
 
@@ -127,16 +138,19 @@ def train(args, out: Path) -> dict:
         say(f"          {kind} trained in {time.monotonic() - t0:.0f} s -> {path}")
         models[kind] = path
     models["physics"] = "physics"
+    models["box2d"] = "box2d"
     return models
 
 
 def start_graph(args, out: Path) -> Launcher:
     launcher = Launcher(out / "logs")
-    launcher.start("sim_node", params={"seed": args.seed, "real_time_factor": 0.0})
-    launcher.start("executor_node")
-    launcher.start("model_server", params={"model_path": "physics"})
+    launcher.start("sim_node", params={"seed": args.seed, "real_time_factor": 0.0,
+                                       "world": args.world})
+    launcher.start("executor_node", params={"world": args.world})
+    launcher.start("model_server", params={"model_path": "box2d"})
     launcher.start("mppi_node", params={"push_budget": args.budget, "seed": args.seed,
-                                        "position_tolerance": 0.02, "angle_tolerance": 0.2})
+                                        "position_tolerance": 0.02, "angle_tolerance": 0.2,
+                                        "workspace": PLANNER_WORKSPACE[args.world]})
     return launcher
 
 
@@ -174,7 +188,7 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
             if kind not in args.treatments:
                 continue
             client.set_parameters("model_server", model_path=str(models[kind]))
-            for pose_name, (start, goal) in POSES.items():
+            for pose_name, (start, goal) in POSES[args.world].items():
                 for proc in launcher.processes:
                     if not proc.alive():
                         raise StepFailed("graph", f"{proc.name} died", proc.log_path)
@@ -184,6 +198,7 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                 tag = f"{kind}_{pose_name.replace(' ', '').lower()}"
                 push_sequence_figure(out / f"pushes_{tag}.png", ep.poses, goal,
                                      rollouts=ep.rollouts, uncertainty=ep.uncertainty,
+                                     surface=surface_regions(args.world),
                                      title=f"{name}, {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
                                            f"{ep.pushes} pushes")
                 rows.append({"treatment": name, "pose": pose_name, "initial_cost": c0,
@@ -217,7 +232,9 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
     p.add_argument("--budget", type=int, default=20, help="push budget per run")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--treatments", nargs="+", default=[k for _, k in TREATMENTS],
+    p.add_argument("--world", default="baxter", choices=("baxter", "planar"),
+                   help="the simulated world: Baxter, or the planar world with a free pusher")
+    p.add_argument("--treatments", nargs="+", default=list(DEFAULT_TREATMENTS),
                    choices=[k for _, k in TREATMENTS], help="forward models to plan with")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -234,8 +251,10 @@ def main(argv=None) -> int:
         (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
         say("step 4/4: results")
         print(table)
-        say("          rendering the Baxter replaying the first run's pushes (pybullet, headless)")
-        render_strip(args, out, rows[0])
+        if args.world == "baxter":
+            say("          rendering the Baxter replaying the first run's pushes (pybullet, "
+                "headless)")
+            render_strip(args, out, rows[0])
         say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
         for f in sorted(out.iterdir()):
             if f.is_file():

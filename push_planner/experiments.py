@@ -85,7 +85,7 @@ def heatmap(model, args, component: str = "total"):
 def exp1(args) -> dict:
     from push_models.dataset import read_transitions
     from push_models.heatmap_cli import region_ratio
-    from push_planner.figures import lesion_figure
+    from push_planner.figures import lesion_figure, surface_regions
     folder = Path(args.out) / "exp1"
     folder.mkdir(parents=True, exist_ok=True)
     data_dir = collect_data(args, folder, "exp1", cover_evenly=True)
@@ -107,8 +107,9 @@ def exp1(args) -> dict:
                         {"states": kept.states, "next_states": kept.next_states,
                          "regions": [region], "grid": grid, "xs": xs, "ys": ys,
                          "title": f"lesion '{name}'"})
-    lesion_figure(folder / "lesions_emdn.png", rows)
-    lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi)
+    lesion_figure(folder / "lesions_emdn.png", rows, surface=surface_regions("baxter"))
+    lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi,
+                  surface=surface_regions("baxter"))
     md = ["# Experiment 1: uncertainty where data are missing", "",
           f"{len(data)} pushes over the table ({data_dir}); seed {args.seed}; E-MDN M=10, 3x20, "
           f"{args.epochs} epochs; heat map: mean sigma-hat over {args.actions} random (action, "
@@ -140,7 +141,7 @@ def exp2(args) -> dict:
         say(f"exp2: seed {seed}")
         run_args = argparse.Namespace(**vars(args))
         run_args.seed, run_args.data = seed, str(Path(args.data) / "demo")
-        run_args.budget, run_args.treatments = args.budget, ["physics", "emdn", "gp"]
+        run_args.budget, run_args.treatments = args.budget, list(demo.DEFAULT_TREATMENTS)
         sub = folder / f"seed{seed}"
         sub.mkdir(parents=True, exist_ok=True)
         demo.collect(run_args, sub)
@@ -172,11 +173,11 @@ def exp2_markdown(seeds, rows) -> str:
           f"mean +- sd | reached | pushes until cost <= {PAPER_BEST} | paper initial / final / "
           "steps |", "|---|---|---|---|---|---|---|---|---|"]
     for name, _ in demo.TREATMENTS:
-        for pose in demo.POSES:
+        for pose in demo.POSES["baxter"]:
             rs = [r for r in rows if r["treatment"] == name and r["pose"] == pose]
             if not rs:
                 continue
-            goal = demo.POSES[pose][1]
+            goal = demo.POSES["baxter"][pose][1]
             fc = np.array([r["final_cost"] for r in rs])
             ic = np.array([r["initial_cost"] for r in rs])
             pu = np.array([r["pushes"] for r in rs])
@@ -251,7 +252,7 @@ EXP2_PLANNER = {"q_diag": [1.5, 1.5, 0.01], "num_samples": 150, "decay_steps": 2
 
 def exp3(args, shared=None) -> dict:
     from push_planner.episodes import EpisodeClient
-    from push_planner.figures import paths_over_heatmap
+    from push_planner.figures import paths_over_heatmap, surface_regions
     folder = Path(args.out) / "exp3"
     folder.mkdir(parents=True, exist_ok=True)
     model_path, heat = shared or _uncertain_model(args, folder)
@@ -286,7 +287,8 @@ def exp3(args, shared=None) -> dict:
         runs[label] = _path_run(ep, heat, params)
     paths_over_heatmap(folder / "exp3_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, start=START3, goal=GOAL3,
-                       title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)")
+                       title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)",
+                       surface=surface_regions("baxter"))
     out = {"experiment": 3, "seed": args.seed, "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment3.yaml", "runs": runs}
     write_results(folder, "exp3", out, _paths_md("Experiment 3", runs,
@@ -296,7 +298,7 @@ def exp3(args, shared=None) -> dict:
 
 def exp4(args, shared=None) -> dict:
     from push_planner.episodes import EpisodeClient
-    from push_planner.figures import paths_over_heatmap
+    from push_planner.figures import paths_over_heatmap, surface_regions
     folder = Path(args.out) / "exp4"
     folder.mkdir(parents=True, exist_ok=True)
     model_path, heat = shared or _uncertain_model(args, folder)
@@ -320,7 +322,8 @@ def exp4(args, shared=None) -> dict:
         runs[label] = _path_run(ep, heat, params)
     paths_over_heatmap(folder / "exp4_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
-                       start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI")
+                       start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI",
+                       surface=surface_regions("baxter"))
     out = {"experiment": 4, "seed": args.seed, "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment4.yaml",
            "waypoints": None if waypoints is None else waypoints.tolist(), "runs": runs}

@@ -3,6 +3,10 @@
 * :func:`push_sequence_figure`: box outlines at every push, the goal, sampled rollouts.
 * :func:`paths_over_heatmap`: executed paths (and waypoints) over an uncertainty heat map.
 * :func:`lesion_figure`: data next to the uncertainty heat map, one row per lesion.
+
+Every top-down figure draws the world's unpredictable zones (red hatched) and friction patches
+(grey hatched): ``surface`` is a list of ("zone" | "patch", (x_min, x_max, y_min, y_max)), as
+from :func:`surface_regions`.
 """
 from __future__ import annotations
 
@@ -19,6 +23,27 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from push_sim.geometry import box_to_world  # noqa: E402
 
 DEFAULT_BOX = (0.16, 0.10)
+_SURFACE_STYLE = {"zone": dict(ec="tab:red", hatch="xx", label="unpredictable zone"),
+                  "patch": dict(ec="dimgrey", hatch="..", label="friction patch")}
+
+
+def surface_regions(world: str = "baxter") -> list:
+    """[("zone" | "patch", (x_min, x_max, y_min, y_max))] of a world's table (push_sim.config)."""
+    from push_sim.config import world_config
+    cfg = world_config(world).surface
+    return ([("zone", (*z.region.x, *z.region.y)) for z in cfg.zones]
+            + [("patch", (*p.region.x, *p.region.y)) for p in cfg.patches])
+
+
+def draw_surface(ax, surface: Optional[Sequence] = None) -> None:
+    """Outline the zones and patches of ``surface`` (module docstring) on a top-down axis."""
+    seen = set()
+    for kind, (x0, x1, y0, y1) in surface or []:
+        style = dict(_SURFACE_STYLE[kind])
+        label = style.pop("label") if kind not in seen else None
+        seen.add(kind)
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.0, alpha=0.8,
+                               label=label, **style))
 
 
 def box_outline(state, size=DEFAULT_BOX) -> np.ndarray:
@@ -38,7 +63,8 @@ def _draw_box(ax, state, size, **kw):
 def push_sequence_figure(path, poses: np.ndarray, goal: Sequence[float],
                          rollouts: Optional[list] = None, title: str = "",
                          size=DEFAULT_BOX, table: Optional[Sequence[float]] = None,
-                         uncertainty: Optional[Sequence[float]] = None) -> Path:
+                         uncertainty: Optional[Sequence[float]] = None,
+                         surface: Optional[Sequence] = None) -> Path:
     """Red frames: start and the pose after every push; blue: the goal; thin lines: the sampled
     rollouts of each push (coloured by cost rank); circles: predicted uncertainty (m).
 
@@ -53,6 +79,7 @@ def push_sequence_figure(path, poses: np.ndarray, goal: Sequence[float],
     if table is not None:
         ax.add_patch(Rectangle((table[0], table[2]), table[1] - table[0], table[3] - table[2],
                                fill=False, ls=":", ec="grey"))
+    draw_surface(ax, surface)
     cmap = plt.get_cmap("viridis")
     for k, roll in enumerate(rollouts or []):
         roll = np.asarray(roll)
@@ -92,10 +119,12 @@ def _heat(ax, grid, xs, ys, vmax=None):
 
 def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
                        paths: dict, waypoints: Optional[np.ndarray] = None,
-                       start=None, goal=None, title: str = "", size=DEFAULT_BOX) -> Path:
+                       start=None, goal=None, title: str = "", size=DEFAULT_BOX,
+                       surface: Optional[Sequence] = None) -> Path:
     """Executed paths {label: [K, 3] poses} over the heat map grid [H, W] (axes xs [W], ys [H])."""
     fig, ax = plt.subplots(figsize=(7, 6))
     im = _heat(ax, grid, xs, ys)
+    draw_surface(ax, surface)
     fig.colorbar(im, ax=ax, label="mean predicted uncertainty (m)")
     colours = ["white", "cyan", "lime", "magenta"]
     for (label, poses), c in zip(paths.items(), colours):
@@ -124,7 +153,7 @@ def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
     return path
 
 
-def lesion_figure(path, rows: list) -> Path:
+def lesion_figure(path, rows: list, surface: Optional[Sequence] = None) -> Path:
     """One row per lesion: data (starts as green crosses, positions after as red crosses, the
     lesioned rectangles dashed) left, uncertainty heat map right (the paper's lesion figure).
 
@@ -141,6 +170,8 @@ def lesion_figure(path, rows: list) -> Path:
             for ax in (ax_d, ax_h):
                 ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--",
                                        ec="tab:blue", lw=1.2))
+        for ax in (ax_d, ax_h):
+            draw_surface(ax, surface)
         xs, ys = r["xs"], r["ys"]
         ax_d.set_xlim(xs[0], xs[-1])
         ax_d.set_ylim(ys[0], ys[-1])

@@ -5,8 +5,9 @@ back to a start location. :class:`CollectionPlan` decides, and ``collector_node`
 over ``/push_command``, ``/push_result`` and ``/sim/reset_box``.
 
 * **Push**: direction angle uniform over the *feasible* directions (rejection sampling of a uniform
-  angle, so the accepted angles stay uniform over the feasible set), contact uniform in [0, 1],
-  fixed ``push_length``. Feasible: the box centre moved by ``push_length`` along the push
+  angle, so the accepted angles stay uniform over the feasible set), contact uniform in [0, 1]
+  (or, with ``through_centre``, the contact whose push line passes through the box centre, so
+  that the nominal box does not turn, as in the paper's simulation), fixed ``push_length``. Feasible: the box centre moved by ``push_length`` along the push
   direction (an upper bound of where it goes) stays inside ``workspace`` shrunk by ``margin`` and
   outside every ``avoid`` region.
 * **Reset** (``/sim/reset_box``): to a pose drawn uniformly in ``start_region`` (or, with
@@ -16,8 +17,17 @@ over ``/push_command``, ``/push_result`` and ``/sim/reset_box``.
   region, when a push failed for reach (IK or out of the arm's workspace), fell off the table or
   could not be executed, and when no feasible push exists.
 
+Protocols (:func:`protocol_config`, collector_node's ``protocol``):
+
+* ``start_region`` (the default): resets every ``reset_every`` pushes to a pose anywhere in the
+  box workspace, any yaw.
+* ``even``: the same with ``cover_evenly`` (reset poses over the whole workspace, grown by 5 cm).
+* ``paper``: the paper's data collection (its video: random pushes, and every so often the box
+  is put back at one start location): resets every ``reset_every`` pushes to within 1 cm of the
+  world's initial box pose, at its yaw, so that the data thins out with distance from there.
+
 Regions are (x_min, x_max, y_min, y_max) in metres, world frame. Defaults come from
-push_sim.config.WorldConfig (box workspace, table, box size).
+push_sim.config.WorldConfig (box workspace, table, box size) of the chosen world.
 """
 from __future__ import annotations
 
@@ -29,7 +39,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from push_sim.config import WorldConfig
-from push_sim.geometry import wrap_angle
+from push_sim.geometry import centre_contact, wrap_angle  # noqa: F401 (re-exported)
 
 _WORLD = WorldConfig()
 Region = tuple[float, float, float, float]
@@ -93,6 +103,8 @@ class CollectionConfig:
         box_size: (size_x, size_y) of the box, metres.
         margin: metres kept from the workspace edge by a push's predicted end.
         max_tries: angle samples before a state counts as having no feasible push.
+        through_centre: every push's line passes through the box centre (the contact follows
+            from the direction; see :func:`centre_contact`).
     """
 
     pushes: int = 300
@@ -107,6 +119,7 @@ class CollectionConfig:
     box_size: tuple = (_WORLD.box_size[0], _WORLD.box_size[1])
     margin: float = 0.0
     max_tries: int = 200
+    through_centre: bool = False
 
     def validate(self) -> None:
         """Raise ValueError naming the bad value."""
@@ -230,7 +243,11 @@ class CollectionPlan:
             angle = self.rng.uniform(-math.pi, math.pi)
             direction = (math.cos(angle), math.sin(angle))
             if self.feasible(pose, direction):
-                return np.array([direction[0], direction[1], self.rng.uniform(0.0, 1.0)])
+                contact = self.rng.uniform(0.0, 1.0)
+                if self.cfg.through_centre:
+                    half = (self.cfg.box_size[0] / 2, self.cfg.box_size[1] / 2)
+                    contact = float(centre_contact(direction, half)[0])
+                return np.array([direction[0], direction[1], contact])
         return None
 
     def record_result(self, success: bool, status: int) -> Optional[str]:
@@ -249,3 +266,25 @@ class CollectionPlan:
         self.stats.failures["timeout"] += 1
         self.stats.consecutive_failures += 1
         return "timeout"
+
+
+PROTOCOLS = ("start_region", "even", "paper")
+
+
+def protocol_config(protocol: str, world: WorldConfig = _WORLD, **overrides) -> CollectionConfig:
+    """A CollectionConfig for ``protocol`` (module docstring) in ``world``; ``overrides`` win.
+    ValueError for an unknown protocol."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {protocol!r}; the protocols are {list(PROTOCOLS)}")
+    values = dict(start_region=_rect(world.box_workspace),
+                  workspace=_grow(_rect(world.box_workspace), 0.05),
+                  table=_rect(world.table_rectangle),
+                  box_size=(world.box_size[0], world.box_size[1]))
+    if protocol == "even":
+        values["cover_evenly"] = True
+    elif protocol == "paper":
+        x, y, theta = world.initial_box_pose
+        values["start_region"] = (x - 0.01, x + 0.01, y - 0.01, y + 0.01)
+        values["theta_range"] = (float(theta), float(theta))
+    values.update(overrides)
+    return CollectionConfig(**values)

@@ -40,8 +40,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from push_sim.collection import (STATUS_BUSY, STATUS_NAMES, CollectionConfig, CollectionPlan,
-                                 regions_from_flat)
+from push_sim.collection import (PROTOCOLS, STATUS_BUSY, STATUS_NAMES, CollectionConfig,
+                                 CollectionPlan, protocol_config, regions_from_flat)
+from push_sim.config import WORLD_NAMES, world_config
 
 HEARTBEAT_MARGIN = 0.05  # s: a result this much older than a recorder heartbeat is on its disk
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -61,9 +62,20 @@ class CollectorNode(Node):
 
     def __init__(self):
         super().__init__("collector")
-        c = CollectionConfig()
         ro = dict(read_only=True)
         d = self.declare_parameter
+        d("world", "baxter", ParameterDescriptor(
+            description=f"the simulated world, one of {list(WORLD_NAMES)}: the defaults of "
+                        "start_region, workspace, table and box_size come from it", **ro))
+        d("protocol", "start_region", ParameterDescriptor(
+            description=f"data protocol, one of {list(PROTOCOLS)}: 'start_region' resets to "
+                        "anywhere in start_region; 'even' covers the workspace evenly; 'paper' "
+                        "resets to the world's start pose (within 1 cm, its yaw) every "
+                        "reset_every pushes, as the paper's robot did", **ro))
+        world_name, protocol = self._value("world"), self._value("protocol")
+        if world_name not in WORLD_NAMES:
+            raise ValueError(f"unknown world {world_name!r}; the worlds are {list(WORLD_NAMES)}")
+        c = protocol_config(protocol, world_config(world_name))   # ValueError: unknown protocol
         d("pushes", c.pushes, ParameterDescriptor(
             description="successful pushes to collect, then exit 0",
             integer_range=_int_range(1, 10**7), **ro))
@@ -91,6 +103,9 @@ class CollectorNode(Node):
             description="[low, high] of the reset yaw, rad", **ro))
         d("box_size", list(c.box_size), ParameterDescriptor(
             description="[size_x, size_y] of the box, m", **ro))
+        d("through_centre", c.through_centre, ParameterDescriptor(
+            description="every push's line passes through the box centre (contact follows from "
+                        "the direction), so that the nominal box does not turn", **ro))
         d("margin", c.margin, ParameterDescriptor(
             description="metres a push's predicted end keeps from the workspace edge",
             floating_point_range=_float_range(0.0, 0.49), **ro))
@@ -127,7 +142,7 @@ class CollectorNode(Node):
             table=tuple(gp("table")), cover_evenly=gp("cover_evenly"),
             avoid=regions_from_flat(gp("avoid_regions") or []),
             theta_range=tuple(gp("theta_range")), box_size=tuple(gp("box_size")),
-            margin=gp("margin"))
+            margin=gp("margin"), through_centre=gp("through_centre"))
         self.plan = CollectionPlan(cfg, np.random.default_rng(gp("seed")))  # ValueError: exit 2
         self.result_timeout = float(gp("result_timeout"))
         self.reset_timeout = float(gp("reset_timeout"))
@@ -164,7 +179,8 @@ class CollectorNode(Node):
         self._unconfirmed: list = []   # receive times of successes not yet confirmed on disk
         self.create_timer(0.02, self._tick)
         self.get_logger().info(
-            f"collecting {cfg.pushes} pushes of {cfg.push_length:g} m (seed {gp('seed')}, reset "
+            f"collecting {cfg.pushes} pushes of {cfg.push_length:g} m in the {world_name} world "
+            f"(protocol {protocol}, seed {gp('seed')}, reset "
             f"every {cfg.reset_every}, {'even cover' if cfg.cover_evenly else 'start region'} "
             f"{cfg.workspace if cfg.cover_evenly else cfg.start_region}"
             + (f", avoiding {cfg.avoid}" if cfg.avoid else "") + ")")

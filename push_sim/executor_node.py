@@ -1,7 +1,9 @@
 """executor_node: turns each /push_command into an arm trajectory and answers on /push_result.
 
 For every command it validates the message, plans the push for one Baxter arm with
-push_sim.kinematics (waypoints, IK, FK check, timing from the joint velocity limits), sends the
+push_sim.kinematics (waypoints, IK, FK check, timing from the joint velocity limits; in the
+planar world, parameter ``world:=planar``, for the gantry pusher of push_sim.gantry, whose joints
+are the tip's coordinates, with the same waypoints, checks and timing), sends the
 joint trajectory to ``/sim/execute_trajectory`` (the same trajectory a real Baxter's controller
 would get), waits until the box has settled, and publishes a PushResult whose poses are
 ``/box/pose`` messages: the latest before the push and the one published when the box had
@@ -50,8 +52,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from push_planner.node_main import spin
 from push_interfaces.msg import PushCommand, PushResult
 from push_interfaces.srv import ExecuteTrajectory
-from push_sim import baxter_model
-from push_sim.config import WorldConfig
+from push_sim import baxter_model, gantry
+from push_sim.config import WORLD_NAMES, world_config
 from push_sim.kinematics import (STATUS_OUT_OF_WORKSPACE, BaxterKinematics, KinematicsConfig,
                                  PlanningError, PushPlanConfig, Workspace, plan_push)
 from push_sim.world import yaw_from_quaternion
@@ -98,13 +100,29 @@ class ExecutorNode(Node):
 
     def __init__(self):
         super().__init__("executor_node")
-        world = WorldConfig()
-        plan = PushPlanConfig()
-        kin = KinematicsConfig()
-        ws = Workspace()
         self._lock = threading.Lock()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         d = self.declare_parameter
+        d("world", "baxter", ParameterDescriptor(
+            description=f"Which world's robot pushes: one of {list(WORLD_NAMES)} ('baxter': IK "
+                        "on Baxter's arm; 'planar': the gantry pusher). It must match sim_node's.",
+            read_only=True))
+        self.world_name = self.get_parameter("world").value
+        if self.world_name not in WORLD_NAMES:
+            raise ValueError(f"unknown world {self.world_name!r}; the worlds are "
+                             f"{list(WORLD_NAMES)}")
+        world = world_config(self.world_name)
+        plan = PushPlanConfig()
+        kin = KinematicsConfig()
+        if self.world_name == "planar":
+            table = world.table_rectangle
+            limits = gantry.joint_limits(table.x, table.y, world.table_height)
+            ws = Workspace(limits["pusher_x"], limits["pusher_y"], limits["pusher_z"])
+            # The gantry is no arm: it moves between pushes as fast as its axes allow.
+            plan = replace(plan, transit_speed=gantry.TRANSIT_SPEED,
+                           vertical_speed=gantry.VERTICAL_SPEED, velocity_scale=1.0)
+        else:
+            ws = Workspace()
         d("arm", "right", ParameterDescriptor(
             description="Which arm pushes: 'right' or 'left' (the workspace is mirrored about "
                         "y = 0 for the left arm).", read_only=True))
@@ -123,6 +141,12 @@ class ExecutorNode(Node):
         d("push_speed", plan.push_speed, ParameterDescriptor(
             description="Pusher speed along the stroke, m/s.",
             floating_point_range=_range(0.005, 0.5)))
+        d("transit_speed", plan.transit_speed, ParameterDescriptor(
+            description="Pusher speed on the transit above the table between pushes, m/s.",
+            floating_point_range=_range(0.01, 2.0)))
+        d("vertical_speed", plan.vertical_speed, ParameterDescriptor(
+            description="Pusher speed going down to and up from the push height, m/s.",
+            floating_point_range=_range(0.01, 2.0)))
         d("velocity_scale", plan.velocity_scale, ParameterDescriptor(
             description="Safety factor: joints move at most this fraction of their URDF velocity "
                         "limit.", floating_point_range=_range(0.05, 1.0)))
@@ -150,8 +174,14 @@ class ExecutorNode(Node):
             description="Wall-clock seconds to wait for /box/pose and /joint_states.",
             floating_point_range=_range(0.1, 60.0)))
         self._apply_config()
-        self.arm = self.get_parameter("arm").value
-        self.kinematics = BaxterKinematics(replace(kin, arm=self.arm), world.pusher)
+        if self.world_name == "planar":
+            self.arm = gantry.ARM
+            self.kinematics = gantry.GantryKinematics(limits, world.pusher)
+            self.kinematics.config = replace(self.kinematics.config,
+                                             position_tolerance=self.position_tolerance)
+        else:
+            self.arm = self.get_parameter("arm").value
+            self.kinematics = BaxterKinematics(replace(kin, arm=self.arm), world.pusher)
 
         self._latest_pose: Optional[PoseStamped] = None
         # (message, source timestamp in ns of the publisher's wall clock), in arrival order.
@@ -181,10 +211,11 @@ class ExecutorNode(Node):
     # --- parameters -----------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
-            if p.name == "arm" and p.value not in baxter_model.ARMS:
+            if p.name == "arm" and p.value not in baxter_model.ARMS + (gantry.ARM,):
                 return SetParametersResult(
                     successful=False,
-                    reason=f"arm must be one of {baxter_model.ARMS}, got {p.value!r}")
+                    reason=f"arm must be one of {baxter_model.ARMS} (Baxter; the planar world's "
+                           f"gantry ignores it), got {p.value!r}")
             if p.name == "box_size":
                 v = list(p.value or [])
                 if len(v) != 3 or not all(math.isfinite(x) and x > 0.0 for x in v):
@@ -213,10 +244,13 @@ class ExecutorNode(Node):
         arm = g("arm")
         plan = PushPlanConfig(standoff=float(g("standoff")), clearance=float(g("clearance")),
                               push_speed=float(g("push_speed")),
+                              transit_speed=float(g("transit_speed")),
+                              vertical_speed=float(g("vertical_speed")),
                               velocity_scale=float(g("velocity_scale")))
         with self._lock:
             self.plan_config = plan
-            self.workspace = ws.mirrored() if arm == "left" else ws
+            self.workspace = ws.mirrored() if arm == "left" and \
+                getattr(self, "world_name", "baxter") == "baxter" else ws
             self.box_size = tuple(float(v) for v in g("box_size"))
             self.table_height = float(g("table_height"))
             self.max_push_length = float(g("max_push_length"))
@@ -456,7 +490,12 @@ class ExecutorNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = ExecutorNode()
+    try:
+        node = ExecutorNode()
+    except ValueError as exc:
+        rclpy.logging.get_logger("executor_node").fatal(f"not started: {exc}")
+        rclpy.try_shutdown()
+        return 2
     spin(node, num_threads=1)  # callbacks are short; idle: 14 % of a core, 92 % with 3 threads
 
 

@@ -83,6 +83,26 @@ def contact_point_box(actions, half_extents):
     return c0 + t * (c1 - c0), face
 
 
+def centre_contact(direction, half_extents) -> np.ndarray:
+    """Contact parameters [N] whose push line passes through the box centre.
+
+    The pusher moving along box-frame ``direction`` [N, 2] (or [2]) touches the face that the
+    ray from the centre along ``-direction`` leaves through (:func:`select_face`), at the point
+    where that ray leaves: the push then points at the centre of the box, its nominal centre of
+    rotation, and a box on uniform friction does not turn.
+    """
+    d = np.atleast_2d(np.asarray(direction, dtype=float))
+    a, b = half_extents
+    with np.errstate(divide="ignore"):
+        scale = np.minimum(np.where(d[:, 0] != 0, a / np.abs(d[:, 0]), np.inf),
+                           np.where(d[:, 1] != 0, b / np.abs(d[:, 1]), np.inf))
+    point = -d * scale[:, None]
+    c0, c1 = face_corners(select_face(d, half_extents), half_extents)
+    edge = c1 - c0
+    t = np.einsum("ij,ij->i", point - c0, edge) / np.einsum("ij,ij->i", edge, edge)
+    return np.clip(t, 0.0, 1.0)
+
+
 def box_to_world(states, points_box):
     """Transform points [N, 2] from the box frame of ``states`` [N, 3] to the world frame."""
     s = np.atleast_2d(np.asarray(states, dtype=float))

@@ -1,5 +1,9 @@
 """sim_node: owns the simulated push world (push_sim.world.PushWorld), steps it and serves it.
 
+Parameter ``world`` picks the world: ``baxter`` (Baxter pushing with its right arm, the default)
+or ``planar`` (a free pusher on a gantry over a larger table, the paper's own simulation; joints
+``pusher_x``, ``pusher_y``, ``pusher_z``). Both sit behind the same topics and services.
+
 A physics thread is the only thread that touches the world. It steps the world, publishes
 ``/clock``, ``/box/pose`` and ``/joint_states`` on the simulated clock, and runs the jobs that
 the service callbacks hand it (execute a trajectory, reset the box); the service callbacks run in
@@ -43,7 +47,9 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -51,7 +57,8 @@ from std_msgs.msg import Bool
 
 from push_planner.node_main import spin
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
-from push_sim.config import WorldConfig
+from push_sim.config import (WORLD_NAMES, FrictionPatch, Rectangle, SurfaceConfig,
+                             UnpredictableZone, world_config)
 from push_sim.world import PushWorld
 
 WORLD_FRAME = "world"
@@ -91,9 +98,16 @@ class SimNode(Node):
 
     def __init__(self):
         super().__init__("sim_node")
-        defaults = WorldConfig()
         self._lock = threading.Lock()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.declare_parameter("world", "baxter", ParameterDescriptor(
+            description=f"Which world to simulate: one of {list(WORLD_NAMES)} ('baxter': Baxter "
+                        "and a table; 'planar': a free pusher on a gantry over a 1.2 x 1.0 m "
+                        "table).", read_only=True))
+        name = self._param("world")
+        if name not in WORLD_NAMES:
+            raise ValueError(f"unknown world {name!r}; the worlds are {list(WORLD_NAMES)}")
+        defaults = world_config(name)
         self.declare_parameter("real_time_factor", 0.0, ParameterDescriptor(
             description="Speed of simulated time relative to the wall clock while a trajectory "
                         "runs: 1 = real time, 0 = as fast as possible.",
@@ -106,8 +120,8 @@ class SimNode(Node):
             description="Seed of the world's random generator (the only randomness).",
             integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)], read_only=True))
         self.declare_parameter("noise", defaults.noise.enabled, ParameterDescriptor(
-            description="Inherent uncertainty on (rough patch, friction jitter, contact noise); "
-                        "false = deterministic world.", read_only=True))
+            description="Per-push randomness on (unpredictable zones redrawn, friction jitter, "
+                        "contact noise); false = deterministic world.", read_only=True))
         self.declare_parameter("gui", False, ParameterDescriptor(
             description="Open pybullet's GUI instead of running headless (DIRECT).",
             read_only=True))
@@ -124,14 +138,17 @@ class SimNode(Node):
             type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
         self.declare_parameter("table_center", list(defaults.table_center), ParameterDescriptor(
             description="Centre [x, y] of the table top in the world frame, m (the table top is "
-                        "at z = -0.20).", type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                        f"at z = {defaults.table_height:.2f}).", type=ParameterType.PARAMETER_DOUBLE_ARRAY,
             read_only=True))
         self.declare_parameter("table_size", list(defaults.table_size), ParameterDescriptor(
             description="Extent [x, y] of the table top, m.",
             type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
 
+        self._declare_surface(defaults.surface)
         noise = replace(defaults.noise, enabled=bool(self._param("noise")))
-        config = replace(defaults, noise=noise,
+        # ValueError (the node does not start, main says why) for a zone off the table,
+        # overlapping zones, a friction range that is not positive, ...
+        config = replace(defaults, noise=noise, surface=self._surface_from_parameters(),
                          initial_box_pose=tuple(float(v) for v in self._param("initial_box_pose")),
                          table_center=tuple(float(v) for v in self._param("table_center")),
                          table_size=tuple(float(v) for v in self._param("table_size")))
@@ -169,13 +186,68 @@ class SimNode(Node):
         self._publish(force=True)
         self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
         self._thread.start()
+        what = "Baxter, table and box" if name == "baxter" else "gantry pusher, table and box"
         self.get_logger().info(
-            f"simulating Baxter, table and box (seed {self.world.seed}, noise "
+            f"simulating {what} (seed {self.world.seed}, noise "
             f"{'on' if noise.enabled else 'off'}, real_time_factor {self._rtf:g}, idle "
             f"{self._idle_rtf:g}); box at {np.round(self.world.box_pose(), 3).tolist()}")
 
     def _param(self, name: str):
-        return self.get_parameter(name).value
+        """A parameter's value; None for an array given as [] (its type cannot be told)."""
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
+
+    def _declare_surface(self, surface: SurfaceConfig) -> None:
+        """The table's friction layout as read-only parameters (push_sim.config.SurfaceConfig)."""
+        ro = dict(read_only=True)
+        array = dict(type=ParameterType.PARAMETER_DOUBLE_ARRAY, **ro)
+        self.declare_parameter("tile_size", surface.tile_size, ParameterDescriptor(
+            description="Edge of a friction tile of the table top, m (tiles are aligned with "
+                        "the world origin).",
+            floating_point_range=[FloatingPointRange(from_value=0.005, to_value=0.5)], **ro))
+        self.declare_parameter("tile_friction", list(surface.tile_friction), ParameterDescriptor(
+            description="[low, high] (> 0) of the tiles' box-table friction outside zones and "
+                        "patches, drawn log-uniformly once from layout_seed.", **array))
+        self.declare_parameter("layout_seed", surface.layout_seed, ParameterDescriptor(
+            description="Seed of the tile layout (the same table for every world seed).",
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)], **ro))
+        zones = [v for z in surface.zones for v in (*z.region.x, *z.region.y)]
+        self.declare_parameter("zones", zones or Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="Unpredictable zones, 4 numbers each [x_min, x_max, y_min, y_max, ...] "
+                        "(m, world, on the table, not overlapping): their tiles' friction is "
+                        "redrawn for every push.", **array))
+        friction = list(surface.zones[0].friction) if surface.zones else [0.02, 1.5]
+        self.declare_parameter("zone_friction", friction, ParameterDescriptor(
+            description="[low, high] (> 0) of the zones' per-push log-uniform friction.",
+            **array))
+        patches = [v for p in surface.patches
+                   for v in (*p.region.x, *p.region.y, p.friction)]
+        self.declare_parameter("patches", patches or Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="Deterministic friction patches, 5 numbers each [x_min, x_max, y_min, "
+                        "y_max, friction, ...] (m, world; friction > 0).", **array))
+
+    def _surface_from_parameters(self) -> SurfaceConfig:
+        """SurfaceConfig from the parameters; ValueError naming the bad one."""
+        # [] (no zones, no patches) reaches us as an uninitialised parameter: None.
+        zones = [float(v) for v in (self._param("zones") or [])]
+        patches = [float(v) for v in (self._param("patches") or [])]
+        if len(zones) % 4:
+            raise ValueError(f"zones needs 4 numbers per zone, got {len(zones)}")
+        if len(patches) % 5:
+            raise ValueError(f"patches needs 5 numbers per patch, got {len(patches)}")
+        friction = tuple(float(v) for v in self._param("zone_friction"))
+        return SurfaceConfig(
+            tile_size=float(self._param("tile_size")),
+            tile_friction=tuple(float(v) for v in self._param("tile_friction")),
+            layout_seed=int(self._param("layout_seed")),
+            zones=tuple(UnpredictableZone(Rectangle(tuple(zones[k:k + 2]),
+                                                    tuple(zones[k + 2:k + 4])), friction)
+                        for k in range(0, len(zones), 4)),
+            patches=tuple(FrictionPatch(Rectangle(tuple(patches[k:k + 2]),
+                                                  tuple(patches[k + 2:k + 4])), patches[k + 4])
+                          for k in range(0, len(patches), 5)))
 
     # --- parameters -----------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -445,10 +517,10 @@ class SimNode(Node):
             if outcome.aborted:
                 notes.append("aborted: shutting down")
             if self.world.config.noise.enabled:
-                notes.append(f"noise: pad friction {np.round(noise.pad_friction, 2).tolist()}, "
-                             f"pusher friction {noise.pusher_box_friction:.2f}, robot offset "
-                             f"{np.round(np.array(noise.robot_offset) * 1000, 1).tolist()} mm"
-                             + (", rough patch" if noise.in_rough_patch else ""))
+                notes.append(f"noise: table friction x {noise.table_jitter:.3f}, pusher "
+                             f"friction {noise.pusher_box_friction:.2f}, robot offset "
+                             f"{np.round(np.array(noise.robot_offset) * 1000, 1).tolist()} mm, "
+                             f"{noise.zone_fraction:.0%} of the box on the unpredictable zone")
             response.message = "; ".join(notes)
             self.get_logger().info(f"trajectory done: {response.message}")
             return response
@@ -510,7 +582,12 @@ class SimNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = SimNode()
+    try:
+        node = SimNode()
+    except (ValueError, TypeError) as exc:
+        rclpy.logging.get_logger("sim_node").fatal(f"not started: {exc}")
+        rclpy.try_shutdown()
+        return 2
     spin(node, num_threads=4)
 
 

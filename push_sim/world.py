@@ -8,18 +8,22 @@
   rod on each gripper) with a fixed base at the world origin. All movable joints are held by
   position motors (URDF velocity limits, ``motor_force_scale`` x the URDF effort limits).
 * The table is a static slab whose top is at ``table_height``; the floor a plane below it.
+* The robot: Baxter for the "baxter" world; for the "planar" world a free pusher rod on a
+  Cartesian gantry (push_sim.gantry), whose joints are the rod tip's world coordinates.
 * The box is a multibody: its base is the body (the box minus 1 mm at the bottom, which the
-  pusher touches) and four fixed links are 1 mm foot pads (2.5 % of the mass each), one per
-  quadrant of the bottom face, which touch the table. The box frame is at the centre of the
-  full box. Pybullet multiplies the friction coefficients of two touching bodies, so the table
-  and the floor have friction 1, the pads the box-table friction, the body 1 and the pusher rod
-  the pusher-box friction. Friction anchors are on for the box's links and the pusher: without
-  them pybullet 3.2.7 applies no friction torque at a multibody link's contacts (a box on pads
-  set spinning spins on for ever; measured).
+  pusher touches) and a grid of fixed links (WorldConfig.pad_grid, 4 x 3 by default) are 1 mm
+  foot pads (10 % of the mass together) tiling the bottom face, which touch the table. The box
+  frame is at the centre of the full box. Pybullet multiplies the friction coefficients of two
+  touching bodies, so the table and the floor have friction 1, each pad the box-table friction
+  of the table tile under its centre (push_sim.surface.TableSurface, updated before every
+  physics step), the body 1 and the pusher rod the pusher-box friction. Friction anchors are on
+  for the box's links and the pusher: without them pybullet 3.2.7 applies no friction torque at
+  a multibody link's contacts (a box on pads set spinning spins on for ever; measured).
 
-Inherent uncertainty (NoiseConfig; :meth:`PushWorld.begin_push` draws it once per push from the
-world's own ``numpy.random.Generator``): uneven friction in the rough patch, per-push friction
-jitter and per-push contact-position noise (a small planar offset of the whole robot).
+Per-push randomness (NoiseConfig; :meth:`PushWorld.begin_push` draws it once per push from the
+world's own ``numpy.random.Generator``): new friction for every tile of the unpredictable zones,
+a friction jitter of the whole table and of the pusher, and contact-position noise (a small
+planar offset of the whole robot).
 
 Shapes: poses [3] = [x, y, theta] (world frame, m, m, rad); joint vectors [J].
 """
@@ -36,16 +40,17 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from push_sim import baxter_model
+from push_sim import baxter_model, gantry
 from push_sim.config import NoiseConfig, Rectangle, WorldConfig  # noqa: F401 (re-exported)
 from push_sim.geometry import wrap_angle
+from push_sim.surface import TableSurface
 
 _LOG = logging.getLogger(__name__)
 
 GRAVITY = 9.81
 PAD_THICKNESS = 0.001
-# Each foot pad's share of the box mass.
-PAD_MASS_FRACTION = 0.025
+# All foot pads' share of the box mass.
+PADS_MASS_FRACTION = 0.10
 # Off the table: the box centre is outside the table rectangle, or has dropped this far (m).
 OFF_TABLE_DROP = 0.02
 # Gains of pybullet's position motors (velocity-level: v = Kp (q* - q) / dt + Kd (v* - v)).
@@ -60,10 +65,11 @@ REST_ANGULAR = 1e-2  # rad/s
 class PushNoise:
     """What :meth:`PushWorld.begin_push` drew for one push (all nominal when noise is off)."""
 
-    pad_friction: tuple[float, float, float, float]
+    table_jitter: float                 # factor on every tile's friction for this push
     pusher_box_friction: float
     robot_offset: tuple[float, float]
-    in_rough_patch: bool
+    zone_fraction: float                # share of the box footprint on zone tiles at the start
+    zone_tiles_drawn: int               # zone tiles given new friction for this push
 
 
 @dataclass
@@ -111,12 +117,13 @@ class PushWorld:
         if gui:
             c.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
             c.resetDebugVisualizerCamera(1.6, 60.0, -35.0, [0.6, -0.2, -0.2])
+        self.surface = TableSurface(config.surface, config.table_rectangle)
         self._build_floor_and_table()
         self._build_robot()
         self._build_box()
         self._robot_offset = (0.0, 0.0)
-        self.noise = PushNoise(tuple([config.box_table_friction] * 4), config.pusher_box_friction,
-                               (0.0, 0.0), False)
+        self.noise = PushNoise(1.0, config.pusher_box_friction, (0.0, 0.0), 0.0, 0)
+        self._pad_mu = np.full(len(self._pad_xy), np.nan)
         self._apply_noise(self.noise)
         self.reset_box(config.initial_box_pose)
 
@@ -132,13 +139,13 @@ class PushWorld:
         centre = [cfg.table_center[0], cfg.table_center[1],
                   cfg.table_height - cfg.table_thickness / 2]
         self.table_id = c.createMultiBody(0.0, table_shape, table_visual, centre)
-        if cfg.noise.enabled:
-            patch = cfg.noise.rough_patch
-            phalf = [(patch.x[1] - patch.x[0]) / 2, (patch.y[1] - patch.y[0]) / 2, 0.0005]
+        colours = {"zone": [0.75, 0.2, 0.15, 1.0], "patch": [0.25, 0.25, 0.3, 1.0]}
+        for kind, region in self.surface.regions():
+            phalf = [(region.x[1] - region.x[0]) / 2, (region.y[1] - region.y[0]) / 2, 0.0005]
             pvis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=phalf,
-                                       rgbaColor=[0.35, 0.25, 0.15, 1.0])
-            # Visual only (no collision shape): the patch's physics is the pads' friction.
-            c.createMultiBody(0.0, -1, pvis, [sum(patch.x) / 2, sum(patch.y) / 2,
+                                       rgbaColor=colours[kind])
+            # Visual only (no collision shape): their physics is the pads' friction.
+            c.createMultiBody(0.0, -1, pvis, [sum(region.x) / 2, sum(region.y) / 2,
                                               cfg.table_height + 0.0002])
         for body in (self.floor_id, self.table_id):
             c.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.0,
@@ -146,7 +153,21 @@ class PushWorld:
 
     def _build_robot(self) -> None:
         c, cfg = self.client, self.config
-        urdf = baxter_model.prepare_urdf(Path(self._tmp.name), cfg.pusher)
+        if cfg.name == "planar":
+            table = cfg.table_rectangle
+            limits = gantry.joint_limits(table.x, table.y, cfg.table_height)
+            urdf = gantry.write_urdf(Path(self._tmp.name), limits, cfg.pusher)
+            self.arms = {gantry.ARM: list(gantry.JOINT_NAMES)}
+            pusher_links = [gantry.PUSHER_LINK]
+            home = dict(zip(gantry.JOINT_NAMES,
+                            gantry.home_position(cfg.initial_box_pose, cfg.table_height)))
+        else:
+            urdf = baxter_model.prepare_urdf(Path(self._tmp.name), cfg.pusher)
+            self.arms = {arm: baxter_model.arm_joint_names(arm) for arm in baxter_model.ARMS}
+            pusher_links = [f"{arm}_pusher" for arm in baxter_model.ARMS]
+            home = {}
+            home.update(zip(baxter_model.arm_joint_names("right"), cfg.right_home))
+            home.update(zip(baxter_model.arm_joint_names("left"), cfg.left_home))
         self.robot_id = c.loadURDF(str(urdf), [0.0, 0.0, 0.0], useFixedBase=True)
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
@@ -160,14 +181,11 @@ class PushWorld:
             if jtype != pybullet.JOINT_FIXED:
                 self.movable_joints.append(name)
                 self._limits[name] = (info[8], info[9], info[11], info[10])
-        home = {}
-        home.update(zip(baxter_model.arm_joint_names("right"), cfg.right_home))
-        home.update(zip(baxter_model.arm_joint_names("left"), cfg.left_home))
         self._targets = {name: float(home.get(name, 0.0)) for name in self.movable_joints}
         for name, value in self._targets.items():
             c.resetJointState(self.robot_id, self.joint_index[name], value, 0.0)
-        for arm in baxter_model.ARMS:
-            pusher = self.link_index[f"{arm}_pusher"]
+        self.pusher_links = [self.link_index[name] for name in pusher_links]
+        for pusher in self.pusher_links:
             c.changeDynamics(self.robot_id, pusher, lateralFriction=cfg.pusher_box_friction,
                              spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
                              frictionAnchor=True)
@@ -184,24 +202,27 @@ class PushWorld:
         body_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=body_half,
                                           visualFramePosition=body_offset,
                                           rgbaColor=[0.2, 0.4, 0.9, 1.0])
-        pad_shape = c.createCollisionShape(pybullet.GEOM_BOX,
-                                           halfExtents=[sx / 4, sy / 4, PAD_THICKNESS / 2])
+        nx, ny = cfg.pad_grid
+        n = nx * ny
+        pad_shape = c.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=[sx / (2 * nx), sy / (2 * ny), PAD_THICKNESS / 2])
         pad_z = -sz / 2 + PAD_THICKNESS / 2
-        # Pads at (+x,+y), (-x,+y), (-x,-y), (+x,-y) of the box frame, 1 mm thick, under the body.
-        pad_xy = [(sx / 4, sy / 4), (-sx / 4, sy / 4), (-sx / 4, -sy / 4), (sx / 4, -sy / 4)]
-        pad_mass = cfg.box_mass * PAD_MASS_FRACTION
+        # A grid of pads 1 mm thick tiling the bottom face, under the body (box frame).
+        self._pad_xy = np.array([[(i + 0.5) * sx / nx - sx / 2, (j + 0.5) * sy / ny - sy / 2]
+                                 for i in range(nx) for j in range(ny)])
+        pad_mass = cfg.box_mass * PADS_MASS_FRACTION / n
         self.box_id = c.createMultiBody(
-            baseMass=cfg.box_mass - 4 * pad_mass, baseCollisionShapeIndex=body_shape,
+            baseMass=cfg.box_mass * (1.0 - PADS_MASS_FRACTION), baseCollisionShapeIndex=body_shape,
             baseVisualShapeIndex=body_visual, basePosition=[0.0, 0.0, 1.0],
-            linkMasses=[pad_mass] * 4, linkCollisionShapeIndices=[pad_shape] * 4,
-            linkVisualShapeIndices=[-1] * 4,
-            linkPositions=[[x, y, pad_z] for x, y in pad_xy],
-            linkOrientations=[[0, 0, 0, 1]] * 4,
-            linkInertialFramePositions=[[0, 0, 0]] * 4,
-            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4,
-            linkParentIndices=[0] * 4, linkJointTypes=[pybullet.JOINT_FIXED] * 4,
-            linkJointAxis=[[0, 0, 1]] * 4)
-        for link in range(-1, 4):
+            linkMasses=[pad_mass] * n, linkCollisionShapeIndices=[pad_shape] * n,
+            linkVisualShapeIndices=[-1] * n,
+            linkPositions=[[x, y, pad_z] for x, y in self._pad_xy],
+            linkOrientations=[[0, 0, 0, 1]] * n,
+            linkInertialFramePositions=[[0, 0, 0]] * n,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=[0] * n, linkJointTypes=[pybullet.JOINT_FIXED] * n,
+            linkJointAxis=[[0, 0, 1]] * n)
+        for link in range(-1, n):
             c.changeDynamics(self.box_id, link,
                              lateralFriction=1.0 if link < 0 else cfg.box_table_friction,
                              spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
@@ -230,12 +251,29 @@ class PushWorld:
         return self.steps * self.config.time_step
 
     def step(self, n: int = 1) -> None:
-        """Advance the simulation by ``n`` fixed time steps."""
+        """Advance the simulation by ``n`` fixed time steps; before each, every foot pad takes
+        the friction of the tile under it."""
         if n < 0:
             raise ValueError(f"step count must be >= 0, got {n}")
         for _ in range(int(n)):
+            self._update_pad_friction()
             self.client.stepSimulation()
             self.steps += 1
+
+    def pad_positions(self) -> np.ndarray:
+        """World (x, y) [P, 2] of the foot pads' centres."""
+        pose = self.box_pose()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        p = self._pad_xy
+        return np.column_stack([pose[0] + c * p[:, 0] - s * p[:, 1],
+                                pose[1] + s * p[:, 0] + c * p[:, 1]])
+
+    def _update_pad_friction(self) -> None:
+        mu = self.surface.friction_at(self.pad_positions()) * self.noise.table_jitter
+        changed = np.flatnonzero(mu != self._pad_mu)
+        for link in changed:
+            self.client.changeDynamics(self.box_id, int(link), lateralFriction=float(mu[link]))
+        self._pad_mu = mu
 
     # --- box ------------------------------------------------------------------------------------
     def pose_on_table(self, pose: Sequence[float]) -> Optional[str]:
@@ -313,8 +351,17 @@ class PushWorld:
         return bool(cfg.table_rectangle.contains(pos[0], pos[1]) and not dropped)
 
     # --- arm ------------------------------------------------------------------------------------
-    def arm_joint_names(self, arm: str = "right") -> list[str]:
-        return baxter_model.arm_joint_names(arm)
+    def arm_joint_names(self, arm: Optional[str] = None) -> list[str]:
+        """The joints of ``arm`` (default: the pushing arm, "right", or the planar world's
+        "gantry")."""
+        arm = self.default_arm if arm is None else arm
+        if arm not in self.arms:
+            raise ValueError(f"arm must be one of {list(self.arms)}, got {arm!r}")
+        return list(self.arms[arm])
+
+    @property
+    def default_arm(self) -> str:
+        return gantry.ARM if self.config.name == "planar" else "right"
 
     def joint_limits(self, names: Sequence[str]) -> dict[str, np.ndarray]:
         """URDF limits of ``names`` [J]: arrays ``lower``, ``upper`` (rad), ``velocity`` (rad/s),
@@ -378,41 +425,36 @@ class PushWorld:
                                          computeForwardKinematics=True)
         return np.array(state[4])
 
-    # --- inherent uncertainty -------------------------------------------------------------------
+    # --- per-push randomness --------------------------------------------------------------------
     def begin_push(self) -> PushNoise:
-        """Draw this push's friction and contact noise (NoiseConfig) and apply it.
+        """Draw this push's zone friction, friction jitter and contact noise (NoiseConfig) and
+        apply them.
 
         Call once before each push, with the arm clear of the box. With noise off the world is
-        nominal and no random number is drawn.
+        nominal (layout friction everywhere) and no random number is drawn.
         """
         cfg, noise = self.config, self.config.noise
-        pads = [cfg.box_table_friction] * 4
-        pusher = cfg.pusher_box_friction
+        jitter = (1.0, 1.0)
         offset = (0.0, 0.0)
-        in_patch = False
+        drawn = 0
         if noise.enabled:
-            x, y, _ = self.box_pose()
-            in_patch = noise.rough_patch.contains(x, y)
-            if in_patch:
-                pads = list(self.rng.uniform(*noise.rough_friction, size=4))
+            drawn = self.surface.redraw(self.rng)
             s = noise.friction_jitter
             jitter = np.clip(1.0 + s * self.rng.standard_normal(2), 1.0 - 3 * s, 1.0 + 3 * s)
-            pads = [p * jitter[0] for p in pads]
-            pusher = pusher * jitter[1]
             sigma = noise.contact_noise
             d = np.clip(sigma * self.rng.standard_normal(2), -3 * sigma, 3 * sigma)
             offset = (float(d[0]), float(d[1]))
-        self.noise = PushNoise(tuple(float(p) for p in pads), float(pusher), offset, in_patch)
+        fraction = float(self.surface.zone_fraction(self.box_pose(), cfg.half_extents)[0])
+        self.noise = PushNoise(float(jitter[0]), float(cfg.pusher_box_friction * jitter[1]),
+                               offset, fraction, drawn)
         self._apply_noise(self.noise)
         return self.noise
 
     def _apply_noise(self, noise: PushNoise) -> None:
         c = self.client
-        for link, mu in enumerate(noise.pad_friction):
-            c.changeDynamics(self.box_id, link, lateralFriction=mu)
-        for arm in baxter_model.ARMS:
-            c.changeDynamics(self.robot_id, self.link_index[f"{arm}_pusher"],
-                             lateralFriction=noise.pusher_box_friction)
+        self._update_pad_friction()
+        for pusher in self.pusher_links:
+            c.changeDynamics(self.robot_id, pusher, lateralFriction=noise.pusher_box_friction)
         if noise.robot_offset != self._robot_offset:
             c.resetBasePositionAndOrientation(self.robot_id, [noise.robot_offset[0],
                                                               noise.robot_offset[1], 0.0],
@@ -433,9 +475,7 @@ class PushWorld:
         if len(set(names)) != len(names):
             raise ValueError(f"trajectory names a joint twice: {names}")
         self._check_names(names)
-        arms = {n.split("_")[0] for n in names}
-        if not arms <= set(baxter_model.ARMS) or len(arms) != 1 or not all(
-                n in baxter_model.arm_joint_names(next(iter(arms))) for n in names):
+        if not any(set(names) <= set(joints) for joints in self.arms.values()):
             raise ValueError(f"trajectory joints must all be arm joints of one arm, got {names}")
         t = np.asarray(times, dtype=float).reshape(-1)
         q = np.asarray(positions, dtype=float)

@@ -4,7 +4,9 @@
 # Usage: scripts/collect.sh --pushes N --out DIR [--workers K] [--seed S] [--storage mcap|sqlite3]
 #            [--compression none|zstd] [--push-length M] [--reset-every R] [--cover-evenly]
 #            [--avoid XMIN,XMAX,YMIN,YMAX]... [--domain D] [--timeout SECONDS]
+#            [--world baxter|planar] [--protocol start_region|even|paper] [--through-centre]
 #            [--collector-param NAME:=VALUE]... [--sim-param NAME:=VALUE]...
+#            [--exec-param NAME:=VALUE]...
 #
 # Per worker k (0..K-1), in ROS_DOMAIN_ID D+k (D: --domain, default $ROS_DOMAIN_ID), each in its
 # own process group: recorder_node (bag DIR/worker_k), sim_node, executor_node and collector_node
@@ -19,11 +21,11 @@ set -euo pipefail
 . "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n "2,8p" "$0" | sed "s/^# \{0,1\}//" >&2; exit "${1:-2}"; }
+usage() { sed -n "2,10p" "$0" | sed "s/^# \{0,1\}//" >&2; exit "${1:-2}"; }
 die_usage() { echo "collect.sh: $*" >&2; usage; }
 
 pushes="" out="" workers=1 seed=0 storage=mcap compression=none push_length="" reset_every="" cover=0
-domain="" timeout_s="" avoid=() collector_params=() sim_params=()
+domain="" timeout_s="" avoid=() collector_params=() sim_params=() exec_params=() world=baxter protocol="" centre=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --pushes) pushes="${2:-}"; shift 2 || die_usage "--pushes needs a value" ;;
@@ -35,11 +37,15 @@ while [ $# -gt 0 ]; do
     --push-length) push_length="${2:-}"; shift 2 || die_usage "--push-length needs a value" ;;
     --reset-every) reset_every="${2:-}"; shift 2 || die_usage "--reset-every needs a value" ;;
     --cover-evenly) cover=1; shift ;;
+    --world) world="${2:-}"; shift 2 || die_usage "--world needs a value" ;;
+    --protocol) protocol="${2:-}"; shift 2 || die_usage "--protocol needs a value" ;;
+    --through-centre) centre=1; shift ;;
     --avoid) avoid+=("${2:-}"); shift 2 || die_usage "--avoid needs a value" ;;
     --domain) domain="${2:-}"; shift 2 || die_usage "--domain needs a value" ;;
     --timeout) timeout_s="${2:-}"; shift 2 || die_usage "--timeout needs a value" ;;
     --collector-param) collector_params+=("${2:-}"); shift 2 || die_usage "--collector-param needs a value" ;;
     --sim-param) sim_params+=("${2:-}"); shift 2 || die_usage "--sim-param needs a value" ;;
+    --exec-param) exec_params+=("${2:-}"); shift 2 || die_usage "--exec-param needs a value" ;;
     -h|--help) usage 0 ;;
     *) die_usage "unknown option '$1'" ;;
   esac
@@ -60,6 +66,9 @@ for a in "${avoid[@]}"; do
   [[ "$a" =~ ^[-+0-9.eE]+,[-+0-9.eE]+,[-+0-9.eE]+,[-+0-9.eE]+$ ]] \
     || die_usage "--avoid takes XMIN,XMAX,YMIN,YMAX, got '$a'"
 done
+case "$world" in baxter|planar) ;; *) die_usage "--world must be baxter or planar, got '$world'" ;; esac
+case "$protocol" in ""|start_region|even|paper) ;; *)
+  die_usage "--protocol must be start_region, even or paper, got '$protocol'" ;; esac
 [ ! -e "$out" ] || { echo "collect.sh: $out exists already; choose a new --out" >&2; exit 2; }
 
 # shellcheck disable=SC1091
@@ -124,7 +133,10 @@ collectors=() recorders=() sims=()
 for ((k = 0; k < workers; k++)); do
   dom=$((domain + k)) n=$((per + (k < extra ? 1 : 0)))
   [ "$n" -ge 1 ] || continue
-  cparams=(-p "pushes:=$n" -p "seed:=$((seed + k))" -p "wait_for_recorder:=recorder")
+  cparams=(-p "pushes:=$n" -p "seed:=$((seed + k))" -p "wait_for_recorder:=recorder"
+           -p "world:=$world")
+  [ -z "$protocol" ] || cparams+=(-p "protocol:=$protocol")
+  [ "$centre" = 0 ] || cparams+=(-p "through_centre:=true")
   [ -z "$push_length" ] || cparams+=(-p "push_length:=$push_length")
   [ -z "$reset_every" ] || cparams+=(-p "reset_every:=$reset_every")
   [ "$cover" = 0 ] || cparams+=(-p "cover_evenly:=true")
@@ -135,8 +147,10 @@ for ((k = 0; k < workers; k++)); do
     cparams+=(-p "avoid_regions:=[$regions]")
   fi
   for p in "${collector_params[@]}"; do cparams+=(-p "$p"); done
-  sparams=(-p "seed:=$((seed + k))")
+  sparams=(-p "seed:=$((seed + k))" -p "world:=$world")
   for p in "${sim_params[@]}"; do sparams+=(-p "$p"); done
+  eparams=(-p "world:=$world")
+  for p in "${exec_params[@]}"; do eparams+=(-p "$p"); done
 
   start "worker $k recorder_node" "$dom" "$logs/worker_${k}_recorder.log" \
     "$LIB/recorder_node" --ros-args -r __node:=recorder -p "output:=$out/worker_$k" \
@@ -144,12 +158,13 @@ for ((k = 0; k < workers; k++)); do
   recorders+=($((${#pids[@]} - 1)))
   start "worker $k sim_node" "$dom" "$logs/worker_${k}_sim.log" "$LIB/sim_node" --ros-args "${sparams[@]}"
   sims+=($((${#pids[@]} - 1)))
-  start "worker $k executor_node" "$dom" "$logs/worker_${k}_executor.log" "$LIB/executor_node"
+  start "worker $k executor_node" "$dom" "$logs/worker_${k}_executor.log" "$LIB/executor_node" \
+    --ros-args "${eparams[@]}"
   sims+=($((${#pids[@]} - 1)))
   start "worker $k collector_node" "$dom" "$logs/worker_${k}_collector.log" \
     "$LIB/collector_node" --ros-args "${cparams[@]}"
   collectors+=($((${#pids[@]} - 1)))
-  echo "collect.sh: worker $k: $n pushes, seed $((seed + k)), ROS_DOMAIN_ID $dom, bag $out/worker_$k"
+  echo "collect.sh: worker $k: $n pushes in the $world world, seed $((seed + k)), ROS_DOMAIN_ID $dom, bag $out/worker_$k"
 done
 
 # --- wait for the collectors; any other process ending early is a failure --------------------

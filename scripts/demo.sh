@@ -5,13 +5,14 @@
 #
 # Usage: scripts/demo.sh [--out DIR] [--data DIR] [--pushes N] [--workers K] [--epochs E]
 #                        [--budget B] [--seed S] [--treatments physics emdn gp]
+#                        [--world baxter|planar]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; }
 for arg in "$@"; do
   case "$arg" in
     -h|--help) usage; exit 0 ;;
-    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--treatments) ;;
+    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--treatments|--world) ;;
     -*) echo "demo.sh: unknown option '$arg'" >&2; usage >&2; exit 2 ;;
   esac
 done

@@ -39,3 +39,27 @@ def test_report_marks_targets_and_names_the_failed_benchmarks(tmp_path):
     for name in ("sim", "collect", "service"):
         assert f"## {name}: no result" in text and f"{name}.log" in text
     assert "| 150 | 2 | 20 | 9.00 | 12.60 | 1.40x |" in text
+
+
+def test_report_world_sections_show_their_targets(tmp_path):
+    def zone_row(world, where, spread):
+        return {"world": world, "where": where, "pose": [0, 0, 0], "action": [1, 0, 0.5],
+                "repeats": 20, "spread_mm": spread, "stheta_deg": 1.0}
+    (tmp_path / "zones.json").write_text(json.dumps([
+        zone_row("planar", "inside", 12.0), zone_row("planar", "outside", 2.0),
+        zone_row("baxter", "inside", 7.0), zone_row("baxter", "outside", 2.0)]))
+    collect = {"pushes": 40, "pushes_per_min_end_to_end": 40.0, "bag_mb_per_1000_pushes": 30.0}
+    (tmp_path / "collect.json").write_text(json.dumps([
+        dict(collect, world="baxter", workers=1, pushes_per_min_collecting=50.0),
+        dict(collect, world="planar", workers=1, pushes_per_min_collecting=250.0)]))
+    (tmp_path / "box2d.json").write_text(json.dumps({"latency_ms": {"1": 0.4, "150": 26.0}}))
+    out = tmp_path / "RESULTS.md"
+    report.main([str(tmp_path), "--results", str(out)])
+    text = out.read_text()
+    assert "| planar: spread inside >= 3x outside and >= 8 mm | 12.0 / 2.0 mm = 6.0x | met |" \
+        in text
+    # 3.5x but under 8 mm: missed.
+    assert "| baxter: spread inside >= 3x outside and >= 8 mm | 7.0 / 2.0 mm = 3.5x | " \
+           "**MISSED** |" in text
+    assert "(1 worker(s), while collecting) | 5.0x | **MISSED** |" in text
+    assert "| predict, N=150 | 26.0 ms | target <= 50 ms: met |" in text

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 
+import numpy as np
 import pytest
 from ros_helpers import LIB_DIR, ROOT, wait_until
 from rosbags.rosbag2 import Reader
@@ -73,3 +74,45 @@ def test_collect_20_pushes_into_an_mcap_bag(launch, tmp_path):
                 topics=["/push_result"])]
     assert sum(m.success for m in decoded) == PUSHES
     assert len(decoded) == len(results)
+
+
+@needs_sim
+def test_planar_world_paper_protocol_resets_to_the_start_every_k(launch, tmp_path):
+    """The planar world behind the same graph (sim, executor, collector, recorder), with the
+    paper's protocol: a reset to the start pose (within 1 cm, its yaw) every 3 pushes,
+    pushes through the box centre."""
+    out = tmp_path / "planar"
+    domain = int(os.environ["ROS_DOMAIN_ID"])
+    script = launch.start_command(
+        ["bash", COLLECT, "--pushes", "7", "--out", str(out), "--world", "planar",
+         "--protocol", "paper", "--reset-every", "3", "--through-centre", "--seed", "2",
+         "--domain", str(domain), "--timeout", "200"], name="collect_planar")
+    assert wait_until(lambda: not script.alive(), timeout=230.0), script.log()
+    assert script.popen.returncode == 0, script.log()
+    t, report = read_transitions([out])
+    assert len(t) == 7 and report.bags[0].closed
+    order = sorted(range(len(t)), key=lambda i: int(t.command_id[i]))
+    start = (-0.35, 0.0, 0.0)   # push_sim.config.world_config("planar").initial_box_pose
+    for k, i in enumerate(order):
+        s = t.states[i]
+        near = abs(s[0] - start[0]) <= 0.011 and abs(s[1] - start[1]) <= 0.011 \
+            and abs(s[2] - start[2]) < 0.01
+        if k % 3 == 0:          # pushes 1, 4, 7: right after a reset
+            assert near, (k, s)
+        else:                   # the others start where the previous push left the box
+            prev = t.next_states[order[k - 1]]
+            assert np.allclose(s, prev, atol=1e-3), (k, s, prev)
+    # Pushed through the centre: the contact is the one centre_contact gives.
+    from push_sim.collection import centre_contact
+    expected = centre_contact(t.actions[:, :2], (0.08, 0.05))
+    assert np.allclose(t.actions[:, 2], expected, atol=1e-9)
+    log = (out / "logs" / "worker_0_collector.log").read_text()
+    assert "planar world (protocol paper" in log and "scheduled 2" in log
+
+
+def test_bad_world_or_protocol_is_refused(tmp_path):
+    for args, why in ((["--world", "moon"], "--world must be baxter or planar"),
+                      (["--protocol", "random"], "--protocol must be")):
+        run = subprocess.run(["bash", COLLECT, "--pushes", "3", "--out", str(tmp_path / "x"),
+                              *args], capture_output=True, text=True, timeout=30)
+        assert run.returncode == 2 and why in run.stderr, run.stderr

@@ -123,3 +123,51 @@ def test_bad_config_names_the_value():
     with pytest.raises(ValueError, match="no reset pose possible"):
         plan(start_region=(0.55, 0.70, -0.40, -0.10), avoid=[(0.5, 0.75, -0.45, -0.05)])
     assert regions_from_flat([0.1, 0.2, 0.3, 0.4]) == [(0.1, 0.2, 0.3, 0.4)]
+
+
+def test_paper_protocol_resets_to_the_start_pose_every_k():
+    from push_sim.collection import protocol_config
+    from push_sim.config import world_config
+    world = world_config("planar")
+    p = CollectionPlan(protocol_config("paper", world, reset_every=4), np.random.default_rng(1))
+    poses = np.array([p.reset_pose() for _ in range(200)])
+    x0, y0, th0 = world.initial_box_pose
+    assert np.all(np.abs(poses[:, 0] - x0) <= 0.01) and np.all(np.abs(poses[:, 1] - y0) <= 0.01)
+    assert np.all(poses[:, 2] == th0)
+    pose = poses[0]
+    reasons = []
+    for _ in range(9):
+        reasons.append(p.reset_reason(pose))
+        if reasons[-1]:
+            p.reset_done(reasons[-1])
+        p.record_result(True, 0)
+    # No reset for the first 4 pushes, then a scheduled one before the 5th and the 9th.
+    assert reasons == [None] * 4 + ["scheduled"] + [None] * 3 + ["scheduled"]
+
+
+def test_even_protocol_and_unknown_protocol():
+    from push_sim.collection import protocol_config
+    from push_sim.config import world_config
+    cfg = protocol_config("even", world_config("planar"))
+    assert cfg.cover_evenly and cfg.workspace == pytest.approx((-0.5, 0.5, -0.4, 0.4))
+    with pytest.raises(ValueError, match="unknown protocol 'random'"):
+        protocol_config("random")
+
+
+def test_through_centre_contact_points_the_push_at_the_centre():
+    from push_sim.collection import centre_contact
+    from push_sim.geometry import contact_point_box
+    half = (0.08, 0.05)
+    rng = np.random.default_rng(0)
+    phi = rng.uniform(-np.pi, np.pi, 200)
+    d = np.column_stack([np.cos(phi), np.sin(phi)])
+    t = centre_contact(d, half)
+    point, _ = contact_point_box(np.column_stack([d, t]), half)
+    # The contact point lies on the line through the centre along the direction.
+    cross = point[:, 0] * d[:, 1] - point[:, 1] * d[:, 0]
+    assert np.allclose(cross, 0.0, atol=1e-12)
+    assert np.all(np.einsum("ij,ij->i", point, d) < 0)   # behind the centre: the pushed face
+    assert centre_contact([1.0, 0.0], half)[0] == pytest.approx(0.5)
+    p = plan(through_centre=True)
+    a = p.next_action(p.reset_pose())
+    assert a[2] == pytest.approx(centre_contact(a[:2], half)[0])

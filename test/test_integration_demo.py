@@ -27,6 +27,26 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
     assert "collecting 20 random pushes" in log and "done in" in log
 
 
+def test_demo_in_the_planar_world(launch, tmp_path):
+    """The whole graph on the planar world (sim, executor, collector, recorder, trainer, model
+    server, planner): the box is pushed towards the goal with the Box2D baseline and the
+    E-MDN."""
+    out, data = tmp_path / "results", tmp_path / "data"
+    env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
+    cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
+           "--pushes", "30", "--workers", "1", "--epochs", "100", "--budget", "4",
+           "--treatments", "box2d", "emdn", "--world", "planar"]
+    demo = launch.start_command(cmd, "demo_planar", env=env)
+    assert wait_until(lambda: not demo.alive(), 280.0), demo.log()[-3000:]
+    assert demo.popen.returncode == 0, demo.log()[-3000:]
+    rows = list(csv.DictReader(open(out / "table.csv")))
+    assert {r["treatment"] for r in rows} == {"MPPI-Box2D", "MPPI-E-MDN"}
+    for r in rows:
+        assert float(r["final_cost"]) < float(r["initial_cost"]), r
+    assert "planar world" in demo.log()
+    assert not (out / "baxter_pushing.png").exists()
+
+
 def test_demo_unknown_option_prints_usage(tmp_path):
     import subprocess
     r = subprocess.run(["bash", str(ROOT / "scripts" / "demo.sh"), "--frobnicate"],

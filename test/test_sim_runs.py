@@ -72,8 +72,10 @@ def test_box_pushed_off_small_table_reported(launch, graph):
     results = graph.collect(PushResult, "/push_result")
     pub = graph.publisher(PushCommand, "/push_command")
     client = graph.client(ResetBox, "/sim/reset_box")
+    # The default zones and patches lie off this small table: none ([]).
     sim, ex = start_pair(launch, {"table_center": [0.6, -0.2], "table_size": [0.5, 0.5],
-                                  "initial_box_pose": [0.6, -0.2, 0.0]}, "small")
+                                  "initial_box_pose": [0.6, -0.2, 0.0], "zones": [],
+                                  "patches": []}, "small")
     assert on_table.wait_for(lambda m: m and m[-1].data, timeout=30.0), sim.log()[-2000:]
     assert wait_until(lambda: pub.get_subscription_count() == 1, 30.0), ex.log()[-2000:]
     assert reset(graph, client, [0.76, -0.2, 0.0]).success

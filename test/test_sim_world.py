@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from push_sim.config import NoiseConfig, Rectangle, WorldConfig
+from push_sim.config import NoiseConfig, Rectangle, SurfaceConfig, WorldConfig
 from push_sim.geometry import state_delta_box
 from push_sim.kinematics import BaxterKinematics, plan_push
 from push_sim.world import PushWorld
@@ -37,7 +37,7 @@ def push(world, kin, action, length=0.05):
 def test_box_starts_and_rests_where_configured(world):
     world.reset_box(QUIET.initial_box_pose)
     before = world.box_pose()
-    assert before == pytest.approx(QUIET.initial_box_pose, abs=1e-6)
+    assert before == pytest.approx(QUIET.initial_box_pose, abs=1e-5)  # settling on 12 pads
     world.step(480)
     assert world.box_pose() == pytest.approx(before, abs=1e-6)
     assert world.box_on_table() and world.box_at_rest()
@@ -87,28 +87,46 @@ def test_centre_push_translates_and_corner_push_rotates(world, kin):
 
 
 def test_noise_off_is_nominal(world):
+    before = world.surface.friction.copy()
     noise = world.begin_push()
-    assert noise.pad_friction == (QUIET.box_table_friction,) * 4
+    assert noise.table_jitter == 1.0 and noise.zone_tiles_drawn == 0
     assert noise.pusher_box_friction == QUIET.pusher_box_friction
-    assert noise.robot_offset == (0.0, 0.0) and not noise.in_rough_patch
+    assert noise.robot_offset == (0.0, 0.0)
+    assert np.array_equal(world.surface.friction, before)
+    assert np.array_equal(world.surface.friction, world.surface.layout)
 
 
-def test_rough_patch_and_jitter_draws():
+def test_zone_tiles_redrawn_and_jitter():
     cfg = WorldConfig()
-    patch = cfg.noise.rough_patch
+    zone = cfg.surface.zones[0]
     with PushWorld(cfg, seed=5) as w:
-        w.reset_box([sum(patch.x) / 2, sum(patch.y) / 2, 0.0])
-        inside = [w.begin_push() for _ in range(5)]
+        mask = w.surface.zone_masks[0]
+        w.reset_box([0.72, -0.26, 0.0])
+        draws = []
+        inside = []
+        for _ in range(5):
+            inside.append(w.begin_push())
+            draws.append(w.surface.friction[mask].copy())
+        outside_layout = w.surface.friction[~mask].copy()
         w.reset_box([0.58, -0.45, 0.0])
         outside = [w.begin_push() for _ in range(5)]
-    lo, hi = cfg.noise.rough_friction
+        assert np.array_equal(w.surface.friction[~mask], outside_layout)   # layout stays
+        # Each pad takes the friction of the tile under its centre, times the push's jitter.
+        w.step(1)
+        pads = w.pad_positions()
+        expected = w.surface.friction_at(pads) * w.noise.table_jitter
+        got = [w.client.getDynamicsInfo(w.box_id, k)[1] for k in range(len(pads))]
+        assert np.allclose(got, expected)
+    draws = np.array(draws)
+    lo, hi = zone.friction
+    assert draws.shape[1] == mask.sum() >= 12
+    assert np.all(draws >= lo) and np.all(draws <= hi)
+    assert np.std(np.log(draws)) > 0.5                      # uneven, new every push
+    assert not np.allclose(draws[0], draws[1])
+    assert all(n.zone_fraction > 0.5 for n in inside)
+    assert not any(n.zone_fraction > 0 for n in outside)
     j = 3 * cfg.noise.friction_jitter
-    assert all(n.in_rough_patch for n in inside) and not any(n.in_rough_patch for n in outside)
-    pads = np.array([n.pad_friction for n in inside])
-    assert np.all(pads >= lo * (1 - j)) and np.all(pads <= hi * (1 + j))
-    assert np.std(pads) > 0.1  # uneven under the box and from push to push
-    nominal = np.array([n.pad_friction for n in outside]) / cfg.box_table_friction
-    assert np.all(np.abs(nominal - 1) <= j + 1e-12)
+    assert all(abs(n.table_jitter - 1) <= j + 1e-12 for n in inside + outside)
     offsets = np.array([n.robot_offset for n in inside + outside])
     assert np.all(np.abs(offsets) <= 3 * cfg.noise.contact_noise + 1e-12)
     assert np.any(offsets != 0.0)
@@ -133,7 +151,7 @@ def test_same_seed_same_run(kin):
 
 def test_box_pushed_off_a_small_table_is_detected(kin):
     cfg = replace(QUIET, table_center=(0.6, -0.2), table_size=(0.5, 0.5),
-                  box_workspace=Rectangle((0.5, 0.7), (-0.3, -0.1)))
+                  box_workspace=Rectangle((0.5, 0.7), (-0.3, -0.1)), surface=SurfaceConfig())
     with PushWorld(cfg) as w:
         w.reset_box([0.76, -0.2, 0.0])
         out = push(w, kin, [1.0, 0.0, 0.5], length=0.12)

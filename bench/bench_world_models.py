@@ -1,0 +1,185 @@
+"""What the forward models make of a world whose predictability varies: the trained E-MDN's
+sigma-hat inside the unpredictable zone against outside, and the Box2D baseline's and the
+E-MDN's errors against the world, outside the zone, inside it and across the friction patch.
+
+Per world (planar and/or baxter):
+1. random pushes in-process (push_sim.direct: the collector's decisions and the executor's
+   planning without the ROS graph), protocol ``even`` (resets anywhere in the workspace, any yaw,
+   every 10 pushes) so that every region has data; 80 / 20 train / test split;
+2. an E-MDN at the paper's size (M = 10, 3 x 20, K = 1, batch 5, adversarial) on the training
+   pushes, and the Box2D baseline with nominal parameters (load_forward_model('box2d'), which
+   knows nothing about tiles, zones or patches);
+3. the heat map of push_models.heatmap (mean sigma-hat over 64 random actions and yaws, common
+   samples) over the box workspace: mean over cells whose centre lies in the zone, against
+   cells whose box cannot touch the zone (centre farther than the box's half diagonal from it);
+   total and epistemic;
+4. test-push errors (position mm, yaw deg, and the scalar sqrt(dx^2 + dy^2 + (0.1 dtheta)^2)),
+   grouped by where the push started: "zone" (>= half the footprint on zone tiles), "patch edge"
+   (the footprint partly on a friction patch), "plain" (neither).
+
+Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 300]
+         [--epochs 1000] [--json FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from push_models.base import set_torch_threads
+from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.heatmap import uncertainty_heatmap
+from push_models.model_server import load_forward_model
+from push_sim.collection import CollectionPlan, protocol_config
+from push_sim.config import world_config
+from push_sim.direct import collect
+from push_sim.geometry import state_delta_box
+from push_sim.world import PushWorld
+
+ANGLE_SCALE = 0.1
+
+
+def rect_distance(x, y, r) -> np.ndarray:
+    dx = np.maximum(np.maximum(r.x[0] - x, x - r.x[1]), 0.0)
+    dy = np.maximum(np.maximum(r.y[0] - y, y - r.y[1]), 0.0)
+    return np.hypot(dx, dy)
+
+
+def groups(world: PushWorld, states: np.ndarray) -> np.ndarray:
+    """'zone' / 'patch edge' / 'plain' per start state [N, 3]."""
+    cfg = world.config
+    zone = world.surface.zone_fraction(states, cfg.half_extents)
+    patch = np.zeros(len(states))
+    if cfg.surface.patches:
+        # Share of the footprint on patch tiles, from the layout (patch tiles have its value).
+        mu = cfg.surface.patches[0].friction
+        a, b = cfg.half_extents
+        u = (np.arange(6) + 0.5) / 6 * 2 - 1
+        gx, gy = np.meshgrid(u * a, u * b, indexing="ij")
+        c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
+        px = states[:, None, 0] + c[:, None] * gx.ravel() - s[:, None] * gy.ravel()
+        py = states[:, None, 1] + s[:, None] * gx.ravel() + c[:, None] * gy.ravel()
+        on = world.surface.layout_at(np.column_stack([px.ravel(), py.ravel()])) == mu
+        patch = on.reshape(len(states), -1).mean(1)
+    out = np.full(len(states), "plain", dtype=object)
+    out[(patch > 0.1) & (patch < 0.9)] = "patch edge"
+    out[zone >= 0.5] = "zone"
+    out[(zone > 0) & (zone < 0.5)] = "zone edge"
+    return out
+
+
+def errors(model, states, actions, nexts) -> np.ndarray:
+    """[N, 3] (position error m, yaw error rad, scalar m) of ``model`` on the rows."""
+    pred = model.predict_numpy(states, actions)
+    d = state_delta_box(pred.mean, nexts)
+    pos = np.hypot(d[:, 0], d[:, 1])
+    yaw = np.abs(d[:, 2])
+    return np.column_stack([pos, yaw, np.sqrt(pos ** 2 + (ANGLE_SCALE * yaw) ** 2)])
+
+
+def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
+              hidden=(20, 20, 20), through_centre: bool = False) -> dict:
+    t0 = time.time()
+    cfg = world_config(name)
+    if tile_friction is not None:
+        cfg = replace(cfg, surface=replace(cfg.surface, tile_friction=tuple(tile_friction)))
+    with PushWorld(cfg, seed=seed) as world:
+        plan = CollectionPlan(protocol_config("even", world.config, pushes=pushes,
+                                              through_centre=through_centre),
+                              np.random.default_rng(seed))
+        data = collect(world, plan)
+        t_collect = time.time() - t0
+        print(f"{name}: {len(data.states)} pushes in {t_collect:.0f} s "
+              f"({60 * len(data.states) / t_collect:.0f}/min in-process), failures "
+              f"{data.failures}", flush=True)
+        rng = np.random.default_rng(seed)
+        order = rng.permutation(len(data.states))
+        n_train = int(0.8 * len(order))
+        tr, te = order[:n_train], order[n_train:]
+        inputs = np.column_stack([data.states, data.actions])
+        targets = state_delta_box(data.states, data.next_states)
+        t1 = time.time()
+        emdn = EnsembleMDN(EMDNConfig(epochs=epochs, seed=seed, hidden=tuple(hidden)))
+        emdn.fit(inputs[tr], targets[tr])
+        t_train = time.time() - t1
+        print(f"{name}: E-MDN (M=10, 3x20, {epochs} epochs) on {len(tr)} pushes in "
+              f"{t_train:.0f} s", flush=True)
+        box2d = load_forward_model("box2d")
+        ws = world.config.box_workspace
+        heat = {}
+        for component in ("total", "epistemic"):
+            grid, xs, ys = uncertainty_heatmap(emdn, ws.x, ws.y, resolution=(24, 24), theta=None,
+                                               n_actions=64, component=component,
+                                               through_centre=through_centre,
+                                               half_extents=world.config.half_extents)
+            gx, gy = np.meshgrid(xs, ys)
+            zone = world.config.surface.zones[0].region
+            inside = (gx >= zone.x[0]) & (gx <= zone.x[1]) & (gy >= zone.y[0]) & (gy <= zone.y[1])
+            half_diag = math.hypot(*world.config.half_extents)
+            clear = rect_distance(gx, gy, zone) > half_diag
+            heat[component] = {"inside_mm": 1000 * float(grid[inside].mean()),
+                               "outside_mm": 1000 * float(grid[clear].mean()),
+                               "cells_inside": int(inside.sum()), "cells_clear": int(clear.sum())}
+            heat[component]["ratio"] = heat[component]["inside_mm"] / heat[component]["outside_mm"]
+            print(f"{name}: E-MDN {component} sigma-hat inside the zone "
+                  f"{heat[component]['inside_mm']:.1f} mm, clear of it "
+                  f"{heat[component]['outside_mm']:.1f} mm: ratio {heat[component]['ratio']:.2f}"
+                  f" (target >= 2 for total)", flush=True)
+        where = groups(world, data.states[te])
+        err = {"emdn": errors(emdn, data.states[te], data.actions[te], data.next_states[te]),
+               "box2d": errors(box2d, data.states[te], data.actions[te], data.next_states[te])}
+        pred = emdn.predict_numpy(data.states[te], data.actions[te])
+        table = {}
+        for g in ("plain", "patch edge", "zone edge", "zone"):
+            m = where == g
+            if not m.any():
+                continue
+            table[g] = {"n": int(m.sum()), "emdn_sigma_hat_mm": 1000 * float(
+                pred.uncertainty[m].mean())}
+            for k, e in err.items():
+                table[g][k] = {"pos_mm": 1000 * float(e[m, 0].mean()),
+                               "yaw_deg": math.degrees(float(e[m, 1].mean())),
+                               "scalar_mm": 1000 * float(e[m, 2].mean())}
+            print(f"{name}: {g:10s} n={table[g]['n']:3d}  error (scalar mm / pos mm / yaw deg):"
+                  f" E-MDN {table[g]['emdn']['scalar_mm']:5.1f} / {table[g]['emdn']['pos_mm']:5.1f}"
+                  f" / {table[g]['emdn']['yaw_deg']:4.1f}   Box2D {table[g]['box2d']['scalar_mm']:5.1f}"
+                  f" / {table[g]['box2d']['pos_mm']:5.1f} / {table[g]['box2d']['yaw_deg']:4.1f}"
+                  f"   E-MDN sigma-hat {table[g]['emdn_sigma_hat_mm']:.1f} mm", flush=True)
+    return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)), "train": int(len(tr)),
+            "test": int(len(te)), "epochs": epochs, "collect_s": t_collect,
+            "train_s": t_train, "heatmap": heat, "errors": table}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--worlds", nargs="+", default=["planar", "baxter"])
+    ap.add_argument("--pushes", nargs="+", type=int, default=[800, 300],
+                    help="pushes per world, in the order of --worlds")
+    ap.add_argument("--epochs", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tile-friction", nargs=2, type=float, default=None,
+                    help="override the layout friction range (low high)")
+    ap.add_argument("--hidden", default="20,20,20", help="E-MDN hidden layers")
+    ap.add_argument("--through-centre", action="store_true",
+                    help="pushes (and the heat map's actions) through the box centre")
+    ap.add_argument("--json", default="")
+    args = ap.parse_args(argv)
+    set_torch_threads()
+    torch.manual_seed(args.seed)
+    pushes = dict(zip(args.worlds, args.pushes + args.pushes[-1:] * len(args.worlds)))
+    hidden = tuple(int(v) for v in args.hidden.split(","))
+    results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
+                         args.through_centre) for w in args.worlds]
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
