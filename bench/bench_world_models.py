@@ -36,7 +36,7 @@ from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.heatmap import uncertainty_heatmap
 from push_models.model_server import load_forward_model
 from push_sim.collection import CollectionPlan, protocol_config
-from push_sim.config import world_config
+from push_sim.config import Rectangle, world_config
 from push_sim.direct import collect
 from push_sim.geometry import state_delta_box
 from push_sim.world import PushWorld
@@ -83,11 +83,14 @@ def errors(model, states, actions, nexts) -> np.ndarray:
 
 
 def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
-              hidden=(20, 20, 20), through_centre: bool = False) -> dict:
+              hidden=(20, 20, 20), through_centre: bool = False, zone=None) -> dict:
     t0 = time.time()
     cfg = world_config(name)
     if tile_friction is not None:
         cfg = replace(cfg, surface=replace(cfg.surface, tile_friction=tuple(tile_friction)))
+    if zone is not None:
+        z = replace(cfg.surface.zones[0], region=Rectangle(tuple(zone[:2]), tuple(zone[2:])))
+        cfg = replace(cfg, surface=replace(cfg.surface, zones=(z,)))
     with PushWorld(cfg, seed=seed) as world:
         plan = CollectionPlan(protocol_config("even", world.config, pushes=pushes,
                                               through_centre=through_centre),
@@ -158,13 +161,15 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worlds", nargs="+", default=["planar", "baxter"])
-    ap.add_argument("--pushes", nargs="+", type=int, default=[800, 300],
+    ap.add_argument("--pushes", nargs="+", type=int, default=[800, 800],
                     help="pushes per world, in the order of --worlds")
     ap.add_argument("--epochs", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tile-friction", nargs=2, type=float, default=None,
                     help="override the layout friction range (low high)")
     ap.add_argument("--hidden", default="20,20,20", help="E-MDN hidden layers")
+    ap.add_argument("--zone", nargs=4, type=float, default=None,
+                    metavar=("X0", "X1", "Y0", "Y1"), help="override the (first) zone's region")
     ap.add_argument("--through-centre", action="store_true",
                     help="pushes (and the heat map's actions) through the box centre")
     ap.add_argument("--json", default="")
@@ -174,7 +179,7 @@ def main(argv=None) -> int:
     pushes = dict(zip(args.worlds, args.pushes + args.pushes[-1:] * len(args.worlds)))
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
-                         args.through_centre) for w in args.worlds]
+                         args.through_centre, args.zone) for w in args.worlds]
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -38,7 +38,7 @@ if [ "$QUICK" = 1 ]; then
 else
   SIM=(--pushes 8) COLLECT=(--pushes 40 --workers 1 2) MODELS=()
   SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12)
-  ZONES=(--repeats 20) WORLD_MODELS=(--pushes 800 400 --epochs 3000 --through-centre)
+  ZONES=(--repeats 20) WORLD_MODELS=(--pushes 800 800 --epochs 3000 --through-centre)
 fi
 python -c 'import json, os, sys; json.dump({"before": os.getloadavg()}, open(sys.argv[1], "w"))' \
   "$OUT/loadavg.json"

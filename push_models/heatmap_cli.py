@@ -46,6 +46,10 @@ def main(argv=None) -> int:
     p.add_argument("--actions", type=int, default=32, help="Monte Carlo actions per cell")
     p.add_argument("--theta", default="0", help="box yaw (rad) or 'random' to marginalise it")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--world", choices=("baxter", "planar"), default="baxter",
+                   help="whose unpredictable zones and friction patches to draw")
+    p.add_argument("--through-centre", action="store_true",
+                   help="sample pushes through the box centre (data collected that way)")
     args = p.parse_args(argv)
     try:
         xr = tuple(float(v) for v in args.x_range.split(","))
@@ -59,7 +63,8 @@ def main(argv=None) -> int:
         model = load_forward_model(args.model)
         grid, xs, ys = uncertainty_heatmap(model, xr, yr, args.resolution, theta=theta,
                                            n_actions=args.actions,
-                                           rng=np.random.default_rng(args.seed))
+                                           rng=np.random.default_rng(args.seed),
+                                           through_centre=args.through_centre)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         np.save(out / "heatmap.npy", grid)
@@ -67,11 +72,11 @@ def main(argv=None) -> int:
         data = None
         if args.bags:
             data, _ = read_transitions(args.bags)
-        from push_planner.figures import lesion_figure
+        from push_planner.figures import lesion_figure, surface_regions
         row = {"grid": grid, "xs": xs, "ys": ys, "regions": regions, "title": Path(args.model).name,
                "states": data.states if data is not None else np.zeros((0, 3)),
                "next_states": data.next_states if data is not None else np.zeros((0, 3))}
-        lesion_figure(out / "heatmap.png", [row])
+        lesion_figure(out / "heatmap.png", [row], surface=surface_regions(args.world))
         summary = {"model": args.model, "mean": float(grid.mean()), "max": float(grid.max()),
                    "min": float(grid.min())}
         if regions:

@@ -4,7 +4,7 @@
 * :func:`paths_over_heatmap`: executed paths (and waypoints) over an uncertainty heat map.
 * :func:`lesion_figure`: data next to the uncertainty heat map, one row per lesion.
 
-Every top-down figure draws the world's unpredictable zones (red hatched) and friction patches
+Every top-down figure draws the world's unpredictable zones (orange hatched) and friction patches
 (grey hatched): ``surface`` is a list of ("zone" | "patch", (x_min, x_max, y_min, y_max)), as
 from :func:`surface_regions`.
 """
@@ -23,8 +23,10 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from push_sim.geometry import box_to_world  # noqa: E402
 
 DEFAULT_BOX = (0.16, 0.10)
-_SURFACE_STYLE = {"zone": dict(ec="tab:red", hatch="xx", label="unpredictable zone"),
-                  "patch": dict(ec="dimgrey", hatch="..", label="friction patch")}
+_SURFACE_STYLE = {"zone": dict(fc=(1.0, 0.55, 0.1, 0.18), ec="darkorange", hatch="//",
+                               label="unpredictable zone"),
+                  "patch": dict(fc=(0.3, 0.3, 0.3, 0.12), ec="dimgrey", hatch="..",
+                                label="friction patch")}
 
 
 def surface_regions(world: str = "baxter") -> list:
@@ -42,8 +44,7 @@ def draw_surface(ax, surface: Optional[Sequence] = None) -> None:
         style = dict(_SURFACE_STYLE[kind])
         label = style.pop("label") if kind not in seen else None
         seen.add(kind)
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.0, alpha=0.8,
-                               label=label, **style))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, lw=0.8, label=label, **style))
 
 
 def box_outline(state, size=DEFAULT_BOX) -> np.ndarray:
@@ -95,6 +96,8 @@ def push_sequence_figure(path, poses: np.ndarray, goal: Sequence[float],
             ax.add_patch(plt.Circle(s[:2], float(uncertainty[k - 1]), color="tab:blue",
                                     alpha=0.15))
     ax.plot(poses[:, 0], poses[:, 1], "-", color="tab:red", lw=0.8)
+    if surface:
+        ax.legend(loc="best", fontsize=7)
     _draw_box(ax, np.asarray(goal, float), size, edgecolor="tab:blue", lw=2.0)
     ax.set_aspect("equal")
     pad = 0.12

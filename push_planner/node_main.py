@@ -56,6 +56,18 @@ def spin(node, num_threads: int = 3) -> None:
         rclpy.try_shutdown()
 
 
+def construct(factory, name: str, errors=(ValueError,)):
+    """``factory()`` (a node's constructor, after ``rclpy.init``), or None when it raised one of
+    ``errors``: a bad parameter stops the node before it serves anything, with the reason in
+    its log as "not started: ..." and rclpy shut down; its ``main`` then returns 2."""
+    try:
+        return factory()
+    except errors as exc:
+        rclpy.logging.get_logger(name).fatal(f"not started: {exc}")
+        rclpy.try_shutdown()
+        return None
+
+
 class BackgroundNode:
     """An rclpy node in a context of its own, spun by a single-threaded executor in a daemon
     thread, for code that is not itself a node (the demo's episode client, the tests' graph

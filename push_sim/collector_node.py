@@ -40,6 +40,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from push_planner.node_main import construct
 from push_sim.collection import (PROTOCOLS, STATUS_BUSY, STATUS_NAMES, CollectionConfig,
                                  CollectionPlan, protocol_config, regions_from_flat)
 from push_sim.config import WORLD_NAMES, world_config
@@ -443,11 +444,8 @@ class CollectorNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    try:
-        node = CollectorNode()
-    except ValueError as exc:
-        rclpy.logging.get_logger("collector").fatal(f"not started: {exc}")
-        rclpy.try_shutdown()
+    node = construct(CollectorNode, "collector")
+    if node is None:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -13,10 +13,11 @@ Layout (defaults)::
                                      so x 0.35 .. 1.15 and y -0.80 .. 0.40
     box start        (0.60, -0.25, 0), in the box workspace x 0.55 .. 0.72, y -0.50 .. 0.00
     friction tiles   4 cm, layout friction log-uniform 0.36 .. 0.44 (seeded by layout_seed)
-    unpredictable    table area x 0.64 .. 0.80, y -0.32 .. -0.20 (16 x 12 cm, a box footprint):
-    zone             tile friction redrawn for every push from log-uniform 0.02 .. 1.5. The
-                     straight path of Experiments 3 and 4 (x = 0.66, y -0.45 .. -0.05) crosses
-                     it; box centres at x <= 0.56 keep the box clear of it (the way around)
+    unpredictable    table area x 0.64 .. 0.80, y -0.36 .. -0.16 (16 x 20 cm, more than a box
+    zone             footprint): the friction of its 8 cm cells redrawn for every push from
+                     log-uniform 0.02 .. 1.5. The straight path of Experiments 3 and 4 (x = 0.66,
+                     y -0.45 .. -0.05) crosses it; box centres at x <= 0.56 keep the box clear of
+                     it (the way around)
     friction patch   x 0.44 .. 0.60, y -0.60 .. -0.44: friction 0.9 (a rubber mat), so a box
                      lying across its edge turns
 
@@ -208,7 +209,7 @@ class SurfaceConfig:
 WORLD_NAMES = ("baxter", "planar")
 
 BAXTER_SURFACE = SurfaceConfig(
-    zones=(UnpredictableZone(Rectangle((0.64, 0.80), (-0.32, -0.20))),),
+    zones=(UnpredictableZone(Rectangle((0.64, 0.80), (-0.36, -0.16))),),
     patches=(FrictionPatch(Rectangle((0.44, 0.60), (-0.60, -0.44)), 0.9),))
 PLANAR_SURFACE = SurfaceConfig(
     zones=(UnpredictableZone(Rectangle((-0.16, 0.16), (-0.16, 0.16))),),

@@ -49,7 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from push_planner.node_main import spin
+from push_planner.node_main import construct, spin
 from push_interfaces.msg import PushCommand, PushResult
 from push_interfaces.srv import ExecuteTrajectory
 from push_sim import baxter_model, gantry
@@ -490,11 +490,8 @@ class ExecutorNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    try:
-        node = ExecutorNode()
-    except ValueError as exc:
-        rclpy.logging.get_logger("executor_node").fatal(f"not started: {exc}")
-        rclpy.try_shutdown()
+    node = construct(ExecutorNode, "executor_node")
+    if node is None:
         return 2
     spin(node, num_threads=1)  # callbacks are short; idle: 14 % of a core, 92 % with 3 threads
 

@@ -55,7 +55,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from push_planner.node_main import spin
+from push_planner.node_main import construct, spin
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
 from push_sim.config import (WORLD_NAMES, FrictionPatch, Rectangle, SurfaceConfig,
                              UnpredictableZone, world_config)
@@ -582,11 +582,8 @@ class SimNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    try:
-        node = SimNode()
-    except (ValueError, TypeError) as exc:
-        rclpy.logging.get_logger("sim_node").fatal(f"not started: {exc}")
-        rclpy.try_shutdown()
+    node = construct(SimNode, "sim_node", (ValueError, TypeError))
+    if node is None:
         return 2
     spin(node, num_threads=4)
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Serve a forward model on /forward_model/predict (model_server) until Ctrl-C or SIGTERM.
-#   scripts/serve_model.sh MODEL_FILE|physics [extra ROS parameters, e.g. max_rows:=5000]
+#   scripts/serve_model.sh MODEL_FILE|box2d|physics [extra ROS parameters, e.g. max_rows:=5000]
 # Exits with model_server's exit code (0 after a clean shutdown).
 set -euo pipefail
 . "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored

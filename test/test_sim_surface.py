@@ -188,3 +188,26 @@ def test_world_config_overrides_and_replace_keep_checks():
     assert cfg.name == "planar" and cfg.box_mass == 0.5 and cfg.table_height == 0.0
     with pytest.raises(ValueError, match="pad_grid"):
         replace(cfg, pad_grid=(0, 3))
+
+
+def test_box2d_baseline_differs_from_the_world_inside_the_zone(baxter_kin):
+    """The Box2D model (nominal, uniform friction) predicts the planar world's pushes outside
+    the zone to about a centimetre and misses by far more inside it, where the world's friction
+    departs from its nominal value differently every push."""
+    from push_models.model_server import load_forward_model
+    box2d = load_forward_model("box2d")
+    with PushWorld(world_config("planar"), seed=3) as w:
+        kin, ws = _kinematics(w, baxter_kin)
+        err = {}
+        for where, pose in (("inside", (0.0, 0.0, 0.0)), ("outside", (-0.30, -0.26, 0.0))):
+            e = []
+            for action in ((1.0, 0.0, 0.5), (0.0, 1.0, 0.3), (-0.6, 0.8, 0.7)):
+                pred = box2d.predict_numpy([pose], [action]).mean[0]
+                for _ in range(4):
+                    d = state_delta_box(pred, _push(w, kin, ws, pose, action))[0]
+                    e.append(math.sqrt(d[0] ** 2 + d[1] ** 2 + (ANGLE_SCALE * d[2]) ** 2))
+            err[where] = float(np.mean(e))
+    # Measured (seed 3): 12 mm outside, 29 mm inside. Stated tolerance outside: 20 mm on
+    # average (the planar box2d model turns an off-centre push less than pybullet does).
+    assert err["outside"] < 0.020, err
+    assert err["inside"] > 1.8 * err["outside"], err
