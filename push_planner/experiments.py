@@ -111,7 +111,8 @@ def exp1(args) -> dict:
     lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi,
                   surface=surface_regions("baxter"))
     md = ["# Experiment 1: uncertainty where data are missing", "",
-          f"{len(data)} pushes over the table ({data_dir}); seed {args.seed}; E-MDN M=10, 3x20, "
+          f"{len(data)} pushes over the table ({data_dir}; data protocol 'even': resets "
+          f"anywhere in the workspace every 10 pushes); seed {args.seed}; E-MDN M=10, 3x20, "
           f"{args.epochs} epochs; heat map: mean sigma-hat over {args.actions} random (action, "
           f"yaw) samples, the same samples in every cell; resolution {args.resolution}.", "",
           "| lesion | region (x0, x1, y0, y1) | removed | uncertainty | E-MDN inside / outside "
@@ -127,7 +128,7 @@ def exp1(args) -> dict:
            "lesions_emdn.png (total sigma-hat, as the paper), lesions_emdn_epistemic.png (the "
            "ensemble's disagreement alone)."]
     out = {"experiment": 1, "seed": args.seed, "epochs": args.epochs, "pushes": len(data),
-           "lesions": results}
+           "world": "baxter", "protocol": "even", "lesions": results}
     write_results(folder, "exp1", out, "\n".join(md) + "\n")
     return out
 
@@ -155,7 +156,8 @@ def exp2(args) -> dict:
             r["seed"] = seed
         all_rows += rows
     md = exp2_markdown(list(args.seeds), all_rows)
-    out = {"experiment": 2, "seeds": list(args.seeds), "runs": all_rows}
+    out = {"experiment": 2, "seeds": list(args.seeds), "world": "baxter",
+           "protocol": "start_region", "runs": all_rows}
     write_results(folder, "exp2", out, md)
     return out
 
@@ -289,7 +291,8 @@ def exp3(args, shared=None) -> dict:
                        {k: v["poses"] for k, v in runs.items()}, start=START3, goal=GOAL3,
                        title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)",
                        surface=surface_regions("baxter"))
-    out = {"experiment": 3, "seed": args.seed, "start": START3, "goal": GOAL3,
+    out = {"experiment": 3, "seed": args.seed, "world": "baxter", "protocol": "even",
+           "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment3.yaml", "runs": runs}
     write_results(folder, "exp3", out, _paths_md("Experiment 3", runs,
                                                  {k: b for k, _, b in variants if b}))
@@ -324,7 +327,8 @@ def exp4(args, shared=None) -> dict:
                        {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
                        start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI",
                        surface=surface_regions("baxter"))
-    out = {"experiment": 4, "seed": args.seed, "start": START3, "goal": GOAL3,
+    out = {"experiment": 4, "seed": args.seed, "world": "baxter", "protocol": "even",
+           "start": START3, "goal": GOAL3,
            "lesion": CROSSING, "parameters": "config/experiment4.yaml",
            "waypoints": None if waypoints is None else waypoints.tolist(), "runs": runs}
     write_results(folder, "exp4", out, _paths_md("Experiment 4", runs, {

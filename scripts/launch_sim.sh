@@ -5,6 +5,7 @@
 # Usage: scripts/launch_sim.sh [--sim-param NAME:=VALUE]... [--exec-param NAME:=VALUE]...
 #   e.g. scripts/launch_sim.sh --sim-param seed:=3 --sim-param noise:=false
 #        scripts/launch_sim.sh --sim-param real_time_factor:=1.0 --sim-param gui:=true
+#        scripts/launch_sim.sh --sim-param world:=planar --exec-param world:=planar
 # Parameters: msg_docs/graph.md and the nodes' descriptors (push_sim/sim_node.py, executor_node.py).
 # The executor always gets use_sim_time:=true.
 # Ctrl-C or SIGTERM stops both (SIGINT to each process group, then SIGKILL after 10 s).
@@ -15,7 +16,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"
 
-usage() { sed -n '2,11p' "$0"; }
+usage() { sed -n '2,12p' "$0"; }
 sim_args=()
 exec_args=()
 while [ $# -gt 0 ]; do
