@@ -21,7 +21,7 @@
   a multibody link's contacts (a box on pads set spinning spins on for ever; measured).
 
 Per-push randomness (NoiseConfig; :meth:`PushWorld.begin_push` draws it once per push from the
-world's own ``numpy.random.Generator``): new friction for every tile of the unpredictable zones,
+world's own ``numpy.random.Generator``): new friction for every cell of the unpredictable zones,
 a friction jitter of the whole table and of the pusher, and contact-position noise (a small
 planar offset of the whole robot).
 
@@ -69,7 +69,7 @@ class PushNoise:
     pusher_box_friction: float
     robot_offset: tuple[float, float]
     zone_fraction: float                # share of the box footprint on zone tiles at the start
-    zone_tiles_drawn: int               # zone tiles given new friction for this push
+    zone_cells_drawn: int               # zone cells given new friction for this push
 
 
 @dataclass

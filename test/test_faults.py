@@ -7,6 +7,7 @@ import signal
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from ros_helpers import wait_until
 
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_planner.ros_conversions import state_to_pose_stamped
@@ -25,7 +26,16 @@ def start_graph(launch):
     return server, planner
 
 
+def executor_listening(graph) -> bool:
+    """executor_node's /push_command subscription is in the graph. The planner sends its first
+    push as soon as it has a goal; one sent before the executor subscribed is lost (a start-order
+    race of its own, not the fault under test), so the goal waits for it."""
+    infos = graph.node.get_subscriptions_info_by_topic("/push_command")
+    return any(i.node_name == "executor_node" for i in infos)
+
+
 def send_goal(graph, planners: int = 1):
+    assert wait_until(lambda: executor_listening(graph), 30.0), "executor_node never subscribed"
     pub = graph.publisher(PoseStamped, "/goal_pose")
     assert graph.wait_for_subscribers(pub, planners, 30.0)
     pub.publish(state_to_pose_stamped(GOAL, graph.node.get_clock().now().to_msg()))

@@ -89,7 +89,7 @@ def test_centre_push_translates_and_corner_push_rotates(world, kin):
 def test_noise_off_is_nominal(world):
     before = world.surface.friction.copy()
     noise = world.begin_push()
-    assert noise.table_jitter == 1.0 and noise.zone_tiles_drawn == 0
+    assert noise.table_jitter == 1.0 and noise.zone_cells_drawn == 0
     assert noise.pusher_box_friction == QUIET.pusher_box_friction
     assert noise.robot_offset == (0.0, 0.0)
     assert np.array_equal(world.surface.friction, before)
