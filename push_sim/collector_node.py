@@ -9,7 +9,8 @@ says so (box out of the workspace, a push out of reach, the box fell off, ...). 
 ``log_every`` successful pushes (pushes done, failures by reason, resets by reason, rate).
 
 With ``wait_for_recorder`` set to a node name (collect.sh: "recorder"), the first push waits
-until that node subscribes to /push_command and /push_result, so the bag misses nothing; and
+until that node subscribes to /push_command and /push_result and its first ``<name>/status``
+heartbeat reports both topics matched to their publishers, so the bag misses nothing; and
 whenever that recorder leaves the graph later (it crashed or was killed), the collector pauses
 before the next push, says so, and goes on when a recorder of that name is back (a restarted
 recorder writes a new bag), so no push is made that no bag records. A push whose result comes
@@ -155,6 +156,7 @@ class CollectorNode(Node):
         self.recorder_timeout = float(gp("recorder_timeout"))
         self._heartbeat: Optional[float] = None   # monotonic time of the last recorder status
         self._matched_beats = 0   # heartbeats in a row that report both topics matched
+        self._recorder_confirmed = False   # a heartbeat has reported both topics matched
         if self.recorder:
             name = self.recorder if self.recorder.startswith("/") else "/" + self.recorder
             self.create_subscription(DiagnosticStatus, name + "/status", self._on_heartbeat, 10)
@@ -247,6 +249,7 @@ class CollectorNode(Node):
         matched = all(values.get(f"{t} publishers", "0") not in ("", "0")
                       for t in ("/push_command", "/push_result"))
         self._matched_beats = self._matched_beats + 1 if matched else 0
+        self._recorder_confirmed = self._recorder_confirmed or matched
         self._unconfirmed = [t for t in self._unconfirmed if t > now - HEARTBEAT_MARGIN]
 
     def _recorder_missing(self) -> str:
@@ -262,6 +265,8 @@ class CollectorNode(Node):
             # unmatched for a moment (seen on a loaded machine) is no loss: its counts go on.
             if self._recorder_gone_since is not None and self._matched_beats < 2:
                 return f"{self.recorder} matching /push_command and /push_result"
+            if not self._recorder_confirmed:
+                return f"{self.recorder} reporting /push_command and /push_result matched"
             return ""
         try:
             subs = {name for name, _ in self.get_subscriber_names_and_types_by_node(
@@ -273,7 +278,10 @@ class CollectorNode(Node):
             return f"{self.recorder} subscribing to {', '.join(sorted(missing))}"
         if self.cmd_pub.get_subscription_count() < 2:  # executor and recorder matched
             return f"/push_command matching {self.recorder}"
-        return ""
+        # The graph shows the recorder subscribed, and our publisher matched it; its own side
+        # (its subscriptions matched to our and the executor's publishers) shows only in its
+        # heartbeat: a first push sent before that was seen to go unrecorded in a fast world.
+        return f"a status heartbeat from {self.recorder} reporting both topics matched"
 
     def _recorder_ready(self, now: float) -> bool:
         """Pause while the recorder is gone; log when it goes and when it is back."""
