@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 from push_sim.config import world_config
-from push_sim.direct import kinematics_for, plan_config_for
-from push_sim.kinematics import PushPlanConfig, plan_push
+from push_sim.direct import kinematics_for, plan_config_for, push_once
+from push_sim.kinematics import PushPlanConfig
 from push_sim.world import PushWorld
 
 ANGLE_SCALE = 0.1  # m / rad
@@ -47,19 +47,14 @@ def measure(name: str, repeats: int, speed: float, seed: int = 0) -> list[dict]:
     with PushWorld(world_config(name), seed=seed) as w:
         kin, ws = kinematics_for(w)
         plan_cfg = plan_config_for(w, speed)
-        names = w.arm_joint_names()
         for label, pose in CASES[name]:
             for action in ACTIONS:
                 ends, fractions = [], []
                 for _ in range(repeats):
                     w.reset_box(pose)
-                    noise = w.begin_push()
-                    fractions.append(noise.zone_fraction)
-                    _, q, _ = w.joint_state(names)
-                    traj = plan_push(kin, w.box_pose(), action, 0.05, q, w.config.box_size,
-                                     w.config.table_height, plan_cfg, ws)
-                    w.run_trajectory(names, traj.times, traj.positions, settle_time=2.0)
-                    ends.append(w.box_pose())
+                    _, end = push_once(w, kin, ws, action, 0.05, plan_cfg)
+                    fractions.append(w.noise.zone_fraction)
+                    ends.append(end)
                 row = {"world": name, "where": label, "pose": list(pose), "action": list(action),
                        "repeats": repeats,
                        "speed": speed, "zone_fraction": float(np.mean(fractions)),

@@ -11,19 +11,17 @@ Arrays: N rows; states, actions, next_states [N, 3] (world frame; actions in the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
-from push_sim import gantry
-from push_sim.collection import RESET_AFTER, STATUS_SUCCESS, CollectionPlan
-from push_sim.kinematics import (STATUS_OUT_OF_WORKSPACE, BaxterKinematics, PlanningError,
-                                 PushPlanConfig, Workspace, plan_push)
+from push_sim import gantry, kinematics
+from push_sim.collection import (RESET_AFTER, STATUS_BOX_OFF_TABLE, STATUS_IK_FAILED,
+                                 STATUS_OUT_OF_WORKSPACE, STATUS_SUCCESS, CollectionPlan)
+from push_sim.kinematics import (BaxterKinematics, PlanningError, PushPlanConfig, Workspace,
+                                 plan_push)
 from push_sim.world import PushWorld
-
-STATUS_IK_FAILED = 3
-STATUS_BOX_OFF_TABLE = 5
 
 
 def kinematics_for(world: PushWorld):
@@ -43,10 +41,9 @@ def plan_config_for(world: PushWorld, push_speed: Optional[float] = None) -> Pus
     pushes), with ``push_speed`` if given."""
     plan = PushPlanConfig()
     if world.config.name == "planar":
-        plan = PushPlanConfig(transit_speed=gantry.TRANSIT_SPEED,
-                              vertical_speed=gantry.VERTICAL_SPEED, velocity_scale=1.0)
+        plan = replace(plan, **gantry.PLAN_SPEEDS)
     if push_speed is not None:
-        plan = PushPlanConfig(**{**plan.__dict__, "push_speed": float(push_speed)})
+        plan = replace(plan, push_speed=float(push_speed))
     return plan
 
 
@@ -70,7 +67,8 @@ def push_once(world: PushWorld, kin, workspace: Workspace, action, push_length: 
         traj = plan_push(kin, world.box_pose(), action, push_length, q, world.config.box_size,
                          world.config.table_height, plan, workspace)
     except PlanningError as exc:
-        status = 4 if exc.status == STATUS_OUT_OF_WORKSPACE else STATUS_IK_FAILED
+        status = (STATUS_OUT_OF_WORKSPACE if exc.status == kinematics.STATUS_OUT_OF_WORKSPACE
+                  else STATUS_IK_FAILED)
         return status, world.box_pose()
     world.begin_push()
     out = world.run_trajectory(names, traj.times, traj.positions, settle_time=settle_time)

@@ -119,8 +119,7 @@ class ExecutorNode(Node):
             limits = gantry.joint_limits(table.x, table.y, world.table_height)
             ws = Workspace(limits["pusher_x"], limits["pusher_y"], limits["pusher_z"])
             # The gantry is no arm: it moves between pushes as fast as its axes allow.
-            plan = replace(plan, transit_speed=gantry.TRANSIT_SPEED,
-                           vertical_speed=gantry.VERTICAL_SPEED, velocity_scale=1.0)
+            plan = replace(plan, **gantry.PLAN_SPEEDS)
         else:
             ws = Workspace()
         d("arm", "right", ParameterDescriptor(

@@ -31,6 +31,8 @@ EFFORT_LIMIT = 100.0
 # stroke itself keeps the executor's push_speed, the same as Baxter's.
 TRANSIT_SPEED = 0.8
 VERTICAL_SPEED = 0.4
+# What the executor's PushPlanConfig takes for the gantry (it is no arm: its axes may go flat out).
+PLAN_SPEEDS = dict(transit_speed=TRANSIT_SPEED, vertical_speed=VERTICAL_SPEED, velocity_scale=1.0)
 
 
 @dataclass(frozen=True)

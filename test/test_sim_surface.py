@@ -10,9 +10,9 @@ import pytest
 
 from push_sim.config import (FrictionPatch, NoiseConfig, Rectangle, SurfaceConfig,
                              UnpredictableZone, WorldConfig, world_config)
-from push_sim.direct import kinematics_for, plan_config_for
+from push_sim.direct import kinematics_for, plan_config_for, push_once
 from push_sim.geometry import state_delta_box
-from push_sim.kinematics import BaxterKinematics, Workspace, plan_push
+from push_sim.kinematics import BaxterKinematics, Workspace
 from push_sim.surface import TableSurface
 from push_sim.world import PushWorld
 
@@ -117,13 +117,9 @@ def _kinematics(world, baxter_kin):
 
 def _push(world, kin, ws, pose, action):
     world.reset_box(pose)
-    world.begin_push()
-    names = world.arm_joint_names()
-    _, q, _ = world.joint_state(names)
-    traj = plan_push(kin, world.box_pose(), action, 0.05, q, world.config.box_size,
-                     world.config.table_height, plan_config_for(world), ws)
-    world.run_trajectory(names, traj.times, traj.positions, settle_time=2.0)
-    return world.box_pose()
+    status, end = push_once(world, kin, ws, action, 0.05, plan_config_for(world))
+    assert status == 0, status
+    return end
 
 
 def _spread(ends) -> float:
