@@ -12,6 +12,12 @@ msg_docs/PredictPush.md)::
 that is, the square root of the trace of the predictive covariance of the next state, with the
 angle turned into a length by ``angle_length_scale`` (metres per radian, default 0.1 m/rad, about
 half a box diagonal: a rotation of 1 rad moves the box corners about that far).
+
+Calibration (push_models.calibration): a learned model may carry ``calibration``, a variance
+scale [3] per dimension of the box-frame change (dx, dy, dtheta) fitted on held-out transitions.
+Its predictions then multiply both parts of the box-frame variance, aleatoric and epistemic, by
+that scale (the mean is unchanged), so sigma, sigma_epistemic and the scalar uncertainty are
+all calibrated and ``sigma^2 = sigma_epistemic^2 + sigma_aleatoric^2`` still holds.
 """
 from __future__ import annotations
 
@@ -19,7 +25,7 @@ import abc
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 import torch
@@ -157,9 +163,23 @@ class ForwardModel(abc.ABC):
         return Prediction(*(t.detach().cpu().numpy().astype(np.float64)
                             for t in (p.mean, p.sigma, p.sigma_epistemic, p.uncertainty)))
 
+    #: Variance scale [3] (float64 tensor) of the box-frame change applied by the predictions,
+    #: or None: uncalibrated (module docstring). Set it through :meth:`set_calibration`.
+    calibration: Optional[torch.Tensor] = None
+    #: Whether :meth:`set_calibration` is implemented (the learned models).
+    supports_calibration: bool = False
+
+    def set_calibration(self, var_scale) -> None:
+        """Scale the predictive variance per box-frame dimension by ``var_scale`` [3] (> 0),
+        or remove the calibration with None. Learned models implement it."""
+        raise TypeError(f"{type(self).__name__} ({self.model_type}) takes no calibration")
+
     def describe(self) -> dict:
-        """JSON-serialisable description (type, config, training metadata)."""
-        return {"type": self.model_type, "angle_length_scale": self.angle_length_scale}
+        """JSON-serialisable description (type, config, training metadata, calibration)."""
+        d = {"type": self.model_type, "angle_length_scale": self.angle_length_scale}
+        if self.calibration is not None:
+            d["calibration"] = {"var_scale": [float(v) for v in self.calibration]}
+        return d
 
 
 def check_config(config, checks) -> None:
@@ -178,6 +198,18 @@ def config_from_dict(cls, d: dict):
     if unknown:
         raise ValueError(f"{cls.__name__}: unknown fields {sorted(unknown)}; known {sorted(names)}")
     return cls(**d)
+
+
+def check_var_scale(var_scale) -> Optional[torch.Tensor]:
+    """None, or ``var_scale`` as a float64 tensor [3] of finite numbers > 0 (ValueError naming
+    what was given otherwise)."""
+    if var_scale is None:
+        return None
+    v = torch.as_tensor(np.asarray(var_scale, dtype=np.float64)).reshape(-1).clone()
+    if v.numel() != 3 or not bool(torch.isfinite(v).all()) or bool((v <= 0).any()):
+        raise ValueError(f"calibration var_scale must be 3 finite numbers > 0 (dx, dy, dtheta), "
+                         f"got {v.tolist()}")
+    return v
 
 
 def check_predict_rows(states, actions) -> None:

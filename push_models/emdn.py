@@ -17,7 +17,46 @@ Ensemble combination (paper Eq. ensemble_mean / ensemble_variance, Lakshminaraya
                 aleatoric = 1/M sum_m var_m,   epistemic = 1/M sum_m (mu_m - mu)^2.
 
 The code evaluates the right-hand decomposition (the same number as the paper's form, without
-its float32 cancellation). ``Prediction.sigma_epistemic`` is ``sqrt(epistemic)``.
+its float32 cancellation). ``Prediction.sigma_epistemic`` is ``sqrt(epistemic)``. A calibration
+(:meth:`EnsembleMDN.set_calibration`, push_models.calibration) multiplies aleatoric and
+epistemic variance alike per box-frame dimension; it is folded into the 1/M weight of the member
+average, so it costs nothing per prediction. The members' own moments stay raw.
+
+Randomized prior functions (Osband, Aslanides & Cassirer, NeurIPS 2018), ``prior_scale`` =
+beta > 0 (default 1)::
+
+    mu_mk(h) = f_mk(h) + beta * p_m(h)        for every component k of member m
+
+with p_m a fixed, untrained random network per member (6 -> ``prior_width`` ReLU units -> 3,
+in normalised units, about unit variance on the data), drawn from the seed after the member
+weights and stored in the model file. Why: the tanh members saturate to near-constant outputs
+away from the data and so agree with each other there, which keeps the epistemic part flat (a
+served E-MDN answered 1.5x its in-data sigma-hat 50 m from any data). On the data each f_m
+learns to cancel its own p_m; away from it the f_m saturate while the piecewise-linear p_m keep
+growing, differently per member, so the epistemic sigma grows with the distance from the data
+and never saturates. The hidden biases of p_m have std PRIOR_BIAS_STD = 3 (Osband's networks use
+the usual small ones): most ReLU kinks then lie outside the data, p_m is close to linear on it
+and cheap to cancel. With biases of std 1 beta = 1 cost 23 % RMSE on the low-noise synthetic
+task of test/test_models_emdn.py; with 3 it costs 1-4 %. The prior is part of the loss (its
+input gradient enters the FGSM step) but has no parameters; at inference it adds M * P rows to
+the first matmul, one ReLU and one batched matmul (about +20 us on ~150 us at N = 150).
+
+Measured (``python -m bench.bench_epistemic --epochs 3000 --seed S --variants none prior=1
+prior=2 relu``, planar world, 400 pushes of which 279 / 298 train and 70 / 75 held out, seeds
+0 / 1; M = 10, 3 x 20, K = 1, batch 5, 3000 epochs; epistemic sigma relative to its in-data
+median, mean over 8 lines leaving the convex hull of the data; in-data sigmas of seed 0)::
+
+                    0.3 m out    1 m out    in-data epi/total  RMSE x, y (mm)       NLL
+    none (paper)    1.86 / 1.81  3.5 / 3.4  5.4 / 8.8 mm       4.0, 4.0 / 3.2, 3.0  -3.22 / -3.04
+    prior beta = 1  2.06 / 2.09  4.6 / 4.5  6.6 / 10.8 mm      3.7, 4.1 / 3.6, 3.1  -3.24 / -3.26
+    prior beta = 2  2.44 / 2.48  6.8 / 6.9  7.8 / 11.1 mm      3.7, 4.7 / 3.8, 3.9  -3.11 / -3.15
+    relu, no prior  2.04 / 1.99  5.0 / 4.4  4.4 / 7.3 mm       3.1, 3.7 / 2.8, 2.8  -3.34 / -3.36
+
+(50 m out: none 6.5x, the prior and relu 170-380x.) beta = 1 is the default: it reaches the
+2x target at 0.3 m with held-out RMSE and NLL on a par with the plain ensemble; beta = 2 grows
+faster but costs 10-20 % RMSE and 0.1 nats. Non-saturating ReLU members (``activation="relu"``)
+were as good at 0.3 m and more accurate on this data, but their log-sigma head is unbounded far
+out as well (its exp grows without limit) and they are not the paper's network.
 
 All members are trained and evaluated in one batched computation: weights are stacked as
 ``[M, in, out]`` tensors inside one flat parameter buffer and every layer is one
@@ -67,8 +106,9 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, config_from_dict,
-                              scalar_uncertainty, training_tensors, wrap_angle_t)
+                              check_config, check_predict_rows, check_var_scale,
+                              config_from_dict, scalar_uncertainty, training_tensors,
+                              wrap_angle_t)
 
 _LOG = logging.getLogger(__name__)
 
@@ -76,11 +116,13 @@ N_INPUTS = 6
 N_OUTPUTS = 3
 _ACTIVATIONS = ("tanh", "relu")
 _CHUNK_ROWS = 1024  # rows per block of the inference path for large N
+PRIOR_BIAS_STD = 3.0  # std of the prior networks' hidden biases (pre-activation units)
 
 
 @dataclass
 class EMDNConfig:
-    """Hyper-parameters of an :class:`EnsembleMDN` (defaults: the paper's Experiment 1).
+    """Hyper-parameters of an :class:`EnsembleMDN` (defaults: the paper's Experiment 1, plus
+    randomized prior functions with beta = 1, which the paper does not have: module docstring).
 
     Attributes:
         n_members: M, ensemble size (>= 1).
@@ -96,6 +138,10 @@ class EMDNConfig:
         min_sigma: floor added to every component's standard deviation, in units of the
             target's training std (> 0; keeps the NLL bounded).
         angle_length_scale: metres per radian in the scalar uncertainty (base module).
+        prior_scale: beta of the randomized prior functions (module docstring), in units of
+            the target's training std; 0 turns them off, the paper's plain ensemble (>= 0).
+            Model files from before this option load with 0.
+        prior_width: hidden ReLU units of each member's prior network (>= 1).
     """
 
     n_members: int = 10
@@ -110,6 +156,8 @@ class EMDNConfig:
     seed: int = 0
     min_sigma: float = 1e-3
     angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
+    prior_scale: float = 1.0
+    prior_width: int = 20
 
     def __post_init__(self):
         self.hidden = tuple(int(h) for h in self.hidden)
@@ -129,6 +177,9 @@ class EMDNConfig:
             ("adversarial_eps", self.adversarial_eps >= 0, ">= 0"),
             ("min_sigma", self.min_sigma > 0, "> 0"),
             ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
+            ("prior_scale", self.prior_scale >= 0 and math.isfinite(self.prior_scale),
+             "a finite number >= 0"),
+            ("prior_width", self.prior_width >= 1, ">= 1"),
         ]
         check_config(self, checks)
 
@@ -152,6 +203,7 @@ class EnsembleMDN(ForwardModel):
     """
 
     model_type = "emdn"
+    supports_calibration = True
 
     def __init__(self, config: Optional[EMDNConfig] = None,
                  generator: Optional[torch.Generator] = None):
@@ -161,6 +213,7 @@ class EnsembleMDN(ForwardModel):
         self.config.validate()
         self.angle_length_scale = float(self.config.angle_length_scale)
         self.metadata: dict = {}
+        self.calibration = None
         c = self.config
         K = c.n_mixtures
         self.n_out = 6 * K + (K if K > 1 else 0)
@@ -178,6 +231,7 @@ class EnsembleMDN(ForwardModel):
                 bound = 1.0 / math.sqrt(W.shape[1])  # nn.Linear's default init
                 W.copy_(torch.rand(W.shape, generator=generator) * (2 * bound) - bound)
                 b.copy_(torch.rand(b.shape, generator=generator) * (2 * bound) - bound)
+        self.prior_flat = self._draw_prior(generator) if c.prior_scale > 0 else None
         self.x_mean = torch.zeros(N_INPUTS)
         self.x_std = torch.ones(N_INPUTS)
         self.y_mean = torch.zeros(N_OUTPUTS)
@@ -196,6 +250,29 @@ class EnsembleMDN(ForwardModel):
             biases.append(flat[i:i + M * fan_out].view(M, 1, fan_out))
             i += M * fan_out
         return weights, biases
+
+    def _draw_prior(self, generator: torch.Generator) -> torch.Tensor:
+        """Fixed random prior networks, flat: W1 [M, 6, P] ~ N(0, 2/6) (He), b1 [M, 1, P] ~
+        N(0, PRIOR_BIAS_STD^2), W2 [M, P, 3] ~ N(0, 2 / (P (2 + PRIOR_BIAS_STD^2))): on
+        normalised data (|h|^2 ~ 6, so w.h ~ N(0, 2)) each output has about unit variance, and
+        ``prior_scale`` is in target stds. The wide biases put most ReLU kinks outside the
+        data (module docstring)."""
+        M, P = self.config.n_members, self.config.prior_width
+        W1 = torch.randn(M, N_INPUTS, P, generator=generator) * math.sqrt(2.0 / N_INPUTS)
+        b1 = torch.randn(M, 1, P, generator=generator) * PRIOR_BIAS_STD
+        W2 = torch.randn(M, P, N_OUTPUTS, generator=generator) * math.sqrt(
+            2.0 / (P * (2.0 + PRIOR_BIAS_STD ** 2)))
+        return torch.cat((W1.reshape(-1), b1.reshape(-1), W2.reshape(-1)))
+
+    def prior_views(self):
+        """(W1 [M, 6, P], b1 [M, 1, P], W2 [M, P, 3]) views of the prior networks, or None."""
+        if self.prior_flat is None:
+            return None
+        M, P = self.config.n_members, self.config.prior_width
+        n1, nb = M * N_INPUTS * P, M * P
+        f = self.prior_flat
+        return (f[:n1].view(M, N_INPUTS, P), f[n1:n1 + nb].view(M, 1, P),
+                f[n1 + nb:].view(M, P, N_OUTPUTS))
 
     def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
         """Set input [6] and target [3] normalisation (mean, std > 0) and refresh caches."""
@@ -225,11 +302,24 @@ class EnsembleMDN(ForwardModel):
         c = self.config
         M, K = c.n_members, c.n_mixtures
         with torch.no_grad():
-            W0, b0 = self.weights[0], self.biases[0]
-            Wn = W0 / self.x_std.view(1, -1, 1)                         # [M, 6, H1]
-            bn = b0 - torch.bmm((self.x_mean / self.x_std).expand(M, 1, -1), W0)  # [M, 1, H1]
-            self._w_first = torch.cat((Wn.transpose(1, 2).reshape(-1, N_INPUTS),
-                                       bn.reshape(-1, 1)), 1).contiguous()        # [M*H1, 7]
+            def fold_first(W0, b0):
+                """Normalisation folded into a first layer: [M*H, 7] rows (weights, bias)."""
+                Wn = W0 / self.x_std.view(1, -1, 1)                          # [M, 6, H]
+                bn = b0 - torch.bmm((self.x_mean / self.x_std).expand(M, 1, -1), W0)
+                return torch.cat((Wn.transpose(1, 2).reshape(-1, N_INPUTS), bn.reshape(-1, 1)), 1)
+
+            first = [fold_first(self.weights[0], self.biases[0])]
+            prior = self.prior_views()
+            self._prior_rows = 0
+            if prior is not None:
+                # The prior's first layer rides in the same matmul (rows after the members');
+                # its output, times beta and y_std (raw units), is added to every component's mean.
+                W1, b1, W2 = prior
+                first.append(fold_first(W1, b1))
+                self._prior_rows = M * c.prior_width
+                scale = (float(c.prior_scale) * self.y_std).view(1, 1, 3)
+                self._prior_w2 = (W2 * scale).transpose(1, 2).repeat(1, K, 1).contiguous()
+            self._w_first = torch.cat(first, 0).contiguous()   # [M*H1 (+ M*P), 7]
             self._ones = {}                                   # N -> [N, 1] ones (read-only)
             self._w_mid = [w.transpose(1, 2).contiguous() for w in self.weights[1:-1]]
             self._b_mid = [b.transpose(1, 2).contiguous() for b in self.biases[1:-1]]
@@ -245,6 +335,9 @@ class EnsembleMDN(ForwardModel):
             L = float(self.angle_length_scale)
             self._unc_weights = torch.tensor([[1.0, 1.0, L * L]])        # [1, 3]
             self._inv_m = torch.tensor(1.0 / M)
+            # member variances are averaged with weight 1/M, times the calibration if any
+            self._var_w = self._inv_m if self.calibration is None else \
+                (self.calibration.float() / M).view(3, 1).contiguous()
         self._act_ = torch.Tensor.tanh_ if c.activation == "tanh" else torch.Tensor.relu_
 
     # ------------------------------------------------------------------ differentiable reference
@@ -254,7 +347,8 @@ class EnsembleMDN(ForwardModel):
         Args:
             h_norm: [M, N, 6] (or [N, 6], shared by all members) normalised inputs.
         Returns:
-            log_pi [M, N, K], mu [M, N, K, 3], sigma [M, N, K, 3].
+            log_pi [M, N, K], mu [M, N, K, 3] (with the prior's beta p_m(h), if any), sigma
+            [M, N, K, 3].
         """
         c = self.config
         M, K = c.n_members, c.n_mixtures
@@ -272,6 +366,12 @@ class EnsembleMDN(ForwardModel):
             log_pi = a.new_zeros(M, N, 1)
             rest = a
         mu = rest[..., :3 * K].reshape(M, N, K, 3)
+        prior = self.prior_views()
+        if prior is not None:
+            h = h_norm if h_norm.dim() == 3 else h_norm.unsqueeze(0).expand(M, -1, -1)
+            W1, b1, W2 = (t.to(h.dtype) for t in prior)
+            mu = mu + c.prior_scale * torch.bmm(torch.relu(torch.baddbmm(b1, h, W1)),
+                                                W2).unsqueeze(2)
         sigma = torch.exp(rest[..., 3 * K:]).reshape(M, N, K, 3) + c.min_sigma
         return log_pi, mu, sigma
 
@@ -318,10 +418,16 @@ class EnsembleMDN(ForwardModel):
                 self._ones[N] = ones
         # first layer of all members at once, bias folded in as a column: [M*H1, 7] @ [7, N]
         h_t = torch.cat((states, actions, ones), 1).t()
-        a = act_(torch.mm(self._w_first, h_t).view(M, self.widths[1], N))
+        first = torch.mm(self._w_first, h_t)
+        n_main = M * self.widths[1]
+        a = act_(first[:n_main].view(M, self.widths[1], N))
         for W, b in zip(self._w_mid, self._b_mid):
             a = act_(torch.baddbmm(b, W, a))
         out = torch.baddbmm(self._b_last, self._w_last, a)                  # [M, n_out, N]
+        if self._prior_rows:
+            ap = first[n_main:].view(M, self.config.prior_width, N).relu_()
+            off = K if K > 1 else 0
+            out[:, off:off + 3 * K] += torch.bmm(self._prior_w2, ap)
         if K == 1:
             s = torch.exp(out[:, 3:]).add_(self._sigma_floor)
             return out[:, :3], s.mul_(s)
@@ -350,11 +456,18 @@ class EnsembleMDN(ForwardModel):
 
     def _combine_block_t(self, states, actions):
         mu, var = self._moments_t(states, actions)
-        inv_m = self._inv_m
-        mean = mu.sum(0).mul_(inv_m)
+        var_w = self._var_w
+        mean = mu.sum(0).mul_(self._inv_m)
         d = mu - mean
-        epi = d.mul_(d).sum(0).mul_(inv_m)
-        return mean, var.sum(0).mul_(inv_m).add_(epi), epi
+        epi = d.mul_(d).sum(0).mul_(var_w)
+        return mean, var.sum(0).mul_(var_w).add_(epi), epi
+
+    def set_calibration(self, var_scale) -> None:
+        """Multiply the ensemble's aleatoric and epistemic box-frame variances by ``var_scale``
+        [3] (dx, dy, dtheta; > 0), or None for the raw ensemble (push_models.calibration).
+        The members' own moments (:meth:`member_moments`) stay raw."""
+        self.calibration = check_var_scale(var_scale)
+        self.refresh_inference()
 
     def predict_delta(self, states: torch.Tensor, actions: torch.Tensor):
         """Fused inference in the box frame, no dataclass, no autograd.
@@ -415,6 +528,9 @@ class EnsembleMDN(ForwardModel):
             ``train_seconds``, ``steps``.
         """
         X, Y = training_tensors(inputs, targets, np.float32)
+        if self.calibration is not None:
+            _LOG.info("E-MDN fit: the calibration of the previous weights is removed")
+            self.calibration = None
         x_std, y_std = X.std(0), Y.std(0)
         x_std = torch.where(x_std > 1e-8, x_std, torch.ones_like(x_std))
         y_std = torch.where(y_std > 1e-8, y_std, torch.ones_like(y_std))
@@ -439,17 +555,31 @@ class EnsembleMDN(ForwardModel):
         """(config dict, tensors dict) for push_models.io."""
         tensors = {"flat": self.flat.clone(), "x_mean": self.x_mean, "x_std": self.x_std,
                    "y_mean": self.y_mean, "y_std": self.y_std}
+        if self.prior_flat is not None:
+            tensors["prior_flat"] = self.prior_flat.clone()
         return self.config.to_dict(), tensors
 
     @classmethod
     def from_saved(cls, config: dict, tensors: dict) -> "EnsembleMDN":
-        """Inverse of :meth:`state_for_save`; raises ValueError on inconsistent contents."""
+        """Inverse of :meth:`state_for_save`; raises ValueError on inconsistent contents.
+        A config without ``prior_scale`` (a file from before the prior functions) is a model
+        without them, whatever today's default."""
+        config = dict(config)
+        config.setdefault("prior_scale", 0.0)
         model = cls(EMDNConfig.from_dict(config))
         flat = tensors["flat"]
         if flat.shape != model.flat.shape:
             raise ValueError(f"emdn weights: {tuple(flat.shape)} numbers, the config needs "
                              f"{tuple(model.flat.shape)}")
         model.flat.copy_(flat.to(torch.float32))
+        if model.prior_flat is not None:
+            prior = tensors.get("prior_flat")
+            if prior is None or prior.shape != model.prior_flat.shape:
+                raise ValueError(f"emdn prior networks: the config has prior_scale="
+                                 f"{model.config.prior_scale} and needs "
+                                 f"{tuple(model.prior_flat.shape)} numbers, the file has "
+                                 f"{None if prior is None else tuple(prior.shape)}")
+            model.prior_flat.copy_(prior.to(torch.float32))
         model.set_normalisation(tensors["x_mean"], tensors["x_std"], tensors["y_mean"],
                                 tensors["y_std"])
         return model
@@ -506,6 +636,14 @@ class _Trainer:
         self.exp_avg_sq = torch.zeros_like(model.flat)
         self.step_t = torch.zeros((), dtype=torch.float32)
         self.tanh = c.activation == "tanh"
+        prior = model.prior_views()
+        self.prior = None
+        if prior is not None:  # fixed: (W1, b1, beta W2, W1^T, beta W2^T), no gradient of its own
+            W1, b1, W2 = prior
+            W2b = W2 * float(c.prior_scale)
+            self.prior = (W1, b1, W2b, W1.transpose(1, 2).contiguous(),
+                          W2b.transpose(1, 2).contiguous())
+        self.mean_slice = slice(self.K if self.K > 1 else 0, 4 * self.K if self.K > 1 else 3)
 
     # output gradient -------------------------------------------------------------
     def head_grad(self, out, y, scale):
@@ -535,7 +673,9 @@ class _Trainer:
         return torch.cat((g_a, g_mu.reshape(M, R, 3 * K), g_ls.reshape(M, R, 3 * K)), -1)
 
     def forward(self, h):
-        """Activations [a_0 .. a_{L-1}] and output; h [M, R, 6]."""
+        """Activations [a_0 .. a_{L-1}] (and, with the prior, its hidden ReLU activation
+        [M, R, P] last) and output; h [M, R, 6]. The prior's beta p(h) [M, R, 3] is added to
+        every component's mean: d out / d (network output) stays the identity."""
         acts = [h]
         a = h
         W, b = self.m.weights, self.m.biases
@@ -544,7 +684,14 @@ class _Trainer:
         for i in range(L - 1):
             a = act(torch.baddbmm(b[i], a, W[i]))
             acts.append(a)
-        return acts, torch.baddbmm(b[L - 1], a, W[L - 1])
+        out = torch.baddbmm(b[L - 1], a, W[L - 1])
+        if self.prior is not None:
+            W1, b1, W2b = self.prior[:3]
+            ap = torch.relu(torch.baddbmm(b1, h, W1))
+            p = torch.bmm(ap, W2b)
+            out[..., self.mean_slice] += p if self.K == 1 else p.repeat(1, 1, self.K)
+            acts.append(ap)
+        return acts, out
 
     def act_backward(self, g, a):
         if self.tanh:
@@ -552,11 +699,21 @@ class _Trainer:
         return g * (a > 0)
 
     def input_grad(self, acts, g):
-        """Gradient w.r.t. the input a_0 given the output gradient g."""
+        """Gradient w.r.t. the input a_0 given the output gradient g (through the network
+        and, with one, the prior)."""
         WT = self.WT
+        g_out = g
         for i in range(len(WT) - 1, 0, -1):
             g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
-        return torch.bmm(g, WT[0])
+        g_h = torch.bmm(g, WT[0])
+        if self.prior is not None:
+            W1T, W2bT = self.prior[3:]
+            g_mu = g_out[..., self.mean_slice]
+            if self.K > 1:  # the same prior in every component's mean: sum their gradients
+                g_mu = g_mu.reshape(g_mu.shape[0], g_mu.shape[1], self.K, 3).sum(2)
+            g_ap = torch.bmm(g_mu, W2bT).mul_(acts[-1] > 0)
+            g_h = g_h.baddbmm_(g_ap, W1T)
+        return g_h
 
     def param_grad(self, acts, g):
         """Write parameter gradients into the flat gradient buffer."""

@@ -7,7 +7,8 @@ constant mean, a scaled ARD kernel (RBF or Matern 5/2 / 3/2 over the 6 inputs) a
 noise; hyperparameters maximise the exact marginal likelihood (Adam or L-BFGS).
 
 Predictive variance per dimension = latent variance (epistemic: lack of data) + likelihood
-noise (aleatoric). ``Prediction.sigma_epistemic`` is the latent part.
+noise (aleatoric). ``Prediction.sigma_epistemic`` is the latent part. A calibration
+(push_models.calibration) multiplies both parts by its variance scale per dimension.
 
 Size limit: up to ``GPConfig.sparse_threshold`` training points (default 2000) the model is an
 exact GP; above it, it switches automatically to an SVGP (gpytorch ApproximateGP with
@@ -39,8 +40,9 @@ import numpy as np
 import torch
 
 from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, config_from_dict,
-                              delta_box_to_world, scalar_uncertainty, training_tensors)
+                              check_config, check_predict_rows, check_var_scale,
+                              config_from_dict, delta_box_to_world, scalar_uncertainty,
+                              training_tensors)
 
 _LOG = logging.getLogger(__name__)
 
@@ -174,6 +176,7 @@ class GaussianProcessModel(ForwardModel):
     """
 
     model_type = "gp"
+    supports_calibration = True
 
     def __init__(self, config: Optional[GPConfig] = None):
         self.config = config if config is not None else GPConfig()
@@ -188,6 +191,7 @@ class GaussianProcessModel(ForwardModel):
         self.train_x = None  # [n, 6] normalised (exact GP)
         self.train_y = None  # [3, n] normalised (exact GP)
         self.n_train = 0
+        self.calibration = None
         self.x_mean = torch.zeros(N_INPUTS, dtype=torch.float64)
         self.x_std = torch.ones(N_INPUTS, dtype=torch.float64)
         self.y_mean = torch.zeros(N_OUTPUTS, dtype=torch.float64)
@@ -214,6 +218,9 @@ class GaussianProcessModel(ForwardModel):
             units).
         """
         X, Y = training_tensors(inputs, targets, np.float64)
+        if self.calibration is not None:
+            _LOG.info("GP fit: the calibration of the previous fit is removed")
+            self.calibration = None
         x_std, y_std = X.std(0), Y.std(0)
         self.x_mean, self.y_mean = X.mean(0), Y.mean(0)
         self.x_std = torch.where(x_std > 1e-12, x_std, torch.ones_like(x_std))
@@ -380,10 +387,28 @@ class GaussianProcessModel(ForwardModel):
                 "mean0": (cmean * ys + self.y_mean.view(-1, 1)).to(dt),   # [3, 1]
                 "LinvT": Linv.transpose(-1, -2).contiguous().to(dt),      # [3, n, n]
                 "os": os_.to(dt),                                         # [3, 1]
-                "var_scale": (ys ** 2).to(dt),                            # [3, 1]
-                "noise_raw": (noise.view(-1, 1) * ys ** 2).to(dt),        # [3, 1]
+                "var_scale_raw": (ys ** 2).to(dt),                        # [3, 1]
+                "noise_uncalibrated": (noise.view(-1, 1) * ys ** 2).to(dt),  # [3, 1]
                 "x_mean": self.x_mean.to(dt), "x_std": self.x_std.to(dt),
             }
+            self._calibrate_cache()
+
+    def _calibrate_cache(self):
+        """Fold the calibration's variance scale into the cached variance factors."""
+        c = self._cache
+        if c is None:
+            return
+        cal = 1.0 if self.calibration is None else \
+            self.calibration.view(N_OUTPUTS, 1).to(c["var_scale_raw"].dtype)
+        c["var_scale"] = c["var_scale_raw"] * cal                        # [3, 1]
+        c["noise_raw"] = c["noise_uncalibrated"] * cal                   # [3, 1]
+
+    def set_calibration(self, var_scale) -> None:
+        """Multiply the latent (epistemic) and noise (aleatoric) box-frame variances by
+        ``var_scale`` [3] (dx, dy, dtheta; > 0), or None for the raw GP
+        (push_models.calibration)."""
+        self.calibration = check_var_scale(var_scale)
+        self._calibrate_cache()
 
     def _predict_delta_t(self, states, actions):
         """Box-frame delta mean, total var, latent var, each [3, N], in predict_dtype."""
@@ -421,8 +446,11 @@ class GaussianProcessModel(ForwardModel):
             mean = f.mean
         ys = self.y_std.view(-1, 1)
         noise = self.likelihood.noise.detach().reshape(-1, 1)
-        latent = latent * ys ** 2
-        return ((mean * ys + self.y_mean.view(-1, 1)).to(dt), (latent + noise * ys ** 2).to(dt),
+        var_scale = ys ** 2
+        if self.calibration is not None:
+            var_scale = var_scale * self.calibration.view(-1, 1)
+        latent = latent * var_scale
+        return ((mean * ys + self.y_mean.view(-1, 1)).to(dt), (latent + noise * var_scale).to(dt),
                 latent.to(dt))
 
     def predict_delta(self, states: torch.Tensor, actions: torch.Tensor):

@@ -1,14 +1,20 @@
 """One self-describing file per forward model (STYLE 10), loaded without executing its code.
 
-File format (``FORMAT_VERSION`` 1): ``torch.save`` of a plain dict that holds only tensors, str,
+File format (``FORMAT_VERSION`` 2): ``torch.save`` of a plain dict that holds only tensors, str,
 int, float, bool, list and dict::
 
     {"format": "push_model",            # marks a push model file
-     "format_version": 1,               # int; files from a newer version are refused
+     "format_version": 2,               # int; files from a newer version are refused
      "type": "emdn" | "gp" | "physics" | "box2d",  # dispatch key of the factory below
      "config": "<JSON of the model's config dataclass>",
      "metadata": "<JSON of the trainer's metadata dict: bags, hashes, counts, losses, ...>",
-     "tensors": {name: torch.Tensor}}   # weights and normalisation statistics
+     "tensors": {name: torch.Tensor}}   # weights and normalisation statistics, and
+                                        # "calibration.var_scale" [3] float64 when calibrated
+
+Version 2 adds the optional calibration (push_models.calibration; the variance scale per
+box-frame dimension that the model's predictions apply). Version-1 files (written before it)
+load uncalibrated, scale 1; software that reads only version 1 refuses version-2 files rather
+than serve a calibrated model's raw sigma.
 
 and is read with ``torch.load(path, weights_only=True)``, which refuses anything but tensors and
 primitive containers (a pickle with a code object raises instead of running). The file is
@@ -29,7 +35,8 @@ import torch
 from push_models.base import ForwardModel
 
 FORMAT_NAME = "push_model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+CALIBRATION_KEY = "calibration.var_scale"
 
 
 class ModelFileError(ValueError):
@@ -74,6 +81,10 @@ def save_model(model: ForwardModel, path, metadata: Optional[dict] = None) -> Pa
     except (TypeError, ValueError) as e:
         raise TypeError(f"save_model: metadata is not JSON-serialisable: {e}") from e
     config, tensors = model.state_for_save()
+    calibration = getattr(model, "calibration", None)
+    if calibration is not None:
+        tensors = dict(tensors)
+        tensors[CALIBRATION_KEY] = torch.as_tensor(calibration, dtype=torch.float64)
     payload = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -168,6 +179,9 @@ def load_model(path) -> ForwardModel:
     cls = _model_classes()[data["type"]]
     try:
         model = cls.from_saved(data["config"], data["tensors"])
+        calibration = data["tensors"].get(CALIBRATION_KEY)
+        if calibration is not None:
+            model.set_calibration(calibration)
     except (KeyError, ValueError, TypeError, RuntimeError) as e:
         raise ModelFileError(f"model file {path}: {data['type']} contents do not fit "
                              f"({type(e).__name__}: {e})") from e

@@ -1,12 +1,16 @@
 """push_train and push_eval: forward models from bags, and their held-out evaluation.
 
     push_train --bags data/run1 data/run2 --model emdn --out models/emdn.pt [--epochs 3000]
+               [--no-calibrate] [--calibration-method coverage|mle]
     push_eval --model models/emdn.pt models/gp.pt --bags data/run3 [--json eval.json]
 
 Transitions come from the bags' /push_result messages (push_models.dataset). The split into
 training, validation and test rows is seeded and stable (a row's part depends on the row only).
-Training uses the training part; the held-out metrics in the model file and printed at the end use
-the test part. A saved model records its bags with their SHA-256, the counts and the metrics.
+Training uses the training part; an E-MDN's or GP's sigma is then calibrated on the validation
+part (push_models.calibration: one variance scale per box-frame dimension, stored in the model
+file; ``--no-calibrate`` keeps the raw sigma); the held-out metrics in the model file and
+printed at the end use the test part, raw and calibrated. A saved model records its bags with
+their SHA-256, the counts, the calibration and the metrics.
 """
 from __future__ import annotations
 
@@ -98,11 +102,33 @@ def _progress_bar(total: int, desc: str):
 def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
                 members: Optional[int] = None, hidden: Optional[Sequence[int]] = None,
                 batch_size: Optional[int] = None, adversarial: bool = True,
-                progress: bool = True):
+                progress: bool = True, validation: Optional[Transitions] = None,
+                calibration_method: str = "coverage", prior_scale: Optional[float] = None):
     """Train an ``emdn`` or ``gp``, or fit a ``box2d`` model's friction and torque factor, on
     ``train``; returns (model, history). For box2d, ``epochs`` caps the Nelder-Mead
     simulations after the grid (default 40), the push length is the data's median and the
-    history is the fit record (push_models.box2d_model.fit_box2d)."""
+    history is the fit record (push_models.box2d_model.fit_box2d).
+
+    With ``validation`` transitions, an emdn's or gp's sigma is calibrated on them
+    (push_models.calibration.calibrate with ``calibration_method``; skipped, with the reason in
+    ``history["calibration"]``, when there are fewer than calibration.MIN_ROWS of them).
+    ``prior_scale`` sets an emdn's randomized prior (EMDNConfig.prior_scale; 0 = the paper's
+    network; None = the default)."""
+    model, history = _train_model(kind, train, epochs, seed, members, hidden, batch_size,
+                                  adversarial, progress, prior_scale)
+    if validation is not None and getattr(model, "supports_calibration", False):
+        from push_models.calibration import MIN_ROWS, calibrate
+        if len(validation) < MIN_ROWS:
+            history["calibration"] = {"skipped": f"only {len(validation)} validation "
+                                                 f"transitions (need >= {MIN_ROWS})"}
+        else:
+            history["calibration"] = calibrate(model, validation.states, validation.actions,
+                                               validation.next_states, calibration_method)
+    return model, history
+
+
+def _train_model(kind, train, epochs, seed, members, hidden, batch_size, adversarial, progress,
+                 prior_scale=None):
     from push_models import training
     if kind == "emdn":
         from push_models.emdn import EMDNConfig
@@ -115,6 +141,8 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
             kw["hidden"] = tuple(hidden)
         if batch_size is not None:
             kw["batch_size"] = batch_size
+        if prior_scale is not None:
+            kw["prior_scale"] = float(prior_scale)
         config = EMDNConfig(**kw)
         bar, update = _progress_bar(config.epochs, "E-MDN") if progress else (None, None)
         try:
@@ -147,6 +175,24 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
     raise CliError(f"unknown model type {kind!r}: use emdn, gp or box2d")
 
 
+def coverage_text(m: dict) -> str:
+    """'57.1 / 79.4 %': world-frame fractions within 1 / 2 sigma of evaluate()'s metrics."""
+    w = m["world"]
+    return f"{100 * w['within_1sigma_all']:.1f} / {100 * w['within_2sigma_all']:.1f} %"
+
+
+def evaluate_both(model, data: Transitions) -> tuple[dict, Optional[dict]]:
+    """(metrics as the model predicts, raw metrics or None when it carries no calibration)."""
+    from push_models.calibration import uncalibrated
+    from push_models.training import evaluate
+    metrics = evaluate(model, data.states, data.actions, data.next_states)
+    if getattr(model, "calibration", None) is None:
+        return metrics, None
+    with uncalibrated(model):
+        raw = evaluate(model, data.states, data.actions, data.next_states)
+    return metrics, raw
+
+
 def format_metrics(name: str, m: dict) -> str:
     w = m["world"]
     r = w["rmse"]
@@ -175,6 +221,10 @@ def train_main(argv=None) -> int:
     p.add_argument("--hidden", help="E-MDN hidden layers, e.g. 20,20,20 (default) or 25")
     p.add_argument("--batch-size", type=int, help="E-MDN batch size (default 5)")
     p.add_argument("--no-adversarial", action="store_true", help="train without FGSM examples")
+    p.add_argument("--no-calibrate", action="store_true",
+                   help="keep the raw sigma (default: calibrate it on the validation part)")
+    p.add_argument("--calibration-method", choices=("coverage", "mle"), default="coverage",
+                   help="variance-scale rule (push_models.calibration; default coverage)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -189,23 +239,44 @@ def train_main(argv=None) -> int:
         out = Path(args.out)
         if not out.parent.exists():
             raise CliError(f"--out {out}: folder {out.parent} does not exist")
-        train, _val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet)
-        print(f"training {args.model} on {len(train)} transitions "
-              f"({len(test)} held out for testing)")
+        train, val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet)
+        use = "unused: --no-calibrate" if args.no_calibrate else "for calibration"
+        print(f"training {args.model} on {len(train)} transitions ({len(val)} validation, "
+              f"{use}; {len(test)} held out for testing)")
         t0 = time.perf_counter()
         model, history = train_model(args.model, train, args.epochs, args.seed, args.members,
                                      hidden, args.batch_size, not args.no_adversarial,
-                                     progress=not args.quiet)
+                                     progress=not args.quiet,
+                                     validation=None if args.no_calibrate else val,
+                                     calibration_method=args.calibration_method)
         seconds = time.perf_counter() - t0
-        from push_models.training import evaluate
-        metrics = evaluate(model, test.states, test.actions, test.next_states)
-        from push_models.io import save_model
-        meta = dict(info, train_seconds=seconds, held_out=metrics,
+        meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        record = history.get("calibration") if isinstance(history, dict) else None
+        if record is not None and "skipped" in record:
+            print(f"not calibrated: {record['skipped']}")
+            meta["calibration"] = record
+        elif record is not None:
+            val_cal, val_raw = evaluate_both(model, val)
+            record["validation_world"] = {"raw": val_raw["world"], "calibrated": val_cal["world"]}
+            s = record["sigma_scale"]
+            print(f"calibrated sigma on {len(val)} validation transitions ({record['method']}): "
+                  f"x {s[0]:.3f} (dx), {s[1]:.3f} (dy), {s[2]:.3f} (dtheta); validation "
+                  f"within 1 / 2 sigma raw {coverage_text(val_raw)}, calibrated "
+                  f"{coverage_text(val_cal)} (ideal 68.3 / 95.4 %)")
+        metrics, raw = evaluate_both(model, test)
+        meta["held_out"] = metrics
+        if raw is not None:
+            meta["held_out_uncalibrated"] = raw
+        from push_models.io import save_model
         save_model(model, out, metadata=meta)
         print(f"trained in {seconds:.1f} s; held-out evaluation:")
         print(HEADER)
-        print(format_metrics(out.name, metrics))
+        if raw is not None:
+            print(format_metrics(out.name + " (raw)", raw))
+            print(format_metrics(out.name + " (calibrated)", metrics))
+        else:
+            print(format_metrics(out.name, metrics))
         print(f"wrote {out}")
         return 0
     except (CliError, DatasetError, ValueError) as exc:
@@ -215,7 +286,8 @@ def train_main(argv=None) -> int:
 
 def eval_main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="push_eval", description="Evaluate forward models on the "
-                                "held-out transitions of bags, side by side.")
+                                "held-out transitions of bags, side by side; a calibrated model "
+                                "gets two rows, its raw and its calibrated sigma.")
     p.add_argument("--model", nargs="+", required=True, help="model files (or 'physics', 'box2d')")
     p.add_argument("--bags", nargs="+", required=True)
     p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX")
@@ -229,7 +301,6 @@ def eval_main(argv=None) -> int:
         train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True)
         data = test if args.split == "test" else Transitions.concat([train, val, test])
         from push_models.model_server import load_forward_model
-        from push_models.training import evaluate
         results = {}
         print(f"{len(data)} transitions ({args.split}) from {', '.join(args.bags)}")
         print(HEADER)
@@ -238,9 +309,15 @@ def eval_main(argv=None) -> int:
                 model = load_forward_model(path)
             except (ValueError, OSError) as exc:
                 raise CliError(str(exc)) from None
-            m = evaluate(model, data.states, data.actions, data.next_states)
+            m, raw = evaluate_both(model, data)
             results[path] = m
-            print(format_metrics(Path(path).name, m))
+            if raw is None:
+                print(format_metrics(Path(path).name, m))
+                continue
+            m["uncalibrated"] = raw
+            m["calibration"] = model.describe().get("calibration")
+            print(format_metrics(Path(path).name + " (raw)", raw))
+            print(format_metrics(Path(path).name + " (calibrated)", m))
         if args.json:
             Path(args.json).write_text(json.dumps({"data": info, "split": args.split,
                                                    "models": results}, indent=2, default=float))

@@ -114,22 +114,25 @@ class TrainerNode(Node):
             from push_models.train_cli import SPLIT, train_model
             from push_models.training import evaluate
             seed = int(self.get_parameter("seed").value)
-            train, _val, test = data.split(SPLIT, seed=seed)
+            train, val, test = data.split(SPLIT, seed=seed)
             if len(test) == 0:
                 test = train
             kind = self.get_parameter("model_type").value
             t0 = time.perf_counter()
             self.get_logger().info(f"training {kind} on {len(train)} transitions")
-            model, _history = train_model(
+            # calibrated on the validation part as push_train does (skipped, and said so in
+            # the file's metadata, while there are too few validation transitions)
+            model, history = train_model(
                 kind, train, int(self.get_parameter("epochs").value), seed,
                 int(self.get_parameter("members").value),
-                list(self.get_parameter("hidden").value), progress=False)
+                list(self.get_parameter("hidden").value), progress=False, validation=val)
             metrics = evaluate(model, test.states, test.actions, test.next_states)
             out = Path(self.get_parameter("output").value).resolve()
             out.parent.mkdir(parents=True, exist_ok=True)
             save_model(model, out, metadata={
                 "source": "trainer_node /push_result stream", "transitions": len(data),
                 "skipped": dict(self._skipped), "held_out": metrics,
+                "calibration": history.get("calibration"),
                 "train_seconds": time.perf_counter() - t0})
             message = (f"wrote {out}: {len(train)} training transitions, held-out RMSE "
                        f"{np.round(np.array(metrics['world']['rmse']) * 1e3, 2).tolist()} mm/mrad")

@@ -130,7 +130,8 @@ def evaluate(model: ForwardModel, states, actions, next_states) -> dict:
         Each metrics dict has ``rmse`` [3], ``nll`` [3] (mean Gaussian negative log
         likelihood, nats), ``within_1sigma`` [3], ``within_2sigma`` [3],
         ``within_1sigma_all``, ``within_2sigma_all`` and ``mean_sigma`` [3]. A zero sigma
-        (a deterministic model) gives an infinite NLL.
+        (a deterministic model) gives an infinite NLL. A calibrated model is evaluated as it
+        predicts, calibrated (``with push_models.calibration.uncalibrated(model):`` for raw).
     """
     h, y = transitions_to_xy(states, actions, next_states)
     s = torch.as_tensor(h[:, :3], dtype=torch.float32)

@@ -9,6 +9,11 @@
    position; Pose 2: the goal turned 90 degrees anticlockwise).
 4. Writes the paper's Table I for this run (Markdown and CSV), one push-sequence figure per run,
    and a short strip of frames of the Baxter pushing rendered by pybullet's headless renderer.
+5. Uncertainty-averse pushing in the planar world: random pushes through the box centre
+   (reused like the bags of step 1), an E-MDN on them, and three runs from one start to a goal
+   across the unpredictable zone: gamma = 0, Algorithm 1 with gamma > 0, and Algorithm 2's
+   waypoints followed with gamma = 0 (push_planner.aversion). Writes the paths over the heat
+   map with the zone (aversion.png) and says in one line what aversion changed.
 
 Every step says what it does; a failing step stops the graph, names the step and its log, and
 exits non-zero.
@@ -33,11 +38,13 @@ from push_planner.launching import ROOT, Launcher, exit_on_sigterm, restore_sigi
 
 LOG = logging.getLogger("demo")
 Q_TABLE = (1.5, 1.5, 0.01)  # the paper's Experiment 2 Q: Table I's weighted error
-# Experiment 2's two start poses and goals per world: inside the simulated Baxter's reachable
-# workspace, and in the planar world clear of its unpredictable zone (y -0.16 .. 0.16).
+# Experiment 2's two start poses and goals per world. Baxter: 0.42 m apart along the simulated
+# arm's reachable box workspace (x 0.55-0.72, y -0.50-0.00: 84 % of its 0.50 m length, as the
+# paper's goals lay about 0.7 m apart on the real robot's table), on the line x = 0.56 whose box
+# stays clear of the unpredictable zone (x >= 0.64). Planar: clear of its zone (y -0.16..0.16).
 POSES = {
-    "baxter": {"Pose 1": ((0.60, -0.38, 0.0), (0.67, -0.12, 0.0)),
-               "Pose 2": ((0.60, -0.38, 0.0), (0.67, -0.12, np.pi / 2))},
+    "baxter": {"Pose 1": ((0.56, -0.46, 0.0), (0.56, -0.04, 0.0)),
+               "Pose 2": ((0.56, -0.46, 0.0), (0.56, -0.04, np.pi / 2))},
     "planar": {"Pose 1": ((-0.30, -0.30, 0.0), (0.05, -0.30, 0.0)),
                "Pose 2": ((-0.30, -0.30, 0.0), (0.05, -0.30, np.pi / 2))},
 }
@@ -102,14 +109,14 @@ def collect(args, out: Path) -> None:
     data = Path(args.data)
     have = count_transitions(data)
     if have >= args.pushes:
-        say(f"step 1/4: reusing {have} pushes already collected in {data}")
+        say(f"step 1/5: reusing {have} pushes already collected in {data}")
         return
     if data.exists():
         stale = data.with_name(data.name + f".incomplete-{int(time.time())}")
         data.rename(stale)
-        say(f"step 1/4: {data} held only {have} pushes; moved it to {stale}")
+        say(f"step 1/5: {data} held only {have} pushes; moved it to {stale}")
     robot = "Baxter(s)" if args.world == "baxter" else "planar world(s)"
-    say(f"step 1/4: collecting {args.pushes} random pushes with {args.workers} simulated "
+    say(f"step 1/5: collecting {args.pushes} random pushes with {args.workers} simulated "
         f"{robot} into {data} (rosbag2, MCAP)")
     t0 = time.monotonic()
     run_logged("collect", ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes",
@@ -125,7 +132,7 @@ def train(args, out: Path) -> dict:
     for kind, extra in (("emdn", ["--epochs", str(args.epochs)]), ("gp", [])):
         path = out / "models" / f"{kind}.pt"
         path.parent.mkdir(parents=True, exist_ok=True)
-        say(f"step 2/4: training the {'E-MDN (M=10, 3x20)' if kind == 'emdn' else 'GP'} on "
+        say(f"step 2/5: training the {'E-MDN (M=10, 3x20)' if kind == 'emdn' else 'GP'} on "
             f"{args.data}")
         t0 = time.monotonic()
         run_logged(f"train {kind}", [str(ROOT / "install/push_planner/lib/push_planner/push_train"),
@@ -157,30 +164,37 @@ def start_graph(args, out: Path) -> Launcher:
 def write_table(rows: list, out: Path) -> str:
     with open(out / "table.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["treatment", "start_pose", "initial_cost", "final_cost", "pushes",
-                    "reached", "paper_initial_cost", "paper_final_cost", "paper_pushes"])
+        w.writerow(["treatment", "start_pose", "initial_cost", "final_cost", "final_over_initial",
+                    "pushes", "reached", "paper_initial_cost", "paper_final_cost",
+                    "paper_final_over_initial", "paper_pushes"])
         for r in rows:
             p = PAPER.get((r["treatment"], r["pose"]), (None, None, None))
             w.writerow([r["treatment"], r["pose"], f"{r['initial_cost']:.3f}",
-                        f"{r['final_cost']:.3f}", r["pushes"], r["reached"], *p])
-    lines = ["| Treatment | Starting pose | Initial cost | Final cost | Steps | Reached | "
-             "Paper (initial / final / steps) |", "|---|---|---|---|---|---|---|"]
+                        f"{r['final_cost']:.3f}", f"{r['final_cost'] / r['initial_cost']:.3f}",
+                        r["pushes"], r["reached"], p[0], p[1],
+                        None if p[0] is None else f"{p[1] / p[0]:.3f}", p[2]])
+    lines = ["| Treatment | Starting pose | Final / initial cost | Initial cost | Final cost | Steps "
+             "| Reached | Paper: final / initial | Paper: initial / final / steps |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         p = PAPER.get((r["treatment"], r["pose"]))
         paper = f"{p[0]:.3f} / {p[1]:.3f} / {p[2]}" if p else "-"
-        lines.append(f"| {r['treatment']} | {r['pose']} | {r['initial_cost']:.3f} | "
+        ratio = f"{p[1] / p[0]:.3f}" if p else "-"
+        lines.append(f"| {r['treatment']} | {r['pose']} | "
+                     f"**{r['final_cost'] / r['initial_cost']:.3f}** | {r['initial_cost']:.3f} | "
                      f"{r['final_cost']:.3f} | {r['pushes']} | {'yes' if r['reached'] else 'no'} "
-                     f"| {paper} |")
+                     f"| {ratio} | {paper} |")
     table = "\n".join(lines) + "\n"
     (out / "table.md").write_text(
         "Table I of this run: cost = (x - x_goal)^T Q (x - x_goal) with Q = diag(1.5, 1.5, 0.01) "
-        "(m^2, rad^2); steps = pushes executed.\n\n" + table)
+        "(m^2, rad^2); steps = pushes executed; the headline is final / initial cost (the "
+        "paper's best: 0.072, MPPI-E-MDN Pose 1).\n\n" + table)
     return table
 
 
 def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
     rows = []
-    say("step 3/4: pushing the box with MPPI (Experiment 2: Q = diag(1.5, 1.5, 0.01), N = 150, "
+    say("step 3/5: pushing the box with MPPI (Experiment 2: Q = diag(1.5, 1.5, 0.01), N = 150, "
         "T = 2, L = 20, h = 1, rho = 1, dt = 0.05)")
     with EpisodeClient("demo_client") as client:
         client.pose(timeout=120.0)
@@ -221,6 +235,63 @@ def render_strip(args, out: Path, row: dict) -> Path:
                              seed=args.seed)
 
 
+def _stop(launcher: Launcher, out: Path) -> None:
+    codes = launcher.stop_all()
+    bad = {k: v for k, v in codes.items() if v not in (0, None)}
+    if bad:
+        print(f"demo: nodes exited with {bad}; logs in {out / 'logs'}", file=sys.stderr)
+
+
+def aversion_run(args, out: Path) -> dict:
+    """Step 5: the three planners of push_planner.aversion from one start across the zone."""
+    from push_models.dataset import read_transitions
+    from push_models.io import load_model
+    from push_planner import aversion, planar_runs
+    from push_planner.figures import paths_over_heatmap
+    data_dir = Path(args.data).with_name(Path(args.data).name + "_aversion")
+    say(f"step 5/5: uncertainty-averse pushing in the planar world ({args.aversion_pushes} "
+        "pushes through the box centre, an E-MDN, three planners)")
+    planar_runs.collect(data_dir, args.aversion_pushes, args.workers, args.seed,
+                        out / "logs" / "collect_aversion.log", run_logged,
+                        lambda m: say("          " + m))
+    data, _ = read_transitions([data_dir])
+    path = out / "models" / "emdn_planar.pt"
+    t0 = time.monotonic()
+    planar_runs.train_emdn(data, path, args.epochs, args.seed)
+    say(f"          E-MDN (M=10, 3x20) trained on {len(data)} planar pushes in "
+        f"{time.monotonic() - t0:.0f} s -> {path}")
+    model = load_model(path)
+    heat = planar_runs.heatmap(model, 30, 32, args.seed)
+    start, goal = aversion.DEMO_START, aversion.DEMO_GOAL
+    common = {"push_budget": args.aversion_budget, "seed": args.seed,
+              "position_tolerance": aversion.POSITION_TOLERANCE,
+              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    runs, waypoints = {}, None
+    for planner in aversion.PLANNERS[:3]:   # gamma = 0, Algorithm 1, Algorithm 2 + 1
+        rec = planar_runs.run_pairs(out / "logs" / f"aversion_{planner.key}", path, model, heat,
+                                    planner.params_file, common, [(start, goal)], args.seed,
+                                    optimiser=planner.path_optimiser,
+                                    label=f"          {planner.label}:",
+                                    say=print)[0]
+        waypoints = rec.get("waypoints", waypoints)
+        runs[planner.key] = rec
+    labels = {p.key: p.label for p in aversion.PLANNERS[:3]}
+    paths_over_heatmap(out / "aversion.png", *heat,
+                       {labels[k]: r["poses"] for k, r in runs.items()}, waypoints=waypoints,
+                       start=start, goal=goal, surface=surface_regions(aversion.WORLD),
+                       title="Uncertainty-averse pushing across the unpredictable zone")
+    (out / "aversion.json").write_text(json.dumps(runs, indent=2, default=float))
+    g0, av = runs["gamma0"], runs["averse"]
+    say("          aversion changed: mean sigma-hat along the path "
+        f"{g0['mean_uncertainty'] * 1e3:.1f} -> {av['mean_uncertainty'] * 1e3:.1f} mm "
+        f"(Algorithm 2: {runs['alg2']['mean_uncertainty'] * 1e3:.1f}), pushes in the zone "
+        f"{g0['pushes_in_zone']} -> {av['pushes_in_zone']} ({runs['alg2']['pushes_in_zone']}), "
+        f"pushes {g0['pushes']} -> {av['pushes']} ({runs['alg2']['pushes']}), reached "
+        f"{'yes' if g0['success'] else 'no'} -> {'yes' if av['success'] else 'no'} "
+        f"({'yes' if runs['alg2']['success'] else 'no'})")
+    return runs
+
+
 def main(argv=None) -> int:
     exit_on_sigterm()  # a terminated run still stops the nodes it started
     restore_sigint()   # and the steps it starts can be stopped with SIGINT
@@ -230,12 +301,16 @@ def main(argv=None) -> int:
     p.add_argument("--pushes", type=int, default=160, help="pushes to collect")
     p.add_argument("--workers", type=int, default=2, help="parallel simulations to collect with")
     p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
-    p.add_argument("--budget", type=int, default=20, help="push budget per run")
+    p.add_argument("--budget", type=int, default=30, help="push budget per run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--world", default="baxter", choices=("baxter", "planar"),
                    help="the simulated world: Baxter, or the planar world with a free pusher")
     p.add_argument("--treatments", nargs="+", default=list(DEFAULT_TREATMENTS),
                    choices=[k for _, k in TREATMENTS], help="forward models to plan with")
+    p.add_argument("--aversion-pushes", type=int, default=300,
+                   help="step 5: planar pushes to collect (into <data>_aversion, reused); 0 "
+                        "leaves the step out")
+    p.add_argument("--aversion-budget", type=int, default=40, help="step 5: push budget per run")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -249,12 +324,16 @@ def main(argv=None) -> int:
         rows = run_episodes(args, out, models, launcher)
         table = write_table(rows, out)
         (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
-        say("step 4/4: results")
+        say("step 4/5: results")
         print(table)
         if args.world == "baxter":
             say("          rendering the Baxter replaying the first run's pushes (pybullet, "
                 "headless)")
             render_strip(args, out, rows[0])
+        _stop(launcher, out)
+        launcher = None
+        if args.aversion_pushes > 0:
+            aversion_run(args, out)
         say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
         for f in sorted(out.iterdir()):
             if f.is_file():
@@ -274,10 +353,7 @@ def main(argv=None) -> int:
         return 130
     finally:
         if launcher is not None:
-            codes = launcher.stop_all()
-            bad = {k: v for k, v in codes.items() if v not in (0, None)}
-            if bad:
-                print(f"demo: nodes exited with {bad}; logs in {out / 'logs'}", file=sys.stderr)
+            _stop(launcher, out)
 
 
 if __name__ == "__main__":

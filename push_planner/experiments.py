@@ -1,42 +1,56 @@
-"""The paper's four experiments in simulation (scripts/experiments.sh).
+"""The paper's four experiments in simulation, and a study of what aversion buys
+(scripts/experiments.sh).
 
-* exp1: data over the whole table, lesioned three ways; an E-MDN and a GP per lesion; the data
-  next to each uncertainty heat map (the paper's lesion figure) and the ratio of the mean
-  uncertainty inside the lesioned region to outside it.
-* exp2: the demo's Table I over several seeds, with mean and spread.
-* exp3: Algorithm 1 with the uncertainty penalty (gamma = 115 for 150 pushes, then 0; the paper's
-  Experiment 3 parameters) against gamma = 0, from a start to a goal whose straight line crosses a
-  region left out of the training data; both executed paths over the heat map.
-* exp4: Algorithm 2's waypoints over the same heat map, followed by MPPI without an uncertainty
-  penalty.
+* exp1: random pushes through the box centre (the paper's simulation) over the planar world's
+  table, lesioned three ways; an E-MDN (M = 10, 3 x 20, K = 1, 3000 epochs) and a GP per lesion;
+  the data next to each uncertainty heat map (the paper's Figure 3) and the ratio of the mean
+  uncertainty (total and epistemic) inside the lesioned region to the rest.
+* exp2: the demo's Table I (Baxter world) over several seeds, with mean and spread.
+* exp3: Algorithm 1 with the paper's Experiment 3 settings (config/experiment3.yaml: gamma = 115
+  for 150 pushes, then 0; an E-MDN of one hidden layer of 25 on 261 pushes) against gamma = 0,
+  from a start to a goal whose straight line crosses the unpredictable zone, and the study's
+  unit-consistent pair beside it; both paths over the heat map with the sampled rollouts and the
+  uncertainty circles (the paper's Figure 4).
+* exp4: Algorithm 2 (config/experiment4.yaml) over the heat map that exp1 builds, followed by
+  MPPI with gamma = 0 (the paper's Figure 5).
+* study: at least 20 start/goal pairs across the zone, the planners of push_planner.aversion:
+  success, pushes, final error and its 90th percentile, outcomes outside the model's 2-sigma
+  prediction and pushes in the zone, with confidence intervals.
 
-Every experiment writes its numbers as JSON and Markdown and its figures as PNG into its folder
-under ``--out``, with its seed and parameters.
+Experiments 1, 3, 4 and the study run in the planar world (the paper ran them in a planar
+simulation; its gantry reaches around the zone, which the Baxter arm cannot with the box clear
+of it). Every experiment writes its numbers as JSON and Markdown and its figures as PNG into
+its folder under ``--out``, with its seed and parameters.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from push_planner import demo
+from push_planner import aversion, demo, planar_runs
 from push_planner.demo import StepFailed, run_logged, say
 from push_planner.episodes import weighted_cost
-from push_planner.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
+from push_planner.launching import ROOT, exit_on_sigterm, restore_sigint
 
-TABLE_X, TABLE_Y = (0.53, 0.74), (-0.52, 0.02)   # heat-map extent: the box workspace and a margin
+WORLD, WS, ZONES = planar_runs.WORLD, planar_runs.WS, planar_runs.ZONES
+# Three lesions away from the zone, two of them at the data's edge (x0, x1, y0, y1; m).
 LESIONS = {
-    "corner": (0.55, 0.62, -0.50, -0.36),
-    "centre": (0.60, 0.68, -0.30, -0.18),
-    "strip": (0.55, 0.72, -0.10, 0.00),
+    "corner": (0.25, 0.45, 0.15, 0.35),
+    "edge strip": (-0.45, 0.45, -0.35, -0.25),
+    "hole": (-0.40, -0.24, 0.18, 0.34),
 }
-CROSSING = LESIONS["centre"]                      # exp3/exp4: the straight line crosses it
-START3, GOAL3 = (0.62, -0.44, 0.0), (0.62, -0.04, 0.0)
-
+START3, GOAL3 = aversion.DEMO_START, aversion.DEMO_GOAL   # the straight line crosses the zone
+EXP3_PUSHES = 261                                     # the paper's Experiment 3 data
+EXP3_HIDDEN = (25,)                                   # ... and its E-MDN's one hidden layer
+# Exp 3 and 4 count a run as reaching the goal by position alone: through-centre pushes (the
+# paper's "pushed at its CoR, so it will not rotate") cannot steer the box's yaw.
+REACH = {"position_tolerance": 0.03, "angle_tolerance": 3.14}
+PLANAR_MPPI, PLANAR_OPTIMISER = planar_runs.PLANAR_MPPI, planar_runs.PLANAR_OPTIMISER
 
 def write_results(folder: Path, name: str, data: dict, markdown: str) -> None:
     (folder / f"{name}.json").write_text(json.dumps(data, indent=2, default=float))
@@ -44,52 +58,76 @@ def write_results(folder: Path, name: str, data: dict, markdown: str) -> None:
     print(markdown)
 
 
-def collect_data(args, folder: Path, name: str, cover_evenly: bool) -> Path:
-    data = Path(args.data) / name
-    have = demo.count_transitions(data)
-    if have >= args.pushes:
-        say(f"{name}: reusing {have} pushes in {data}")
-        return data
-    if data.exists():
-        data.rename(data.with_name(data.name + f".incomplete-{int(time.time())}"))
-    cmd = ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes", str(args.pushes), "--out",
-           str(data), "--workers", str(args.workers), "--seed", str(args.seed)]
-    if cover_evenly:
-        cmd.append("--cover-evenly")
-    say(f"{name}: collecting {args.pushes} pushes into {data}")
-    run_logged(f"{name} collect", cmd, folder / "logs" / "collect.log",
-               timeout=args.pushes * 12 + 120)
-    return data
+def read_data(args, folder: Path):
+    """The planar pushes of exp1, exp3, exp4 and the study (collected once, then reused)."""
+    from push_models.dataset import read_transitions
+    data_dir = planar_runs.collect(Path(args.data) / "planar_even_centre", args.pushes,
+                                   args.workers, args.seed, folder / "logs" / "collect.log",
+                                   run_logged, say)
+    data, _ = read_transitions([data_dir])
+    return data_dir, data
 
 
-def train_on(kind, transitions, args, path: Path):
-    from push_models.io import save_model
-    from push_models.train_cli import SPLIT, train_model
-    train, _val, _test = transitions.split(SPLIT, seed=args.seed)
-    model, _ = train_model(kind, train, args.epochs if kind == "emdn" else None, args.seed,
-                           progress=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_model(model, path, metadata={"transitions": len(transitions), "seed": args.seed})
-    return model
+def train_on(kind, transitions, args, path: Path, hidden=None):
+    """Train as push_train does (training part; sigma calibrated on the validation part); an
+    E-MDN with ``args.prior_scale`` (0: the paper's network)."""
+    return planar_runs.train_model_file(kind, transitions, path, args.epochs, args.seed, hidden,
+                                        args.prior_scale)
 
 
 def heatmap(model, args, component: str = "total"):
-    """The heat map on the table: ``args.actions`` (action, yaw) samples, the same in every cell."""
-    from push_models.heatmap import uncertainty_heatmap
-    return uncertainty_heatmap(model, TABLE_X, TABLE_Y, args.resolution, theta=None,
-                               n_actions=args.actions, rng=np.random.default_rng(args.seed),
-                               component=component)
+    return planar_runs.heatmap(model, args.resolution, args.actions, args.seed, component)
+
+
+def _clear_of(xs, ys, regions, margin: float) -> np.ndarray:
+    """[H, W] cells farther than ``margin`` from every region (x0, x1, y0, y1)."""
+    X, Y = np.meshgrid(xs, ys)
+    keep = np.ones(X.shape, bool)
+    for x0, x1, y0, y1 in regions:
+        keep &= ~((X > x0 - margin) & (X < x1 + margin) & (Y > y0 - margin) & (Y < y1 + margin))
+    return keep
+
+
+def lesion_ratio(grid, xs, ys, region) -> dict:
+    """Mean uncertainty inside ``region`` against the rest, and against the rest whose box
+    cannot touch a zone (cells 0.08 m or more from it: the zone's own, aleatoric, uncertainty
+    left out)."""
+    from push_models.heatmap_cli import region_ratio
+    out = region_ratio(grid, xs, ys, [region])
+    X, Y = np.meshgrid(xs, ys)
+    inside = ((X >= region[0]) & (X <= region[1]) & (Y >= region[2]) & (Y <= region[3]))
+    rest = ~inside & _clear_of(xs, ys, ZONES, 0.08)
+    out["mean_outside_clear"] = float(grid[rest].mean())
+    out["ratio_clear"] = out["mean_inside"] / out["mean_outside_clear"]
+    return out
+
+
+def zone_ratio(heat) -> dict:
+    """The heat map's mean uncertainty inside the zone against the cells whose box cannot touch
+    it (0.08 m or more away): whether the model sees the zone at all."""
+    grid, xs, ys = heat
+    X, Y = np.meshgrid(xs, ys)
+    x0, x1, y0, y1 = ZONES[0]
+    inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+    clear = _clear_of(xs, ys, ZONES, 0.08)
+    mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
+    return {"inside": mi, "clear": mo, "ratio": mi / mo}
+
+
+def _zone_line(heat) -> str:
+    z = zone_ratio(heat)
+    return (f"The model's heat map: mean sigma-hat {z['inside'] * 1e3:.1f} mm inside the zone "
+            f"against {z['clear'] * 1e3:.1f} mm where the box cannot touch it ({z['ratio']:.2f}x).")
 
 
 # --- Experiment 1 ---------------------------------------------------------------------------
 def exp1(args) -> dict:
-    from push_models.dataset import read_transitions
-    from push_models.heatmap_cli import region_ratio
     from push_planner.figures import lesion_figure, surface_regions
-    folder = Path(args.out) / "exp1"
+    # the paper's E-MDN in exp1/, one with a randomized prior (the remedy) beside it
+    folder = Path(args.out) / ("exp1" if args.prior_scale == 0 else
+                               f"exp1_prior{args.prior_scale:g}")
     folder.mkdir(parents=True, exist_ok=True)
-    data_dir = collect_data(args, folder, "exp1", cover_evenly=True)
-    data, _ = read_transitions([data_dir])
+    data_dir, data = read_data(args, folder)
     results, rows, rows_epi = {}, [], []
     for name, region in LESIONS.items():
         kept, removed = data.lesion([region])
@@ -100,35 +138,51 @@ def exp1(args) -> dict:
             for component in ("total", "epistemic"):
                 grid, xs, ys = heatmap(model, args, component)
                 tag = "" if component == "total" else "_epistemic"
-                np.save(folder / f"heatmap_{kind}_{name}{tag}.npy", grid)
-                results[name][kind + tag] = region_ratio(grid, xs, ys, [region])
+                np.save(folder / f"heatmap_{kind}_{name.replace(' ', '_')}{tag}.npy", grid)
+                results[name][kind + tag] = lesion_ratio(grid, xs, ys, region)
                 if kind == "emdn":
                     (rows if component == "total" else rows_epi).append(
                         {"states": kept.states, "next_states": kept.next_states,
                          "regions": [region], "grid": grid, "xs": xs, "ys": ys,
                          "title": f"lesion '{name}'"})
-    lesion_figure(folder / "lesions_emdn.png", rows, surface=surface_regions("baxter"))
+    lesion_figure(folder / "lesions_emdn.png", rows, surface=surface_regions(WORLD))
     lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi,
-                  surface=surface_regions("baxter"))
+                  surface=surface_regions(WORLD))
     md = ["# Experiment 1: uncertainty where data are missing", "",
-          f"{len(data)} pushes over the table ({data_dir}; data protocol 'even': resets "
-          f"anywhere in the workspace every 10 pushes); seed {args.seed}; E-MDN M=10, 3x20, "
-          f"{args.epochs} epochs; heat map: mean sigma-hat over {args.actions} random (action, "
-          f"yaw) samples, the same samples in every cell; resolution {args.resolution}.", "",
-          "| lesion | region (x0, x1, y0, y1) | removed | uncertainty | E-MDN inside / outside "
-          "(mm) | ratio | GP inside / outside (mm) | ratio |", "|---|---|---|---|---|---|---|---|"]
+          f"{len(data)} pushes through the box centre over the planar world's workspace "
+          f"({data_dir}; protocol 'even': resets anywhere in the workspace); seed {args.seed}; "
+          f"E-MDN M = 10, 3 x 20, K = 1, {args.epochs} epochs, randomized prior scale "
+          f"{args.prior_scale:g} (0: the paper's network); GP as push_train trains it; both "
+          "calibrated on their validation part; heat "
+          f"map: mean sigma-hat over {args.actions} random (push through the centre, yaw) "
+          f"samples, the same samples in every cell; {args.resolution} x {args.resolution} "
+          "cells. 'rest' = every cell outside the lesion; 'rest clear of the zone' leaves out "
+          "the cells whose box can touch the unpredictable zone (its uncertainty is aleatoric, "
+          "not lack of data).", "",
+          "| lesion | region (x0, x1, y0, y1) | removed | uncertainty | E-MDN inside / rest / "
+          "rest clear (mm) | ratio (clear) | GP inside / rest / rest clear (mm) | ratio (clear) |",
+          "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         for tag, label in (("", "total (paper)"), ("_epistemic", "epistemic only")):
-            e, g = r["emdn" + tag], r["gp" + tag]
+            cells = []
+            for kind in ("emdn", "gp"):
+                e = r[kind + tag]
+                cells += [f"{e['mean_inside'] * 1e3:.2f} / {e['mean_outside'] * 1e3:.2f} / "
+                          f"{e['mean_outside_clear'] * 1e3:.2f}",
+                          f"{e['ratio']:.2f} ({e['ratio_clear']:.2f})"]
             md.append(f"| {name} | {r['region']} | {r['removed']} | {label} | "
-                      f"{e['mean_inside'] * 1e3:.2f} / {e['mean_outside'] * 1e3:.2f} | "
-                      f"{e['ratio']:.2f} | {g['mean_inside'] * 1e3:.2f} / "
-                      f"{g['mean_outside'] * 1e3:.2f} | {g['ratio']:.2f} |")
-    md += ["", "Target: ratio >= 2 (the lesioned region at least twice as uncertain). Figures: "
-           "lesions_emdn.png (total sigma-hat, as the paper), lesions_emdn_epistemic.png (the "
-           "ensemble's disagreement alone)."]
+                      + " | ".join(cells) + " |")
+    met = {f"{kind}{tag}": sum(r[kind + tag]["ratio"] >= 2.0 for r in results.values())
+           for kind in ("emdn", "gp") for tag in ("", "_epistemic")}
+    md += ["", "Target: ratio >= 2 for at least 2 of 3 lesions, total and epistemic. Lesions "
+           "at >= 2x the rest: " + ", ".join(f"{k.replace('_', ' ')} {v}/3"
+                                             for k, v in met.items()) + ".",
+           "", "Figures: lesions_emdn.png (total sigma-hat, as the paper), "
+           "lesions_emdn_epistemic.png (the ensemble's disagreement alone)."]
     out = {"experiment": 1, "seed": args.seed, "epochs": args.epochs, "pushes": len(data),
-           "world": "baxter", "protocol": "even", "lesions": results}
+           "prior_scale": args.prior_scale,
+           "world": WORLD, "protocol": "even", "through_centre": True, "lesions": results,
+           "lesions_at_2x": met}
     write_results(folder, "exp1", out, "\n".join(md) + "\n")
     return out
 
@@ -142,7 +196,8 @@ def exp2(args) -> dict:
         say(f"exp2: seed {seed}")
         run_args = argparse.Namespace(**vars(args))
         run_args.seed, run_args.data = seed, str(Path(args.data) / "demo")
-        run_args.budget, run_args.treatments = args.budget, list(demo.DEFAULT_TREATMENTS)
+        run_args.budget, run_args.treatments = args.exp2_budget, list(demo.DEFAULT_TREATMENTS)
+        run_args.pushes, run_args.world = args.exp2_pushes, "baxter"
         sub = folder / f"seed{seed}"
         sub.mkdir(parents=True, exist_ok=True)
         demo.collect(run_args, sub)
@@ -200,191 +255,245 @@ def exp2_markdown(seeds, rows) -> str:
     return "\n".join(md) + "\n"
 
 
-# --- Experiments 3 and 4 ------------------------------------------------------------------------
-def _uncertain_model(args, folder: Path):
-    from push_models.dataset import read_transitions
-    data_dir = collect_data(args, folder, "exp1", cover_evenly=True)
-    data, _ = read_transitions([data_dir])
-    kept, removed = data.lesion([CROSSING])
-    path = folder / "models" / "emdn_crossing.pt"
-    say(f"training the E-MDN on {len(kept)} pushes with {CROSSING} left out ({removed} removed)")
-    model = train_on("emdn", kept, args, path)
-    grid, xs, ys = heatmap(model, args)
-    return path, (grid, xs, ys)
+# --- Experiments 3 and 4 ----------------------------------------------------------------------
+def _exp3_model(args, folder: Path):
+    """The paper's Experiment 3 model: an E-MDN (M = 10, one hidden layer of 25, K = 1) on 261
+    pushes (a seeded draw from the planar data), and its heat map."""
+    from push_models.io import load_model
+    path = folder / "models" / "emdn_261_1x25.pt"
+    _, data = read_data(args, folder)
+    if not path.exists():
+        pick = np.random.default_rng(args.seed).choice(len(data), min(EXP3_PUSHES, len(data)),
+                                                       replace=False)
+        say(f"exp3: training the E-MDN (M = 10, 1 x 25) on {len(pick)} pushes")
+        train_on("emdn", data.select(np.sort(pick)), args, path, hidden=EXP3_HIDDEN)
+    model = load_model(path)
+    return path, model, heatmap(model, args)
 
 
-def _path_numbers(poses, heat, goal) -> dict:
-    from push_planner.path_optimizer import Heatmap
-    h = Heatmap(*heat)
-    p = np.asarray(poses, float)
-    sig = h(p[:, :2])
-    return {"summed_uncertainty": float(sig.sum()), "mean_uncertainty": float(sig.mean()),
-            "length": float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))),
-            "final_position_error": float(np.hypot(*(p[-1, :2] - np.asarray(goal)[:2]))),
-            "pushes": len(p) - 1}
+def _study_model(args, folder: Path):
+    """The study's model: an E-MDN (M = 10, 3 x 20, K = 1) on all the planar data."""
+    from push_models.io import load_model
+    path = folder / "models" / "emdn_all_3x20.pt"
+    _, data = read_data(args, folder)
+    if not path.exists():
+        say(f"study: training the E-MDN (M = 10, 3 x 20) on {len(data)} pushes")
+        train_on("emdn", data, args, path)
+    model = load_model(path)
+    return path, model, heatmap(model, args)
 
 
-def _path_run(ep, heat, params) -> dict:
-    """One executed path of Experiment 3 or 4: its numbers, poses and planner parameters."""
-    return dict(_path_numbers(ep.poses, heat, GOAL3), reached=ep.reached, attempts=ep.attempts,
-                poses=ep.poses.tolist(), message=ep.message,
-                parameters={k: v for k, v in params.items() if k != "file"})
-
-
-def _run_graph(args, folder, model_path, planner_params, optimiser: bool = False):
-    launcher = Launcher(folder / "logs")
-    launcher.start("sim_node", params={"seed": args.seed, "real_time_factor": 0.0})
-    launcher.start("executor_node")
-    launcher.start("model_server", params={"model_path": str(model_path)})
-    launcher.start("mppi_node", args=["--ros-args", "--params-file",
-                                      str(ROOT / "config" / planner_params["file"])],
-                   params={k: v for k, v in planner_params.items() if k != "file"})
-    if optimiser:
-        launcher.start("path_optimizer_node", args=["--ros-args", "--params-file",
-                                                    str(ROOT / "config" / "experiment4.yaml")],
-                       params={"workspace": [TABLE_X[0], TABLE_X[1], TABLE_Y[0], TABLE_Y[1]],
-                               "resolution": 0.01, "seed": args.seed,
-                               "smoothness_weight": args.smoothness})
-    return launcher
-
-
-# Experiment 2's planner (its Q, N, L, rho; h from --h-sim), which reaches goals on this arm
-EXP2_PLANNER = {"q_diag": [1.5, 1.5, 0.01], "num_samples": 150, "decay_steps": 20, "rho": 1.0}
+def _drop_rollouts(runs: dict) -> dict:
+    return {k: {f: v for f, v in r.items() if f != "rollouts"} for k, r in runs.items()}
 
 
 def exp3(args, shared=None) -> dict:
-    from push_planner.episodes import EpisodeClient
     from push_planner.figures import paths_over_heatmap, surface_regions
     folder = Path(args.out) / "exp3"
     folder.mkdir(parents=True, exist_ok=True)
-    model_path, heat = shared or _uncertain_model(args, folder)
+    model_path, model, heat = shared or _exp3_model(args, folder)
+    common = dict(PLANAR_MPPI, **REACH, push_budget=args.budget, seed=args.seed)
+    paper, paper0 = "paper: gamma 115 for 150 pushes", "paper: gamma 0"
+    averse = yaml.safe_load((ROOT / "config" / "planar_averse.yaml").read_text())
+    g = averse["mppi_node"]["ros__parameters"]
+    unit, unit0 = (f"unit-consistent: gamma {g['gamma']:g} for {g['gamma_pushes']} pushes",
+                   "unit-consistent: gamma 0")
+    # (label, parameter file, overrides)
+    variants = [(paper, "experiment3.yaml", {}), (paper0, "experiment3.yaml", {"gamma": 0.0}),
+                (unit, "planar_averse.yaml", {}), (unit0, "planar_gamma0.yaml", {})]
     runs = {}
-    common = {"file": "experiment3.yaml", "push_budget": args.budget, "seed": args.seed,
-              "position_tolerance": 0.03, "angle_tolerance": 3.14}
-    # (label, planner parameters, the label of the gamma = 0 run it is compared with)
-    paper, paper0 = "paper: gamma 115 for 150 pushes, h 2", "paper: gamma 0, h 2"
-    variants = [(paper, dict(common), paper0), (paper0, dict(common, gamma=0.0), None)]
-    if args.gamma_sim > 0:
-        # The paper's gamma = 115 and h = 2 were set for its Box2D world's units. Here sigma-hat
-        # is in metres (a few mm to cm) while a push changes the goal cost by ~0.01, so 115 sigma
-        # swamps the goal term; Q = diag(0.5, 0.5, 0.5) weighs a radian like half a metre (the
-        # paper's box was pushed at its centre of rotation and did not turn; ours turns), so the
-        # planner trades position for orientation; and N = 10 samples with L = 0 and rho = 2
-        # (perturbations of sd 3.2 on unit actions) push in nearly random directions. The scaled
-        # pair plans as in Experiment 2 (which reaches goals on this arm) with a gamma for metres.
-        scaled = f"Exp. 2 planner, gamma {args.gamma_sim:g} for 150 pushes"
-        scaled0 = "Exp. 2 planner, gamma 0"
-        planner = dict(common, **EXP2_PLANNER, temperature=float(args.h_sim))
-        variants += [(scaled, dict(planner, gamma=float(args.gamma_sim)), scaled0),
-                     (scaled0, dict(planner, gamma=0.0), None)]
-    for label, params, _ in variants:
-        say(f"exp3: {label}")
-        launcher = _run_graph(args, folder, model_path, params)
-        try:
-            with EpisodeClient("exp3_client") as client:
-                client.pose(timeout=120.0)
-                ep = client.run(START3, GOAL3, timeout=args.budget * 30.0)
-        finally:
-            launcher.stop_all()
-        runs[label] = _path_run(ep, heat, params)
-    paths_over_heatmap(folder / "exp3_paths.png", *heat,
-                       {k: v["poses"] for k, v in runs.items()}, start=START3, goal=GOAL3,
-                       title="Experiment 3: uncertainty-averse MPPI (Algorithm 1)",
-                       surface=surface_regions("baxter"))
-    out = {"experiment": 3, "seed": args.seed, "world": "baxter", "protocol": "even",
-           "start": START3, "goal": GOAL3,
-           "lesion": CROSSING, "parameters": "config/experiment3.yaml", "runs": runs}
-    write_results(folder, "exp3", out, _paths_md("Experiment 3", runs,
-                                                 {k: b for k, _, b in variants if b}))
+    for label, file, extra in variants:
+        say(f"exp3: {label} ({file})")
+        runs[label] = planar_runs.run_pairs(
+            folder / "logs" / label.split(":")[0], model_path, model, heat, file,
+            dict(common, **extra), [(START3, GOAL3)], args.seed, label=f"exp3 {label}", say=say,
+            keep_rollouts=True)[0]
+    for name, pair in (("paper", (paper, paper0)), ("unit_consistent", (unit, unit0))):
+        paths_over_heatmap(folder / f"exp3_{name}.png", *heat,
+                           {k: runs[k]["poses"] for k in pair}, start=START3, goal=GOAL3,
+                           rollouts={k: runs[k]["rollouts"] for k in pair},
+                           uncertainty={k: runs[k]["uncertainty"] for k in pair},
+                           title=f"Experiment 3 ({name.replace('_', '-')} settings): "
+                                 "uncertainty-averse MPPI", surface=surface_regions(WORLD))
+    out = {"experiment": 3, "seed": args.seed, "world": WORLD, "protocol": "even",
+           "through_centre": True, "pushes": EXP3_PUSHES, "hidden": list(EXP3_HIDDEN),
+           "start": START3, "goal": GOAL3, "model": str(model_path),
+           "gamma_mapping": gamma_mapping(g), "zone_ratio": zone_ratio(heat),
+           "runs": _drop_rollouts(runs)}
+    write_results(folder, "exp3", out, _paths_md("Experiment 3", runs, {paper: paper0,
+                                                                       unit: unit0},
+                                                 dict(out, heat=heat)))
     return out
+
+
+def gamma_mapping(averse_params: dict) -> dict:
+    """How the paper's gamma = 115 (with Q = 0.5 I) maps to metres, and what the study's gamma
+    is in the paper's terms.
+
+    MPPI's weights depend on the costs only through their differences scaled by their spread,
+    so multiplying every cost by a constant changes nothing. In a length unit of u metres the
+    paper's running cost is 115 sigma / u + 0.5 e^2 / u^2; times u^2 it is (115 u) sigma +
+    0.5 e^2 with sigma and e in metres. The paper's setting is therefore gamma = 115 u per metre
+    at Q = 0.5, i.e. gamma / q = 230 u: with u = 1 m (Box2D's unit) gamma = 115 per metre. The
+    study's planner (Q = 1.5, gamma = G) has gamma / q = G / 1.5, the paper's with
+    u = G / (1.5 * 230) m.
+    """
+    q = float(averse_params["q_diag"][0])
+    g = float(averse_params["gamma"])
+    return {"paper_gamma_over_q_per_metre_unit": 115.0 / 0.5, "study_gamma": g, "study_q": q,
+            "study_gamma_over_q": g / q, "paper_unit_equivalent_m": (g / q) / (115.0 / 0.5)}
 
 
 def exp4(args, shared=None) -> dict:
-    from push_planner.episodes import EpisodeClient
     from push_planner.figures import paths_over_heatmap, surface_regions
     folder = Path(args.out) / "exp4"
     folder.mkdir(parents=True, exist_ok=True)
-    model_path, heat = shared or _uncertain_model(args, folder)
-    runs, waypoints = {}, None
-    common = {"file": "experiment4.yaml", "push_budget": args.budget, "seed": args.seed,
-              "position_tolerance": 0.03, "angle_tolerance": 3.14}
-    if args.h_sim > 0:  # plan as exp3's scaled pair (Experiment 2's sampling, which works here)
-        common.update(EXP2_PLANNER, temperature=float(args.h_sim))
-    for label, optimiser in (("Algorithm 2 waypoints", True), ("straight (no waypoints)", False)):
+    model_path, model, heat = shared or _exp3_model(args, folder)
+    common = dict(PLANAR_MPPI, **REACH, push_budget=args.budget, seed=args.seed)
+    runs = {}
+    alg2, straight = "Algorithm 2 waypoints, then MPPI (gamma 0)", "straight (no waypoints)"
+    for label, optimiser in ((alg2, True), (straight, False)):
         say(f"exp4: {label}")
         params = dict(common) if optimiser else dict(common, wait_for_waypoints=0.0)
-        launcher = _run_graph(args, folder, model_path, params, optimiser=optimiser)
-        try:
-            with EpisodeClient("exp4_client") as client:
-                client.pose(timeout=120.0)
-                ep = client.run(START3, GOAL3, timeout=args.budget * 30.0 + 300.0)
-                if optimiser:
-                    waypoints = client.waypoints(timeout=10.0)
-        finally:
-            launcher.stop_all()
-        runs[label] = _path_run(ep, heat, params)
+        runs[label] = planar_runs.run_pairs(
+            folder / "logs" / ("alg2" if optimiser else "straight"), model_path, model, heat,
+            "experiment4.yaml", params, [(START3, GOAL3)], args.seed, optimiser=optimiser,
+            label=f"exp4 {label}", say=say)[0]
+    waypoints = runs[alg2].get("waypoints")
     paths_over_heatmap(folder / "exp4_paths.png", *heat,
                        {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
                        start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI",
-                       surface=surface_regions("baxter"))
-    out = {"experiment": 4, "seed": args.seed, "world": "baxter", "protocol": "even",
-           "start": START3, "goal": GOAL3,
-           "lesion": CROSSING, "parameters": "config/experiment4.yaml",
-           "waypoints": None if waypoints is None else waypoints.tolist(), "runs": runs}
-    write_results(folder, "exp4", out, _paths_md("Experiment 4", runs, {
-        "Algorithm 2 waypoints": "straight (no waypoints)"}))
+                       surface=surface_regions(WORLD))
+    out = {"experiment": 4, "seed": args.seed, "world": WORLD, "protocol": "even",
+           "through_centre": True, "start": START3, "goal": GOAL3, "model": str(model_path),
+           "parameters": "config/experiment4.yaml", "overrides": {"mppi_node": PLANAR_MPPI,
+                                                                  "path_optimizer_node":
+                                                                  PLANAR_OPTIMISER},
+           "waypoints": waypoints, "zone_ratio": zone_ratio(heat), "runs": _drop_rollouts(runs)}
+    write_results(folder, "exp4", out, _paths_md("Experiment 4", runs, {alg2: straight},
+                                                 dict(out, heat=heat)))
     return out
 
 
-def _paths_md(title, runs, baselines: dict) -> str:
+def _paths_md(title, runs, baselines: dict, out: dict) -> str:
     """The table of executed paths; ``baselines``: run label -> the label it is compared with."""
-    md = [f"# {title}", "", f"start {START3}, goal {GOAL3}; the region {CROSSING} was left out "
-          "of the training data; uncertainty = the heat map (mean sigma-hat over random actions) "
-          "at every pose of the executed path.", "", "| run | summed uncertainty (m) | mean (mm)"
-          " | length (m) | pushes (attempts) | final error (m) | reached |",
-          "|---|---|---|---|---|---|---|"]
+    md = [f"# {title}", "", f"Planar world; start {START3}, goal {GOAL3} (the straight line "
+          f"crosses the unpredictable zone {ZONES[0]}); push budget {runs[next(iter(runs))]['budget']};"
+          " reached = within 3 cm (yaw free: through-centre pushes cannot turn the box). "
+          "Uncertainty = Experiment 1's heat map (mean sigma-hat over random pushes and yaws) at "
+          "every pose of the executed path. " + _zone_line(out["heat"]), "",
+          "| run | mean uncertainty (mm) | summed (m) | length (m) | pushes (attempts) | pushes in "
+          "the zone | outcomes outside 2 sigma | final error (m) | reached |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for k, v in runs.items():
-        md.append(f"| {k} | {v['summed_uncertainty']:.4f} | {v['mean_uncertainty'] * 1e3:.2f} |"
-                  f" {v['length']:.3f} | {v['pushes']} ({v.get('attempts', '?')}) | "
-                  f"{v['final_position_error']:.3f} | {'yes' if v['reached'] else 'no'} |")
+        md.append(f"| {k} | {v['mean_uncertainty'] * 1e3:.2f} | {v['summed_uncertainty']:.4f} |"
+                  f" {v['length']:.3f} | {v['pushes']} ({v['attempts']}) | "
+                  f"{v['pushes_in_zone']} | {v.get('outside_2sigma', 0)}/"
+                  f"{v.get('n_predicted', 0)} | {v['final_position_error']:.3f} | "
+                  f"{'yes' if v['reached'] else 'no'} |")
     md.append("")
     for k, baseline in baselines.items():
         base = runs[baseline]["mean_uncertainty"]
         v = runs[k]
-        if base > 0:
-            below = 100 * (1 - v["mean_uncertainty"] / base)
-            ok = below >= 30 and v["reached"]
-            md.append(f"- {k}: mean uncertainty {below:.0f}% below {baseline}'s; "
-                      f"{'reached' if v['reached'] else 'did not reach'} the goal (target: >= 30% "
-                      f"below while reaching the goal: {'met' if ok else 'not met'}).")
+        below = 100 * (1 - v["mean_uncertainty"] / base)
+        ok = below >= 30 and v["reached"]
+        md.append(f"- {k}: mean uncertainty {below:.0f}% below {baseline}'s; "
+                  f"{'reached' if v['reached'] else 'did not reach'} the goal (target: >= 30% "
+                  f"below while reaching the goal: {'met' if ok else 'not met'}).")
+    if "gamma_mapping" in out:
+        m = out["gamma_mapping"]
+        md += ["", f"Units: the weights depend on the costs only up to a common factor, so in a "
+               f"length unit of u metres the paper's gamma = 115 at Q = 0.5 is gamma / q = "
+               f"{m['paper_gamma_over_q_per_metre_unit']:.0f} u per metre. The unit-consistent "
+               f"pair (the study's planners: Experiment 2's Q = {m['study_q']:g}, N = 150, L = 20"
+               f", h = 1, rho = 1, gamma = {m['study_gamma']:g}) has gamma / q = "
+               f"{m['study_gamma_over_q']:.1f}: the paper's setting if its unit was "
+               f"{100 * m['paper_unit_equivalent_m']:.1f} cm; with Box2D's metre the paper's "
+               f"uncertainty weight is {1 / m['paper_unit_equivalent_m']:.0f}x the study's."]
     return "\n".join(md) + "\n"
+
+
+# --- What aversion buys ---------------------------------------------------------------------
+def study(args, shared=None) -> dict:
+    from push_planner.figures import study_figure, surface_regions
+    folder = Path(args.out) / "study"
+    folder.mkdir(parents=True, exist_ok=True)
+    model_path, model, heat = shared or _study_model(args, folder)
+    pairs = aversion.crossing_pairs(args.pairs, args.seed)
+    common = {"push_budget": args.study_budget, "seed": args.seed,
+              "position_tolerance": aversion.POSITION_TOLERANCE,
+              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    runs, labels = {}, {}
+    earlier = folder / "study.json"
+    if earlier.exists():   # keep the runs of planners not run again, if on the same pairs
+        old = json.loads(earlier.read_text())
+        if (old.get("pairs") == [[list(map(float, s)), list(map(float, g))] for s, g in pairs]
+                and old.get("budget") == args.study_budget and old.get("model") == str(model_path)):
+            runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
+            labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
+    for planner in aversion.PLANNERS:
+        if planner.key not in args.planners:
+            continue
+        say(f"study: {planner.label} ({planner.params_file}) on {len(pairs)} pairs")
+        labels[planner.key] = planner.label
+        runs[planner.key] = planar_runs.run_pairs(
+            folder / "logs" / planner.key, model_path, model, heat, planner.params_file, common,
+            pairs, args.seed, optimiser=planner.path_optimiser, label=f"study {planner.key}",
+            say=say)
+    order = [p.key for p in aversion.PLANNERS if p.key in runs]
+    runs, labels = {k: runs[k] for k in order}, {k: labels[k] for k in order}
+    summaries = {k: aversion.summarise(v) for k, v in runs.items()}
+    for k, v in runs.items():
+        summaries[k]["mean_uncertainty_along_path"] = float(np.mean(
+            [r["mean_uncertainty"] for r in v]))
+    setup = (f"Planar world; {len(pairs)} start/goal pairs (push_planner.aversion."
+             f"crossing_pairs, seed {args.seed}) whose straight line crosses the unpredictable "
+             f"zone {ZONES[0]}; push budget {args.study_budget}; model: E-MDN (M = 10, 3 x 20, "
+             f"{args.epochs} epochs) on {model_path.name}; every planner pushes through the box "
+             "centre (contact_mode centre) as the data were collected. " + _zone_line(heat)
+             + " Parameter files "
+             + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS
+                         if p.key in runs) + ".")
+    md = aversion.study_markdown(summaries, labels, setup)
+    md += "\n| planner | mean sigma-hat along the path (mm) |\n|---|---|\n" + "".join(
+        f"| {labels[k]} | {1e3 * s['mean_uncertainty_along_path']:.2f} |\n"
+        for k, s in summaries.items())
+    study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(WORLD))
+    out = {"study": "aversion", "seed": args.seed, "world": WORLD, "pairs": [
+        [list(map(float, s)), list(map(float, g))] for s, g in pairs],
+        "budget": args.study_budget, "model": str(model_path), "zone_ratio": zone_ratio(heat),
+        "summaries": summaries,
+        "runs": runs}
+    write_results(folder, "study", out, md)
+    return out
 
 
 def main(argv=None) -> int:
     restore_sigint()
     exit_on_sigterm()  # a terminated run still stops the nodes it started
     p = argparse.ArgumentParser(prog="experiments.sh", description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=("exp1", "exp2", "exp3", "exp4", "all"))
+    p.add_argument("which", choices=("exp1", "exp2", "exp3", "exp4", "study", "all"))
     p.add_argument("--out", default=str(ROOT / "results" / "experiments"))
     p.add_argument("--data", default=str(ROOT / "data"))
-    p.add_argument("--pushes", type=int, default=300)
+    p.add_argument("--pushes", type=int, default=800,
+                   help="planar pushes to collect for exp1, exp3, exp4 and the study")
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--epochs", type=int, default=1000)
-    p.add_argument("--budget", type=int, default=40)
+    p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
+    p.add_argument("--budget", type=int, default=200,
+                   help="exp3/exp4 push budget (past the paper's gamma switch at 150)")
+    p.add_argument("--study-budget", type=int, default=40, help="the study's push budget")
+    p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs")
+    p.add_argument("--planners", nargs="+", default=[q.key for q in aversion.PLANNERS],
+                   choices=[q.key for q in aversion.PLANNERS], help="the study's planners")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--resolution", type=int, default=30)
-    p.add_argument("--actions", type=int, default=32)
-    p.add_argument("--gamma-sim", type=float, default=2.0,
-                   help="exp3: a second pair of runs (this gamma and 0) with Experiment 2's "
-                        "planner and a gamma for this world's metres, beside the paper's pair; 0 "
-                        "leaves it out")
-    p.add_argument("--h-sim", type=float, default=1.0,
-                   help="exp3's second pair and exp4 plan with Experiment 2's planner (Q = diag("
-                        "1.5, 1.5, 0.01), N = 150, L = 20, rho = 1) and this h; 0: exp4 keeps "
-                        "config/experiment4.yaml")
-    p.add_argument("--smoothness", type=float, default=1.0,
-                   help="Algorithm 2's optional smoothness weight (0 = the paper's cost)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="exp2's seeds")
+    p.add_argument("--exp2-pushes", type=int, default=160, help="exp2: Baxter pushes (the demo's)")
+    p.add_argument("--exp2-budget", type=int, default=30, help="exp2: push budget (the demo's)")
+    p.add_argument("--prior-scale", type=float, default=0.0,
+                   help="E-MDN randomized prior (push_models.emdn); 0, the default here, is the "
+                        "paper's network")
+    p.add_argument("--resolution", type=int, default=30, help="heat-map cells per axis")
+    p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
     args = p.parse_args(argv)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     try:
@@ -392,15 +501,16 @@ def main(argv=None) -> int:
             exp1(args)
         if args.which in ("exp2", "all"):
             exp2(args)
-        shared = None
         if args.which in ("exp3", "exp4", "all"):
             folder = Path(args.out) / "exp3"
             folder.mkdir(parents=True, exist_ok=True)
-            shared = _uncertain_model(args, folder)
-        if args.which in ("exp3", "all"):
-            exp3(args, shared)
-        if args.which in ("exp4", "all"):
-            exp4(args, shared)
+            shared = _exp3_model(args, folder)
+            if args.which in ("exp3", "all"):
+                exp3(args, shared)
+            if args.which in ("exp4", "all"):
+                exp4(args, shared)
+        if args.which in ("study", "all"):
+            study(args)
         say(f"results in {args.out}")
         return 0
     except StepFailed as exc:

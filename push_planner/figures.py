@@ -18,7 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon, Rectangle  # noqa: E402
+from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
 from push_sim.geometry import box_to_world  # noqa: E402
 
@@ -123,8 +123,14 @@ def _heat(ax, grid, xs, ys, vmax=None):
 def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
                        paths: dict, waypoints: Optional[np.ndarray] = None,
                        start=None, goal=None, title: str = "", size=DEFAULT_BOX,
-                       surface: Optional[Sequence] = None) -> Path:
-    """Executed paths {label: [K, 3] poses} over the heat map grid [H, W] (axes xs [W], ys [H])."""
+                       surface: Optional[Sequence] = None, rollouts: Optional[dict] = None,
+                       uncertainty: Optional[dict] = None, circle_scale: float = 2.0) -> Path:
+    """Executed paths {label: [K, 3] poses} over the heat map grid [H, W] (axes xs [W], ys [H]).
+
+    ``rollouts`` {label: [[N, T + 1, 3] per push]}: the planner's sampled rollouts, drawn thin
+    from every fourth pose; ``uncertainty`` {label: [K] predicted sigma-hat of each push}: a
+    circle of radius ``circle_scale`` sigma-hat at each push's start (the paper's Figure 4).
+    """
     fig, ax = plt.subplots(figsize=(7, 6))
     im = _heat(ax, grid, xs, ys)
     draw_surface(ax, surface)
@@ -132,6 +138,13 @@ def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
     colours = ["white", "cyan", "lime", "magenta"]
     for (label, poses), c in zip(paths.items(), colours):
         poses = np.asarray(poses, float)
+        for k, r in enumerate((rollouts or {}).get(label, [])):
+            if k % 4 == 0:
+                for line in np.asarray(r)[:20]:
+                    ax.plot(line[:, 0], line[:, 1], "-", color=c, lw=0.3, alpha=0.5)
+        for s, u in zip(poses, (uncertainty or {}).get(label, [])):
+            if np.isfinite(u) and u > 0:
+                ax.add_patch(Circle((s[0], s[1]), circle_scale * u, fill=False, ec=c, lw=0.5))
         ax.plot(poses[:, 0], poses[:, 1], "-", color=c, lw=1.8, label=label)
         for s in poses[::max(1, len(poses) // 8)]:
             ax.add_patch(Polygon(box_outline(s, size), closed=True, fill=False, ec=c, lw=0.6,
@@ -183,6 +196,45 @@ def lesion_figure(path, rows: list, surface: Optional[Sequence] = None) -> Path:
         im = _heat(ax_h, r["grid"], xs, ys, vmax=vmax)
         ax_h.set_title("mean predicted uncertainty (m)")
         fig.colorbar(im, ax=ax_h)
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def study_figure(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray, runs: dict,
+                 labels: dict, surface: Optional[Sequence] = None) -> Path:
+    """The aversion study: per planner (``runs``: key -> list of dicts with ``poses`` [K + 1, 3]
+    and ``final_error``) every executed path over the heat map, and the final errors side by
+    side (one dot per start/goal pair, the 90th percentile marked)."""
+    keys = list(runs)
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4.2 * (len(keys) + 1), 4.0))
+    vmax = float(np.nanmax(grid))
+    for ax, key in zip(axes, keys):
+        _heat(ax, grid, xs, ys, vmax=vmax)
+        draw_surface(ax, surface)
+        for r in runs[key]:
+            p = np.asarray(r["poses"], float)
+            ax.plot(p[:, 0], p[:, 1], "-", color="lime" if r["success"] else "cyan", lw=0.9)
+            ax.plot(p[0, 0], p[0, 1], "o", color="white", ms=2.5)
+            ax.plot(p[-1, 0], p[-1, 1], "x", color="white", ms=3)
+        ok = sum(r["success"] for r in runs[key])
+        ax.set_title(f"{labels[key]}\n{ok}/{len(runs[key])} reached (green)", fontsize=8)
+        ax.set_xlabel("x (m)")
+    ax = axes[-1]
+    for i, key in enumerate(keys):
+        e = np.maximum(1e3 * np.array([r["final_error"] for r in runs[key]]), 1.0)
+        jitter = np.random.default_rng(i).uniform(-0.12, 0.12, e.size)
+        ax.plot(np.full(e.size, i) + jitter, e, "o", ms=3, alpha=0.7)
+        if e.size:
+            ax.plot([i - 0.3, i + 0.3], [np.percentile(e, 90)] * 2, "k-", lw=1.5)
+    ax.axhline(20.0, color="grey", ls="--", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=1.0)
+    ax.set_xticks(range(len(keys)), keys, rotation=30, fontsize=8)
+    ax.set_ylabel("final position error (mm)")
+    ax.set_title("bar: 90th percentile; dashed: 2 cm", fontsize=8)
     path = Path(path)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

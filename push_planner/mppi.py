@@ -94,6 +94,7 @@ import numpy as np
 import torch
 
 from push_models.base import ForwardModel, wrap_angle_t
+from push_sim.geometry import centre_contact
 
 logger = logging.getLogger(__name__)
 
@@ -104,6 +105,7 @@ TEMPERATURE_MODES = ("normalised", "softmax")
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 _NP_DTYPES = {"float32": np.float32, "float64": np.float64}
 _BACKENDS = ("auto", "torch", "numpy")
+CONTACT_MODES = ("free", "centre")
 #: "auto" uses numpy for the planner's arithmetic up to this many N * T (bench/bench_mppi.py).
 _NUMPY_MAX_ELEMENTS = 1000
 _MIN_DIRECTION_NORM = 1e-6
@@ -146,6 +148,13 @@ class MPPIConfig:
         backend: where the planner's own arithmetic runs: "torch", "numpy" (lower per-call
             overhead, better for small N * T), or "auto" (numpy up to N * T = 1000). The model
             always gets torch tensors; both backends give the same numbers to rounding.
+        contact_mode: "free" (the contact is sampled and optimised like the direction) or
+            "centre": every action's contact is the one whose push line passes through the box
+            centre for its direction (push_sim.geometry.centre_contact), so only the direction
+            is planned. "centre" is how the paper's simulation pushed ("at its CoR") and how the
+            planar experiments' data were collected; a model that has only seen such pushes is
+            asked about no other.
+        box_half_extents: (a, b) of the box in m, for ``contact_mode="centre"``.
     """
 
     q_diag: tuple[float, float, float] = (1.5, 1.5, 0.01)
@@ -165,6 +174,8 @@ class MPPIConfig:
     seed: Optional[int] = 0
     dtype: str = "float32"
     backend: str = "auto"
+    contact_mode: str = "free"
+    box_half_extents: tuple[float, float] = (0.08, 0.05)
 
     def __post_init__(self):
         self.validate()
@@ -220,6 +231,18 @@ class MPPIConfig:
             raise ValueError(f"dtype must be one of {tuple(_DTYPES)}, got {self.dtype!r}")
         if self.backend not in _BACKENDS:
             raise ValueError(f"backend must be one of {_BACKENDS}, got {self.backend!r}")
+        if self.contact_mode not in CONTACT_MODES:
+            raise ValueError(f"contact_mode must be one of {CONTACT_MODES}, "
+                             f"got {self.contact_mode!r}")
+        try:
+            he = tuple(float(v) for v in self.box_half_extents)
+        except TypeError:
+            raise TypeError(f"box_half_extents must be (a, b), got "
+                            f"{self.box_half_extents!r}") from None
+        if len(he) != 2 or not all(math.isfinite(v) and v > 0.0 for v in he):
+            raise ValueError(f"box_half_extents must be two finite numbers > 0 (m), got "
+                             f"{self.box_half_extents!r}")
+        self.box_half_extents = he
         return self
 
     @property
@@ -512,6 +535,11 @@ class MPPI:
                     u0.tolist(), r, idx)
         return first[idx].clone()
 
+    def _centre_contact_(self, actions: np.ndarray) -> None:
+        """In place on numpy [..., 3] with unit directions: contact := the through-centre one."""
+        flat = actions.reshape(-1, 3)
+        flat[:, 2] = centre_contact(flat[:, :2], self._config.box_half_extents)
+
     def _optimise(self, x0: torch.Tensor, goal: torch.Tensor, gamma: float) -> None:
         """The L + 1 iterations in torch (module docstring); leaves the last iteration's samples,
         rollouts, uncertainties, costs and weights in the buffers."""
@@ -537,11 +565,15 @@ class MPPI:
         excluded = self._excluded
         radius = cfg.exclusion_radius
         two_pi = 2.0 * math.pi
+        centre = cfg.contact_mode == "centre"
+        v_np = self._np["v"]
         for l in range(cfg.decay_steps + 1):
             # Samples v = proj(u + du): unit direction, contact in [0, 1].  [T, N, 3]
             torch.add(u_view, noise[l], alpha=scales[l], out=v)
             v_dir.div_(torch.linalg.vector_norm(v_dir, dim=-1, keepdim=True).clamp_min_(1e-12))
             v_con.clamp_(0.0, 1.0)
+            if centre:
+                self._centre_contact_(v_np)
             # Rollouts through the model's mean, one call per horizon step on all N rows.
             for t in range(T):
                 mean, sig = f(traj[t], v[t])
@@ -572,6 +604,8 @@ class MPPI:
             nd.div_(torch.linalg.vector_norm(nd, dim=-1, keepdim=True))
             new[:, 2].clamp_(0.0, 1.0)
             u.copy_(new)
+            if centre:
+                self._centre_contact_(self._np["u"])
 
     def _optimise_numpy(self, x0: torch.Tensor, goal: torch.Tensor, gamma: float) -> None:
         """:meth:`_optimise` with the arithmetic in numpy on the shared buffers (same maths)."""
@@ -603,6 +637,7 @@ class MPPI:
         radius = cfg.exclusion_radius
         two_pi = 2.0 * math.pi
         tiny = np.finfo(v.dtype).tiny
+        centre = cfg.contact_mode == "centre"
         for l in range(cfg.decay_steps + 1):
             np.multiply(noise[l], scales[l], out=v)
             v += u_view
@@ -611,6 +646,8 @@ class MPPI:
             np.divide(v_dir, nrm3, out=v_dir)
             np.maximum(v_con, 0.0, out=v_con)       # np.clip costs ~5 us of Python per call
             np.minimum(v_con, 1.0, out=v_con)
+            if centre:
+                self._centre_contact_(v)
             for t in range(T):
                 mean, sig = f(tt[t], tv[t])
                 tt[t + 1].copy_(mean)
@@ -652,6 +689,8 @@ class MPPI:
             nd /= np.hypot(nd[:, 0], nd[:, 1])[:, None]
             u[...] = new
             np.minimum(np.maximum(u[:, 2], 0.0, out=u[:, 2]), 1.0, out=u[:, 2])
+            if centre:
+                self._centre_contact_(u)
 
     # -- what the last step computed (copies, for visualisation and logging) -------------------
     @property

@@ -93,6 +93,11 @@ class MPPINode(Node):
         self._declare("eta_decay", d.eta_decay, "Factor applied to eta after each iteration.",
                       floats=(1e-6, 1.0))
         self._declare("seed", 0, "Seed of the planner's random generator.", ints=(0, 2**31 - 1))
+        self._declare("contact_mode", d.contact_mode, "'free': the contact point is planned; "
+                      "'centre': every push passes through the box centre (the paper's "
+                      "simulation; for models trained on such pushes).")
+        self._declare("box_half_extents", list(d.box_half_extents), "(a, b) of the box, m, for "
+                      "contact_mode 'centre'.")
         self._declare("model_path", "", "Model file to load in-process; empty: ask the "
                       "PredictPush service.")
         self._declare("predict_service", "/forward_model/predict", "PredictPush service name.")
@@ -194,11 +199,13 @@ class MPPINode(Node):
             temperature=float(values["temperature"]),
             temperature_mode=str(values["temperature_mode"]), rho=float(values["rho"]),
             dt=float(values["dt"]), eta_init=float(values["eta_init"]),
-            eta_decay=float(values["eta_decay"]), seed=int(values["seed"]))
+            eta_decay=float(values["eta_decay"]), seed=int(values["seed"]),
+            contact_mode=str(values["contact_mode"]),
+            box_half_extents=tuple(values["box_half_extents"]))
 
     _CONFIG_PARAMS = ("q_diag", "r_diag", "gamma", "horizon", "num_samples", "decay_steps",
                       "temperature", "temperature_mode", "rho", "dt", "eta_init", "eta_decay",
-                      "seed")
+                      "seed", "contact_mode", "box_half_extents")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         values = {n: self._p(n) for n in self._CONFIG_PARAMS}
@@ -305,6 +312,19 @@ class MPPINode(Node):
                 self.get_logger().warning("ignored a waypoint path with non-finite poses")
                 return
             points.append(s)
+        x_min, x_max, y_min, y_max = self._p("workspace")
+        outside = [i for i, q in enumerate(points)
+                   if not (x_min <= q[0] <= x_max and y_min <= q[1] <= y_max)]
+        if outside:
+            q = points[outside[0]]
+            reason = (f"waypoints refused: waypoint {outside[0]} of {len(points)} "
+                      f"({q[0]:.3f}, {q[1]:.3f}) lies outside the workspace x [{x_min}, "
+                      f"{x_max}], y [{y_min}, {y_max}]; not followed")
+            self.get_logger().warning(reason)
+            with self._lock:
+                phase = self._status.phase
+            self._set_status(phase, reason)
+            return
         with self._lock:
             self._waypoints = points
             task = self._task

@@ -133,47 +133,35 @@ class Heatmap:
         return v
 
 
-def heatmap_from_model(model, xs, ys, num_actions: int = 32, thetas: Sequence[float] = (0.0,),
-                       generator=None, chunk_rows: int = 65536, outside: str = "edge") -> Heatmap:
-    """The paper's Monte Carlo heat map: mean sigma-hat over random actions at each grid state.
+def heatmap_from_model(model, workspace: Sequence[float], cell_size: float,
+                       num_actions: int = 32, seed: int = 0, through_centre: bool = False,
+                       max_rows: int = 65536, outside: str = "edge") -> Heatmap:
+    """The paper's Monte Carlo heat map over ``workspace`` [x_min, x_max, y_min, y_max] (m), as
+    Experiment 1 builds it: push_models.heatmap.uncertainty_heatmap (cells of about
+    ``cell_size`` m, each cell's centre; mean sigma-hat over ``num_actions`` random actions and
+    box yaws, the same samples in every cell; ``through_centre``: the pushes pass through the box
+    centre, as the data of the planar experiments did).
 
-    For every grid point (x, y) and orientation in ``thetas`` it draws ``num_actions`` actions
-    (direction uniform on the circle, contact uniform in [0, 1]) and averages the model's scalar
-    uncertainty over actions and orientations. The same actions are used at every grid point.
-
-    Args:
-        model: a push_models.base.ForwardModel (or anything push_planner.mppi.as_dynamics takes).
-        xs, ys: [W], [H] grid axes (m).
-        generator: torch.Generator for the actions (STYLE 9); default seeded with 0.
-        chunk_rows: most rows per model call.
+    A cell whose uncertainty is not finite gets the largest finite cell's value. Raises
+    ValueError if no cell is finite (a model that answers NaN or inf everywhere gives no path to
+    optimise).
     """
-    import torch
+    from push_models.heatmap import uncertainty_heatmap
 
-    from push_planner.mppi import as_dynamics
-
-    if num_actions < 1 or len(thetas) < 1:
-        raise ValueError(f"need num_actions >= 1 and at least one theta, got {num_actions} "
-                         f"and {list(thetas)}")
-    f = as_dynamics(model)
-    g = generator if generator is not None else torch.Generator().manual_seed(0)
-    ang = torch.rand(num_actions, generator=g, dtype=torch.float64) * (2 * math.pi)
-    acts = torch.stack([torch.cos(ang), torch.sin(ang),
-                        torch.rand(num_actions, generator=g, dtype=torch.float64)], -1)
-    x = np.asarray(xs, dtype=float)
-    y = np.asarray(ys, dtype=float)
-    X, Y = np.meshgrid(x, y)
-    pts = np.stack([X.ravel(), Y.ravel()], -1)                           # [H*W, 2]
-    th = np.asarray(thetas, dtype=float)
-    states = np.concatenate([np.repeat(pts, th.size, 0),
-                             np.tile(th, pts.shape[0])[:, None]], 1)      # [H*W*n_th, 3]
-    S = torch.as_tensor(np.repeat(states, num_actions, 0), dtype=torch.float32)
-    A = acts.to(torch.float32).repeat(states.shape[0], 1)
-    out = torch.empty(S.shape[0], dtype=torch.float64)
-    with torch.inference_mode():
-        for k in range(0, S.shape[0], chunk_rows):
-            out[k:k + chunk_rows] = f(S[k:k + chunk_rows], A[k:k + chunk_rows])[1].double()
-    grid = out.view(pts.shape[0], th.size * num_actions).mean(1).numpy().reshape(X.shape)
-    return Heatmap(grid, x, y, outside)
+    x0, x1, y0, y1 = (float(v) for v in workspace)
+    if not cell_size > 0.0:
+        raise ValueError(f"cell_size must be > 0 m, got {cell_size!r}")
+    res = (max(1, int(round((x1 - x0) / cell_size))), max(1, int(round((y1 - y0) / cell_size))))
+    grid, xs, ys = uncertainty_heatmap(model, (x0, x1), (y0, y1), res, theta=None,
+                                       n_actions=num_actions, rng=np.random.default_rng(seed),
+                                       max_rows=max_rows, through_centre=through_centre)
+    finite = np.isfinite(grid)
+    if not finite.any():
+        raise ValueError(f"the heat map has no finite cell ({grid.size} cells): the model "
+                         "answered no finite uncertainty")
+    if not finite.all():  # unknown cells are taken to be as uncertain as the worst known one
+        grid = np.where(finite, grid, grid[finite].max())
+    return Heatmap(grid, xs, ys, outside)
 
 
 @dataclass

@@ -16,7 +16,6 @@ from typing import Optional
 
 import numpy as np
 import rclpy
-import torch
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -75,7 +74,10 @@ class PathOptimizerNode(Node):
         declare("workspace", [0.45, 1.05, -0.65, 0.25], "Heat-map extent and the path's state "
                 "constraints [x_min, x_max, y_min, y_max] (world, m).")
         declare("resolution", 0.02, "Heat-map cell size, m.", floats=(0.001, 1.0))
-        declare("num_actions", 32, "Monte Carlo actions per heat-map state.", ints=(1, 4096))
+        declare("num_actions", 32, "Monte Carlo (action, box yaw) samples per heat-map cell.",
+                ints=(1, 4096))
+        declare("through_centre", False, "Heat-map pushes pass through the box centre (for "
+                "models trained on such pushes, as the planar experiments' are).")
         declare("num_waypoints", d.num_waypoints, "T: waypoints, start and goal included.",
                 ints=(3, 1000))
         declare("num_samples", d.num_samples, "N: sampled paths per iteration.",
@@ -180,14 +182,13 @@ class PathOptimizerNode(Node):
                 done_seq = seq
 
     def heatmap(self) -> Heatmap:
-        x0, x1, y0, y1 = self._p("workspace")
-        res = float(self._p("resolution"))
-        xs = np.arange(x0, x1 + 1e-9, res)
-        ys = np.arange(y0, y1 + 1e-9, res)
+        """The heat map of Experiment 1's builder (path_optimizer.heatmap_from_model)."""
         model = self._model if self._model is not None else self._service_model
-        g = torch.Generator().manual_seed(int(self._p("seed")))
-        return heatmap_from_model(model, xs, ys, num_actions=int(self._p("num_actions")),
-                                  generator=g, chunk_rows=50000)
+        return heatmap_from_model(model, self._p("workspace"), float(self._p("resolution")),
+                                  num_actions=int(self._p("num_actions")),
+                                  seed=int(self._p("seed")),
+                                  through_centre=bool(self._p("through_centre")),
+                                  max_rows=50000)
 
     def _plan(self, pose: np.ndarray, goal: np.ndarray) -> None:
         t0 = time.perf_counter()

@@ -1,22 +1,25 @@
 #!/usr/bin/env bash
-# The paper's four experiments in simulation, one command each.
+# The paper's four experiments in simulation, and the study of what aversion buys, one command
+# each (exp1, exp3, exp4 and the study in the planar world, exp2 with the Baxter).
 #
-# Usage: scripts/experiments.sh exp1|exp2|exp3|exp4|all [--out DIR] [--data DIR] [--pushes N]
-#            [--workers K] [--epochs E] [--budget B] [--seed S] [--seeds S...] [--resolution R]
-#            [--actions A] [--smoothness W] [--gamma-sim G] [--h-sim H]
+# Usage: scripts/experiments.sh exp1|exp2|exp3|exp4|study|all [--out DIR] [--data DIR]
+#            [--pushes N] [--workers K] [--epochs E] [--budget B] [--study-budget B] [--pairs P]
+#            [--planners gamma0 averse alg2 averse_h2 alg2_smooth] [--seed S] [--seeds S...]
+#            [--exp2-pushes N] [--exp2-budget B]
+#            [--resolution R] [--actions A]
 # Results (JSON, Markdown, PNG) go to results/experiments/<exp>/ unless --out says otherwise.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
 [ $# -ge 1 ] || { usage >&2; exit 2; }
 case "$1" in
-  exp1|exp2|exp3|exp4|all) ;;
+  exp1|exp2|exp3|exp4|study|all) ;;
   -h|--help) usage; exit 0 ;;
   *) echo "experiments.sh: unknown experiment '$1'" >&2; usage >&2; exit 2 ;;
 esac
 for arg in "${@:2}"; do
   case "$arg" in
-    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--seeds|--resolution|--actions|--smoothness|--gamma-sim|--h-sim) ;;
+    --out|--data|--pushes|--workers|--epochs|--budget|--study-budget|--pairs|--planners|--seed|--seeds|--exp2-pushes|--exp2-budget|--resolution|--actions) ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "experiments.sh: unknown option '$arg'" >&2; usage >&2; exit 2 ;;
   esac

@@ -8,7 +8,7 @@ from ros_helpers import ROOT
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-@pytest.mark.parametrize("name", ["experiment2.yaml", "experiment3.yaml", "experiment4.yaml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "config").glob("*.yaml")))
 def test_mppi_node_starts_with_parameter_file(launch, graph, name):
     from rcl_interfaces.srv import GetParameters
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)

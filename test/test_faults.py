@@ -18,11 +18,11 @@ PLANNER = {"num_samples": 48, "decay_steps": 4, "push_budget": 40, "result_timeo
            "position_tolerance": 0.01}
 
 
-def start_graph(launch):
+def start_graph(launch, **planner_params):
     launch.start("sim_node", params={"seed": 3, "noise": False})
     launch.start("executor_node", params={"use_sim_time": True})
     server = launch.start("model_server", params={"model_path": "physics"})
-    planner = launch.start("mppi_node", params=PLANNER)
+    planner = launch.start("mppi_node", params=dict(PLANNER, **planner_params))
     return server, planner
 
 
@@ -128,8 +128,11 @@ def test_second_planner_on_the_graph_gets_busy_refusals_and_no_push_runs_twice(l
     arrives while one runs is refused with STATUS_BUSY, and that planner backs off and replans."""
     commands = graph.collect(PushCommand, "/push_command")
     results = graph.collect(PushResult, "/push_result")
-    _, planner_a = start_graph(launch)
-    planner_b = launch.start("mppi_node", name="planner_b", params=dict(PLANNER, seed=7))
+    # A tolerance no 5 cm push can meet: both planners keep pushing until the budget, so a
+    # command of one arrives while the other's runs however fast or slow either plans.
+    _, planner_a = start_graph(launch, position_tolerance=0.001)
+    planner_b = launch.start("mppi_node", name="planner_b",
+                             params=dict(PLANNER, seed=7, position_tolerance=0.001))
     send_goal(graph, planners=2)  # both must have the goal
 
     def enough(r):

@@ -1,6 +1,7 @@
 """The full graph end to end through the README's main command, at a tiny size: collection into
 a bag, training, and sim + executor + model server + planner pushing the box to a goal."""
 import csv
+import json
 import os
 
 from ros_helpers import ROOT, wait_until
@@ -11,7 +12,7 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
     env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
     cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
            "--pushes", "20", "--workers", "1", "--epochs", "100", "--budget", "5",
-           "--treatments", "emdn"]
+           "--treatments", "emdn", "--aversion-pushes", "0"]
     demo = launch.start_command(cmd, "demo", env=env)
     assert wait_until(lambda: not demo.alive(), 280.0), demo.log()[-3000:]
     assert demo.popen.returncode == 0, demo.log()[-3000:]
@@ -21,7 +22,7 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
         assert r["treatment"] == "MPPI-E-MDN"
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
         assert 1 <= int(r["pushes"]) <= 5
-    assert (out / "table.md").read_text().count("MPPI-E-MDN") == 2
+    assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
     assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
     log = demo.log()
     assert "collecting 20 random pushes" in log and "done in" in log
@@ -35,7 +36,8 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
     cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
            "--pushes", "30", "--workers", "1", "--epochs", "100", "--budget", "4",
-           "--treatments", "box2d", "emdn", "--world", "planar"]
+           "--treatments", "box2d", "emdn", "--world", "planar", "--aversion-pushes", "20",
+           "--aversion-budget", "3"]
     demo = launch.start_command(cmd, "demo_planar", env=env)
     assert wait_until(lambda: not demo.alive(), 280.0), demo.log()[-3000:]
     assert demo.popen.returncode == 0, demo.log()[-3000:]
@@ -45,6 +47,14 @@ def test_demo_in_the_planar_world(launch, tmp_path):
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
     assert "planar world" in demo.log()
     assert not (out / "baxter_pushing.png").exists()
+    # step 5: the three planners across the zone, the figure and the one-line summary
+    runs = json.loads((out / "aversion.json").read_text())
+    assert set(runs) == {"gamma0", "averse", "alg2"}
+    for r in runs.values():
+        assert 1 <= r["pushes"] <= 3 and len(r["poses"]) == r["pushes"] + 1, r
+    assert len(runs["alg2"]["waypoints"]) >= 3
+    assert (out / "aversion.png").stat().st_size > 0
+    assert "aversion changed: mean sigma-hat along the path" in demo.log()
 
 
 def test_demo_unknown_option_prints_usage(tmp_path):

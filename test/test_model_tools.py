@@ -48,7 +48,7 @@ def trained(tmp_path_factory):
                            text=True, timeout=240)
         assert r.returncode == 0, r.stdout + r.stderr
         assert "held-out evaluation" in r.stdout
-        out[kind] = path
+        out[kind], out[kind + "_stdout"] = path, r.stdout
     out["bag"], out["dir"] = bag, d
     return out
 
@@ -75,6 +75,37 @@ def test_push_eval_compares_models_side_by_side(trained, tmp_path):
     assert set(data["models"]) == {str(trained["emdn"]), str(trained["gp"])}
     for m in data["models"].values():
         assert 0.0 <= m["world"]["within_2sigma_all"] <= 1.0
+
+
+def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained, tmp_path):
+    for kind in ("emdn", "gp"):
+        model = load_model(trained[kind])
+        meta = model.metadata
+        assert model.calibration is not None and meta["calibration"]["method"] == "coverage"
+        assert meta["calibration"]["n"] == meta["split"]["validation"]
+        assert "within_1sigma_all" in meta["held_out_uncalibrated"]["world"]
+        stdout = trained[kind + "_stdout"]
+        assert "calibrated sigma on" in stdout and "validation within 1 / 2 sigma raw" in stdout
+        assert f"{kind}.pt (raw)" in stdout and f"{kind}.pt (calibrated)" in stdout
+    out = tmp_path / "eval.json"
+    r = subprocess.run([str(executable("push_eval")), "--model", str(trained["emdn"]),
+                        str(trained["gp"]), "--bags", str(trained["bag"]), "--json", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for kind in ("emdn", "gp"):
+        assert f"{kind}.pt (raw)" in r.stdout and f"{kind}.pt (calibrated)" in r.stdout
+    for m in json.loads(out.read_text())["models"].values():
+        assert 0.0 <= m["uncalibrated"]["world"]["within_1sigma_all"] <= 1.0
+        assert len(m["calibration"]["var_scale"]) == 3
+    raw = tmp_path / "gp_raw.pt"
+    r = subprocess.run([str(executable("push_train")), "--bags", str(trained["bag"]), "--model",
+                        "gp", "--out", str(raw), "--quiet", "--epochs", "10", "--no-calibrate"],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "calibrated" not in r.stdout and load_model(raw).calibration is None
+    r = subprocess.run([str(executable("push_eval")), "--model", str(raw), "--bags",
+                        str(trained["bag"])], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "gp_raw.pt" in r.stdout and "(calibrated)" not in r.stdout
 
 
 def test_push_heatmap_writes_map_and_figure(trained, tmp_path):

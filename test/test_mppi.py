@@ -12,7 +12,7 @@ from push_planner.analytic_model import AnalyticPushModel, UncertaintyBlob
 from push_planner.mppi import (MPPI, GammaSchedule, MPPIConfig, path_integral_weights,
                                state_error)
 from push_planner.path_optimizer import weights_numpy
-from push_sim.geometry import wrap_angle
+from push_sim.geometry import centre_contact, wrap_angle
 
 PUSH = 0.05
 
@@ -476,6 +476,28 @@ def test_backends_agree_in_float32():
         acts[backend] = np.array([mppi.step([0.0, 0.0, 0.1 * k], [0.4, 0.1, 1.0])
                                   for k in range(3)])
     np.testing.assert_allclose(acts["torch"], acts["numpy"], atol=1e-4)
+
+
+@pytest.mark.parametrize("backend", ["torch", "numpy"])
+def test_centre_contact_mode_plans_only_through_centre_pushes(backend):
+    """contact_mode 'centre': every sampled action and every action sent pushes through the box
+    centre for its direction, and the planner still reaches the goal on the analytic model."""
+    half = (0.08, 0.05)
+    model = AnalyticPushModel()
+    mppi = MPPI(model, MPPIConfig(contact_mode="centre", box_half_extents=half, backend=backend,
+                                  seed=3))
+    state, goal = np.array([0.0, 0.0, 0.0]), np.array([0.30, 0.15, 0.0])
+    for _ in range(12):
+        a = mppi.step(state, goal)
+        np.testing.assert_allclose(a[2], centre_contact(a[:2], half), atol=1e-5)
+        v = mppi.last_actions.reshape(-1, 3)
+        np.testing.assert_allclose(v[:, 2], centre_contact(v[:, :2], half), atol=1e-5)
+        state = model.predict_numpy(state[None], a[None]).mean[0]
+    assert np.hypot(*(state[:2] - goal[:2])) < 0.05
+    with pytest.raises(ValueError, match="contact_mode"):
+        MPPIConfig(contact_mode="edge")
+    with pytest.raises(ValueError, match="box_half_extents"):
+        MPPIConfig(box_half_extents=(0.08, -0.05))
 
 
 def test_set_config_keeps_the_sequence_and_resizes_it():

@@ -130,3 +130,31 @@ def test_plan_script_sends_goal_and_exits_with_final_status(launch, graph):
     assert wait_until(lambda: not script.alive(), 150.0), script.log()
     assert script.popen.returncode == 0, script.log()
     assert "reached" in script.log()
+
+
+def test_waypoints_outside_the_workspace_are_reported_and_not_followed(launch, graph):
+    from nav_msgs.msg import Path
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    path_pub = graph.publisher(Path, "/planner/waypoints", LATCHED)
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    assert graph.wait_for_subscribers(goal_pub, 1, 10.0)
+    assert graph.wait_for_subscribers(path_pub, 1, 10.0)
+    path = Path()
+    path.header.frame_id = "world"
+    path.poses = [goal_msg(graph.node, 0.75, -0.2, 0.0), goal_msg(graph.node, 5.0, -0.2, 0.0),
+                  goal_msg(graph.node, 0.85, -0.10, 0.0)]
+    path_pub.publish(path)
+    assert status.wait_for(lambda m: any("waypoints refused" in s.message for s in m), 10.0)
+    refusal = next(s.message for s in status.messages if "waypoints refused" in s.message)
+    assert "waypoint 1 of 3 (5.000, -0.200)" in refusal and "outside the workspace" in refusal
+    goal_pub.publish(goal_msg(graph.node, 0.85, -0.10, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
+                                    PlannerStatus.PHASE_BUDGET_EXHAUSTED), 90.0), planner.log()
+    assert status.last.phase == PlannerStatus.PHASE_REACHED, status.last.message
+    # the refused path was not followed: no status names a waypoint
+    assert all(m.waypoint_index < 0 for m in status.messages)
+    assert np.hypot(*(world.state[:2] - [0.85, -0.10])) <= 0.02 + 1e-9
+    assert planner.stop() == 0

@@ -74,15 +74,37 @@ def test_heatmap_refuses_bad_input(kwargs, match):
 
 def test_heatmap_from_model_finds_the_blob():
     model = AnalyticPushModel(base_sigma=BASE, blobs=[UncertaintyBlob(CENTER, WIDTH, PEAK)])
-    xs, ys = np.linspace(0.0, 0.6, 7), np.linspace(-0.3, 0.3, 7)
-    hm = heatmap_from_model(model, xs, ys, num_actions=16, thetas=(0.0, 1.0),
-                            generator=torch.Generator().manual_seed(0))
+    hm = heatmap_from_model(model, (-0.05, 0.65, -0.35, 0.35), cell_size=0.1, num_actions=16)
     assert hm.grid.shape == (7, 7)
+    np.testing.assert_allclose(hm.xs, np.linspace(0.0, 0.6, 7))
     j, i = np.unravel_index(np.argmax(hm.grid), hm.grid.shape)
-    assert (xs[i], ys[j]) == pytest.approx(CENTER)
+    assert (hm.xs[i], hm.ys[j]) == pytest.approx(CENTER)
     # the model's field is sqrt(3) * (base + blob) at the push midpoint, 2.5 cm from the state
     assert hm.grid.min() == pytest.approx(np.sqrt(3) * BASE, rel=0.5)
     assert hm.grid.max() < np.sqrt(3) * (BASE + PEAK)
+
+
+class _NaNModel(AnalyticPushModel):
+    """The analytic model with its uncertainty NaN at x > ``cut`` (or everywhere)."""
+
+    def __init__(self, cut=-np.inf, **kw):
+        super().__init__(**kw)
+        self.cut = cut
+
+    def predict(self, states, actions):
+        p = super().predict(states, actions)
+        bad = states[:, 0] > self.cut
+        p.uncertainty[bad] = float("nan")
+        return p
+
+
+def test_heatmap_from_model_fills_unknown_cells_and_refuses_an_empty_map():
+    hm = heatmap_from_model(_NaNModel(cut=0.3, base_sigma=BASE), (0.0, 0.6, 0.0, 0.2),
+                            cell_size=0.1, num_actions=4)
+    assert np.isfinite(hm.grid).all()
+    np.testing.assert_allclose(hm.grid[:, hm.xs > 0.3], hm.grid[:, hm.xs < 0.3].max())
+    with pytest.raises(ValueError, match="no finite cell"):
+        heatmap_from_model(_NaNModel(base_sigma=BASE), (0.0, 0.6, 0.0, 0.2), cell_size=0.1)
 
 
 # --- weights ----------------------------------------------------------------------------------

@@ -1,0 +1,31 @@
+# The study's third planner in the planar world: Algorithm 2 (path_optimizer_node, the paper's
+# Experiment 4 settings) plans waypoints over the uncertainty heat map, and mppi_node follows
+# them with Experiment 2's planner, a horizon of 8 pushes (as planar_averse.yaml) and no
+# uncertainty penalty (the paper's Experiment 4).
+#   ros2 run push_planner path_optimizer_node --ros-args --params-file config/planar_alg2.yaml
+#   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2.yaml
+mppi_node:
+  ros__parameters:
+    q_diag: [1.5, 1.5, 0.01]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 0.0
+    gamma_pushes: -1
+    horizon: 8
+    num_samples: 150
+    decay_steps: 20
+    temperature: 1.0
+    rho: 1.0
+    dt: 0.05
+    contact_mode: centre
+    workspace: [-0.55, 0.55, -0.45, 0.45]
+    wait_for_waypoints: 120.0
+    waypoint_tolerance: 0.04
+path_optimizer_node:
+  ros__parameters:
+    num_waypoints: 20
+    num_samples: 30
+    alpha: 1.0
+    smoothness_weight: 0.0
+    workspace: [-0.45, 0.45, -0.35, 0.35]
+    resolution: 0.02
+    through_centre: true

@@ -1,0 +1,22 @@
+# The study's uncertainty-averse planner in the planar world (push_planner.aversion): Algorithm 1
+# with Experiment 2's planner plus gamma * sigma-hat in the running cost for the first
+# gamma_pushes pushes of a goal, then gamma = 0 (the paper's schedule, scaled to the study's
+# push budget of 40). The horizon is 8 pushes (40 cm), not the paper's 2 (10 cm): a zone edge
+# further ahead than the horizon cannot raise any sample's cost (README, "What aversion buys").
+# Pushes pass through the box centre, as the planar data were collected.
+#   ros2 run push_planner mppi_node --ros-args --params-file config/planar_averse.yaml
+mppi_node:
+  ros__parameters:
+    q_diag: [1.5, 1.5, 0.01]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 100.0
+    gamma_pushes: 22
+    horizon: 8
+    num_samples: 150
+    decay_steps: 20
+    temperature: 1.0
+    rho: 1.0
+    dt: 0.05
+    contact_mode: centre
+    workspace: [-0.55, 0.55, -0.45, 0.45]
+    wait_for_waypoints: 0.0
