@@ -21,6 +21,7 @@ exits non-zero.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import logging
@@ -229,10 +230,34 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
 
 def render_strip(args, out: Path, row: dict) -> Path:
     """Frames of the Baxter replaying one run's pushes, from pybullet's headless renderer, as a
-    PNG strip and a GIF."""
-    from push_sim.render import render_push_strip
-    return render_push_strip(out / "baxter_pushing.png", row["poses"][0], row["commands"],
-                             seed=args.seed)
+    PNG strip and a GIF; pybullet's own output goes to logs/render.log."""
+    from push_sim.quiet import c_output_to
+    # pybullet's banner and URDF warnings go to the log, not the user's terminal
+    with c_output_to(out / "logs" / "render.log"):
+        from push_sim.render import render_push_strip
+        return render_push_strip(out / "baxter_pushing.png", row["poses"][0], row["commands"],
+                                 seed=args.seed)
+
+
+class StepClock:
+    """Wall time of the demo's steps: ``with clock("name"): ...`` or ``clock.record(name, s)``."""
+
+    def __init__(self):
+        self.seconds: dict = {}
+
+    @contextlib.contextmanager
+    def __call__(self, name: str):
+        t0 = time.monotonic()
+        try:
+            yield
+        finally:
+            self.record(name, time.monotonic() - t0)
+
+    def record(self, name: str, seconds: float) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + float(seconds)
+
+    def table(self) -> str:
+        return "\n".join(f"          {name:<64} {s:7.1f} s" for name, s in self.seconds.items())
 
 
 def _stop(launcher: Launcher, out: Path) -> None:
@@ -316,12 +341,18 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     launcher = None
+    clock = StepClock()
     try:
-        collect(args, out)
-        models = train(args, out)
+        with clock("collection"):
+            collect(args, out)
+        with clock("training"):
+            models = train(args, out)
         say("          starting sim_node, executor_node, model_server and mppi_node")
-        launcher = start_graph(args, out)
-        rows = run_episodes(args, out, models, launcher)
+        with clock("Table I runs"):
+            launcher = start_graph(args, out)
+            rows = run_episodes(args, out, models, launcher)
+        for r in rows:
+            clock.record(f"  {r['treatment']}, {r['pose']}", r["seconds"])
         table = write_table(rows, out)
         (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
         say("step 4/5: results")
@@ -329,11 +360,16 @@ def main(argv=None) -> int:
         if args.world == "baxter":
             say("          rendering the Baxter replaying the first run's pushes (pybullet, "
                 "headless)")
-            render_strip(args, out, rows[0])
+            with clock("rendering"):
+                render_strip(args, out, rows[0])
         _stop(launcher, out)
         launcher = None
         if args.aversion_pushes > 0:
-            aversion_run(args, out)
+            with clock("step 5: uncertainty-averse runs (collection, training, 3 runs)"):
+                aversion_run(args, out)
+        clock.record("total", time.monotonic() - t0)
+        (out / "timings.json").write_text(json.dumps(clock.seconds, indent=2))
+        say("wall time by step:\n" + clock.table())
         say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
         for f in sorted(out.iterdir()):
             if f.is_file():

@@ -23,6 +23,8 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
         assert 1 <= int(r["pushes"]) <= 5
     assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
+    assert "b3Warning" not in demo.log() and "pybullet build time" not in demo.log()
+    assert "b3Warning" in (out / "logs" / "render.log").read_text()
     assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
     log = demo.log()
     assert "collecting 20 random pushes" in log and "done in" in log
@@ -55,6 +57,11 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert len(runs["alg2"]["waypoints"]) >= 3
     assert (out / "aversion.png").stat().st_size > 0
     assert "aversion changed: mean sigma-hat along the path" in demo.log()
+    # the wall time of every step, printed and written
+    timings = json.loads((out / "timings.json").read_text())
+    assert {"collection", "training", "Table I runs", "total"} <= set(timings)
+    assert 0 < timings["Table I runs"] < timings["total"]
+    assert "wall time by step:" in demo.log()
 
 
 def test_demo_unknown_option_prints_usage(tmp_path):
