@@ -214,15 +214,18 @@ class EpisodeClient(BackgroundNode):
                 and self.goal_pub.get_subscription_count() >= len(infos))
 
     def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
-            reset: bool = True, planner: str = "mppi_node") -> Episode:
+            reset: bool = True, planner: str = "mppi_node",
+            also_listening: Sequence[str] = ()) -> Episode:
         """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
-        ``planner`` listens, record until the planner reports a final phase for this goal."""
+        ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens,
+        record until the planner reports a final phase for this goal."""
         goal = np.asarray(goal, float)
         if reset:
             self.reset_box(start)
         start_pose = self.pose()
-        if not self.wait(lambda: self.planner_listening(planner), 30.0):
-            raise TimeoutError(f"{planner} does not subscribe to /goal_pose (is it running?)")
+        for name in (planner, *also_listening):
+            if not self.wait(lambda: self.planner_listening(name), 60.0):
+                raise TimeoutError(f"{name} does not subscribe to /goal_pose (is it running?)")
         with self._lock:
             n_status, n_results, n_roll = len(self._status), len(self._results), len(
                 self._rollouts)

@@ -148,12 +148,18 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
                 for proc in launcher.processes:
                     if not proc.alive():
                         raise RuntimeError(f"{proc.name} died; its log is {proc.log_path}")
-                ep = client.run(start, goal, timeout=budget * 30.0 + 300.0)
+                # Algorithm 2's node must have the goal too, or it plans no path for it
+                ep = client.run(start, goal, timeout=budget * 30.0 + 300.0,
+                                also_listening=("path_optimizer_node",) if optimiser else ())
                 rec = record(ep, heat, model, dict(mppi_params, file=mppi_file), budget)
                 if keep_rollouts:
                     rec["rollouts"] = ep.rollouts
                 if optimiser:
-                    rec["waypoints"] = client.waypoints(timeout=10.0).tolist()
+                    try:
+                        rec["waypoints"] = client.waypoints(timeout=10.0).tolist()
+                    except TimeoutError:  # recorded, not fatal: the run went without a path
+                        rec["waypoints"] = None
+                        say(f"{label} {i + 1}/{len(pairs)}: Algorithm 2 published no path")
                 records.append(rec)
                 say(f"{label} {i + 1}/{len(pairs)}: {'reached' if rec['reached'] else 'missed'}"
                     f" in {rec['pushes']} pushes, final error {rec['final_error'] * 1e3:.0f} mm,"
