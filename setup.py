@@ -20,7 +20,7 @@ CONSOLE_SCRIPTS = [
     "trainer_node = push_models.trainer_node:main",
     "push_train = push_models.train_cli:train_main",
     "push_eval = push_models.train_cli:eval_main",
-    "push_heatmap = push_models.heatmap_cli:main",
+    "push_heatmap = push_planner.runs.heatmap_cli:main",
 ]
 
 setup(

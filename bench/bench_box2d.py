@@ -15,29 +15,28 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import logging
-import statistics
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from push_models.box2d_model import Box2DConfig, Box2DModel
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import median_call_seconds, write_json
+
 LOG = logging.getLogger("bench_box2d")
 TARGET_S = 0.050
 
 
-def _median_call_seconds(fn, min_repeats=5, budget_s=2.0):
-    fn()  # warm-up (the pool grows to N)
-    times = []
-    t_end = time.perf_counter() + budget_s
-    while len(times) < min_repeats or (time.perf_counter() < t_end and len(times) < 500):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), len(times)
+
+def print_difference(label: str, r: dict, digits: int, note: str = "") -> None:
+    """One line: mean, 95th percentile and max of the position (mm) and angle (deg) errors."""
+    pos = " ".join(f"{k} {r['pos_' + k + '_mm']:.{digits}f}" for k in ("mean", "p95", "max"))
+    ang = " ".join(f"{k} {r['ang_' + k + '_deg']:.{digits}f}" for k in ("mean", "p95", "max"))
+    print(f"  {label}: position {pos} mm, angle {ang} deg{note}")
 
 
 def random_actions(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -82,7 +81,8 @@ def main(argv=None) -> int:
         s = np.column_stack([rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
         st = torch.tensor(s, dtype=torch.float32)
         at = torch.tensor(a, dtype=torch.float32)
-        med, reps = _median_call_seconds(lambda: model.predict(st, at))
+        med, reps, _ = median_call_seconds(lambda st=st, at=at: model.predict(st, at),
+                                           max_repeats=500)
         results["latency_ms"][str(n)] = med * 1e3
         print(f"  N={n:>5}: {med * 1e3:8.2f} ms per call (median of {reps}), "
               f"{med / n * 1e6:7.1f} us per row")
@@ -96,11 +96,8 @@ def main(argv=None) -> int:
                                    position_iterations=50)
     fine = Box2DModel(fine_cfg).simulate_delta(a)
     results["vs_fine"] = difference(coarse, fine)
-    r = results["vs_fine"]
-    print(f"  vs fine (1/240 s, 50/50 iterations), {args.n_accuracy} pushes: position mean "
-          f"{r['pos_mean_mm']:.3f} p95 {r['pos_p95_mm']:.3f} max {r['pos_max_mm']:.3f} mm, "
-          f"angle mean {r['ang_mean_deg']:.3f} p95 {r['ang_p95_deg']:.3f} max "
-          f"{r['ang_max_deg']:.3f} deg (the max is a push near a corner: chaotic)")
+    print_difference(f"vs fine (1/240 s, 50/50 iterations), {args.n_accuracy} pushes",
+                     results["vs_fine"], 3, " (the max is a push near a corner: chaotic)")
     if args.vs_physics:
         from push_models.physics import PhysicsConfig, PhysicsModel
         phys = PhysicsModel(PhysicsConfig.from_world_config(pusher_speed=config.pusher_speed))
@@ -109,15 +106,9 @@ def main(argv=None) -> int:
         finally:
             phys.close()
         results["vs_physics"] = difference(coarse, ref)
-        r = results["vs_physics"]
-        print(f"  vs pybullet physics (nominal world friction): position mean "
-              f"{r['pos_mean_mm']:.2f} p95 {r['pos_p95_mm']:.2f} max {r['pos_max_mm']:.2f} mm, "
-              f"angle mean {r['ang_mean_deg']:.2f} p95 {r['ang_p95_deg']:.2f} max "
-              f"{r['ang_max_deg']:.2f} deg")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
-        print(f"wrote {args.json}")
+        print_difference("vs pybullet physics (nominal world friction)", results["vs_physics"],
+                         2)
+    write_json(args.json, results)
     return 0
 
 

@@ -68,7 +68,8 @@ def run(pushes: int, workers: int, storage: str, out: Path, domain: int,
     for bag in data["bags"]:
         for name, t in bag["topics"].items():
             topics[name] = topics.get(name, 0) + t["count"]
-    return {"world": world, "workers": workers, "pushes": pushes, "transitions": data["transitions"],
+    return {"world": world, "workers": workers, "pushes": pushes,
+            "transitions": data["transitions"],
             "wall_s": wall, "collecting_s": collecting,
             "pushes_per_min_end_to_end": 60.0 * pushes / wall,
             "pushes_per_min_collecting": 60.0 * pushes / collecting,
@@ -96,7 +97,8 @@ def main(argv=None) -> int:
             r = run(args.pushes, k, args.storage, base / f"{world}_workers_{k}", domain,
                     args.compression, world)
             results.append(r)
-            print(f"{world} world, workers {k}: {r['pushes']} pushes ({r['transitions']} transitions) in "
+            print(f"{world} world, workers {k}: {r['pushes']} pushes "
+                  f"({r['transitions']} transitions) in "
                   f"{r['wall_s']:.1f} s wall ({r['pushes_per_min_end_to_end']:.1f}/min end to "
                   f"end, {r['pushes_per_min_collecting']:.1f}/min while collecting); bags "
                   f"{r['bag_bytes'] / 1e6:.2f} MB = {r['bag_mb_per_1000_pushes']:.2f} MB per "

@@ -41,15 +41,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from push_common.geometry import centre_contact
+from push_common.world_config import world_config
 from push_models.base import scalar_uncertainty, set_torch_threads
 from push_models.calibration import calibrate
 from push_models.emdn import EMDNConfig
 from push_models.train_cli import SPLIT
 from push_models.training import evaluate, train_emdn, train_gp
 from push_sim.collection import CollectionPlan, protocol_config
-from push_sim.config import world_config
 from push_sim.direct import collect
-from push_sim.geometry import centre_contact
 from push_sim.world import PushWorld
 
 DISTANCES = (0.0, 0.1, 0.3, 1.0, 50.0)   # m outside the convex hull (50 m: saturation)

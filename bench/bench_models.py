@@ -13,11 +13,10 @@ Physics: pybullet seconds per call at N = 1 and N = 150 (one push per row).
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
-import statistics
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,18 +25,11 @@ from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.synthetic import SyntheticPushWorld
 from push_models.training import train_emdn, train_gp
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import median_call_seconds, write_json
+
 LOG = logging.getLogger("bench_models")
 
-
-def _median_call_seconds(fn, min_repeats=5, budget_s=2.0):
-    fn()  # warm-up (allocations, lazy inits)
-    times = []
-    t_end = time.perf_counter() + budget_s
-    while len(times) < min_repeats or (time.perf_counter() < t_end and len(times) < 2000):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), len(times), min(times)
 
 
 def _inputs(n, rng):
@@ -78,7 +70,8 @@ def main(argv=None):
                                  per_step * 3000 * int(np.ceil(args.n_train / cfg.batch_size)),
                                  "final_nll": hist["epoch_nll"][-1] if hist["epoch_nll"] else None}
         print(f"E-MDN train: {args.n_train} transitions, M=10, 3x20, batch 5, {args.epochs} "
-              f"epochs, adversarial: {secs:.1f} s ({hist['steps']} steps, {per_step * 1e6:.0f} us/step; "
+              f"epochs, adversarial: {secs:.1f} s ({hist['steps']} steps, "
+              f"{per_step * 1e6:.0f} us/step; "
               f"3000 epochs would take {results['emdn_train']['projected_3000_epochs_s']:.0f} s)")
     else:
         model = EnsembleMDN(cfg)
@@ -95,14 +88,15 @@ def main(argv=None):
     for n in args.sizes:
         s, a = _inputs(n, rng)
         rows = {
-            "emdn.predict": lambda: model.predict(s, a),
-            "emdn.predict_mean_uncertainty": lambda: model.predict_mean_uncertainty(s, a),
-            "emdn.predict_delta": lambda: model.predict_delta(s, a),
+            "emdn.predict": lambda s=s, a=a: model.predict(s, a),
+            "emdn.predict_mean_uncertainty":
+                lambda s=s, a=a: model.predict_mean_uncertainty(s, a),
+            "emdn.predict_delta": lambda s=s, a=a: model.predict_delta(s, a),
         }
         if gp is not None:
-            rows["gp.predict"] = lambda: gp.predict(s, a)
+            rows["gp.predict"] = lambda s=s, a=a: gp.predict(s, a)
         for name, fn in rows.items():
-            med, reps, best = _median_call_seconds(fn, budget_s=1.0 if n <= 1500 else 3.0)
+            med, reps, best = median_call_seconds(fn, budget_s=1.0 if n <= 1500 else 3.0)
             results["latency_us"][f"{name}@{n}"] = med * 1e6
             results["latency_us"][f"{name}@{n}.min"] = best * 1e6
             print(f"latency {name:32s} N={n:6d}: {med * 1e6:10.1f} us  median of {reps}, "
@@ -114,7 +108,8 @@ def main(argv=None):
         results["physics_s"] = {}
         for n in (1, 150):
             s, a = _inputs(n, rng)
-            med, reps, _ = _median_call_seconds(lambda: phys.predict(s, a), min_repeats=3,
+            med, reps, _ = median_call_seconds(lambda s=s, a=a: phys.predict(s, a),
+                                                min_repeats=3,
                                                 budget_s=3.0)
             results["physics_s"][str(n)] = med
             print(f"physics predict N={n:4d}: {med * 1e3:9.1f} ms per call, "
@@ -123,9 +118,7 @@ def main(argv=None):
     results["loadavg_end"] = os.getloadavg()
     print(f"load average at the end {results['loadavg_end'][0]:.2f} (other processes on this "
           f"machine inflate every number above)")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    write_json(args.json, results)
     return results
 
 

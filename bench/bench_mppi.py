@@ -29,12 +29,16 @@ be faster than floor(lean), so no such controller can show a larger speedup over
 Timing on a shared machine: ``--clock cpu`` measures process CPU time (with ``--threads 1``, the
 default) and so leaves out the time other processes hold the cores; ``--clock wall`` measures
 wall time. With 2 intra-op threads and a busy second core, torch's OpenMP workers wait for it
-and single calls take 10-100x longer, which is why one thread is the default for every column.
+and single calls take many times longer, which is why one thread is the default for every column.
 
 Each is timed with the model's lean path (``predict_mean_uncertainty``, what our MPPI uses)
 and, for pytorch_mppi and the floor, also through the ForwardModel interface (``predict()``,
 which builds the Prediction with per-dimension world-frame sigmas); the targets are checked
 against both and the table says which. ``--threads`` sets torch's intra-op threads for all.
+
+Sweep (``--sweep``): ms per control step of :class:`MPPI` on an N x T grid (``--sweep-n``,
+``--sweep-t``; the paper's N=150, T=2 and N=1000, T=10 among the defaults; L = 20), interleaved
+with the model's floor: where the planner's own arithmetic costs, against its model calls.
 
 Hook for other transports: :func:`bench_setting` takes any ``predict(states [N, 3], actions
 [N, 3]) -> (mean [N, 3], uncertainty [N])`` callable, e.g. a client of the model service, and
@@ -54,7 +58,8 @@ from typing import Callable, Dict, Optional, Sequence
 import numpy as np
 import torch
 
-from push_planner.mppi import MPPI, MPPIConfig, as_dynamics
+from push_planner.config import MPPIConfig
+from push_planner.mppi import MPPI, as_dynamics
 
 LOG = logging.getLogger("bench_mppi")
 
@@ -74,7 +79,7 @@ def make_model(name: str = "emdn"):
         from push_models.emdn import EMDNConfig, EnsembleMDN
         return EnsembleMDN(EMDNConfig())
     if name == "analytic":
-        from push_planner.analytic_model import AnalyticPushModel, UncertaintyBlob
+        from push_models.analytic import AnalyticPushModel, UncertaintyBlob
         return AnalyticPushModel(blobs=[UncertaintyBlob((0.3, 0.0), 0.1, 0.05)])
     raise ValueError(f"unknown model {name!r}; expected 'emdn' or 'analytic'")
 
@@ -125,9 +130,9 @@ class _PytorchMPPIStep:
     def __call__(self, state: torch.Tensor):
         ctrl = self.ctrl
         with torch.inference_mode():
-            for l, eta in enumerate(self.etas):
+            for it, eta in enumerate(self.etas):
                 ctrl._noise_sigma_sqrt_diag = self.base_sqrt * eta
-                action = ctrl.command(state, shift_nominal_trajectory=(l == 0))
+                action = ctrl.command(state, shift_nominal_trajectory=(it == 0))
         return action
 
 
@@ -211,6 +216,54 @@ def bench_setting(predict: PredictFn, N: int, T: int, L: int, rounds: int = 10,
     return out
 
 
+#: (N, T) of the sweep, the paper's N=150, T=2 and N=1000, T=10 among them.
+SWEEP_NS = (50, 150, 400, 1000, 4000)
+SWEEP_TS = (2, 5, 10)
+
+
+def sweep(predict: PredictFn, Ns: Sequence[int] = SWEEP_NS,
+                  Ts: Sequence[int] = SWEEP_TS, L: int = 20, rounds: int = 0,
+                  stat: str = "median", clock: str = "cpu", gamma: float = 1.0,
+                  floor_calls: int = 20) -> list:
+    """Seconds of one control step of :class:`MPPI` on an N x T grid, and the model's floor
+    (T (L + 1) calls on N rows) beside it.
+
+    The planner and the floor of one grid point are timed interleaved round by round, so that
+    load on the machine hits them alike; ``rounds`` 0 picks 30 / 10 / 3 by N * T. Returns one
+    dict per grid point: ``N``, ``T``, ``L``, ``mppi`` and ``floor``, all seconds.
+    """
+    reduce = {"median": statistics.median, "min": min}[stat]
+    state = np.array([0.0, 0.0, 0.0])
+    goal = np.array([0.4, 0.2, 0.5])
+    rows = []
+    for N in Ns:
+        for T in Ts:
+            ctrl = MPPI(predict, MPPIConfig(num_samples=N, horizon=T, decay_steps=L, gamma=gamma),
+                        generator=torch.Generator().manual_seed(0))
+            g = torch.Generator().manual_seed(1)
+            s_rows, a_rows = torch.randn(N, 3, generator=g) * 0.2, torch.randn(N, 3, generator=g)
+
+            def floor_job(s_rows=s_rows, a_rows=a_rows):
+                with torch.inference_mode():
+                    for _ in range(floor_calls):
+                        predict(s_rows, a_rows)
+            jobs = {"mppi": lambda c=ctrl: c.step(state, goal), "floor": floor_job}
+            n_rounds = rounds or (30 if N * T <= 2000 else 10 if N * T <= 20000 else 3)
+            times = {k: [] for k in jobs}
+            for k in range(n_rounds + 1):
+                for key, job in jobs.items():
+                    t = _timed(job, _CLOCKS[clock])
+                    if k:  # round 0 warms up
+                        times[key].append(t)
+            row = {key: reduce(v) for key, v in times.items()}
+            row["floor"] *= T * (L + 1) / floor_calls
+            row.update(N=N, T=T, L=L)
+            rows.append(row)
+            LOG.info("%5d %3d %3d | %8.2f | %8.2f", N, T, L, row["mppi"] * 1e3,
+                     row["floor"] * 1e3)
+    return rows
+
+
 def _fmt_ms(s: float) -> str:
     return f"{s * 1e3:8.2f}"
 
@@ -236,10 +289,31 @@ def main(argv: Optional[Sequence[str]] = None,
     p.add_argument("--json", help="also write the rows and verdicts to this file")
     p.add_argument("--settings", default="",
                    help="comma list of N:T:L, e.g. 150:2:20,4000:20:20 (default: the three rows)")
+    p.add_argument("--sweep", action="store_true",
+                   help="instead of the table: ms per control step on the grid --sweep-n x "
+                        "--sweep-t, L = 20, beside the model's floor")
+    p.add_argument("--sweep-n", default=",".join(map(str, SWEEP_NS)),
+                   help="comma list of N for --sweep")
+    p.add_argument("--sweep-t", default=",".join(map(str, SWEEP_TS)),
+                   help="comma list of T for --sweep")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.sweep:
+        LOG.info("sweep: model %s, %d intra-op thread(s), %s %s time per control step",
+                 args.model, torch.get_num_threads(), args.stat, args.clock)
+        LOG.info("%5s %3s %3s | %8s | %8s", "N", "T", "L", "mppi ms", "floor ms")
+        rows = sweep(as_dynamics(make_model(args.model)),
+                     [int(n) for n in args.sweep_n.split(",")],
+                     [int(t) for t in args.sweep_t.split(",")], rounds=args.rounds,
+                     stat=args.stat, clock=args.clock)
+        if args.json:
+            import json
+            with open(args.json, "w") as fh:
+                json.dump({"threads": torch.get_num_threads(), "clock": args.clock,
+                           "stat": args.stat, "model": args.model, "rows": rows}, fh, indent=2)
+        return 0
     settings = SETTINGS
     if args.settings:
         settings = tuple(tuple(int(x) for x in s.split(":")) for s in args.settings.split(","))

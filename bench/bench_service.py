@@ -24,11 +24,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from push_models.base import set_torch_threads  # noqa: E402
-from push_models.emdn import EMDNConfig, EnsembleMDN  # noqa: E402
-from push_models.io import load_model, save_model  # noqa: E402
-from push_planner.launching import Launcher, exit_on_sigterm  # noqa: E402
-from push_planner.mppi import MPPI, MPPIConfig  # noqa: E402
+from push_models.base import set_torch_threads
+from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.io import load_model, save_model
+from push_planner.config import MPPIConfig
+from push_planner.mppi import MPPI
+from push_planner.runs.launching import Launcher, exit_on_sigterm
 
 
 def main(argv=None) -> int:
@@ -48,7 +49,7 @@ def main(argv=None) -> int:
         path = str(Path(tmp.name) / "emdn.pt")
         save_model(EnsembleMDN(EMDNConfig()), path)
     launcher = Launcher(Path(tmp.name) / "logs")
-    from push_planner.node_main import BackgroundNode
+    from push_common.runtime import BackgroundNode
     from push_planner.service_model import ServiceForwardModel
     client = None
     try:
@@ -61,7 +62,8 @@ def main(argv=None) -> int:
         rng = np.random.default_rng(0)
         numbers = {"round_trip_ms": {}, "mppi_step_ms": {}}
         print(f"PredictPush round trip over DDS (loopback), model {path}")
-        for n, reps in ((1, args.requests), (150, args.requests), (1500, max(50, args.requests // 10))):
+        for n, reps in ((1, args.requests), (150, args.requests),
+                        (1500, max(50, args.requests // 10))):
             s = np.column_stack([rng.uniform(0.55, 0.7, n), rng.uniform(-0.4, -0.1, n),
                                  rng.uniform(-3, 3, n)])
             a = np.column_stack([np.ones(n), np.zeros(n), rng.uniform(0, 1, n)])

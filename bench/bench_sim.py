@@ -42,7 +42,7 @@ def summary(values) -> str:
 
 
 def bench_world(pushes: int) -> dict:
-    from push_sim.config import NoiseConfig, WorldConfig
+    from push_common.world_config import NoiseConfig, WorldConfig
     from push_sim.kinematics import BaxterKinematics, plan_push
     from push_sim.world import PushWorld
 
@@ -81,12 +81,12 @@ def bench_ros(pushes: int) -> dict:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from rosgraph_msgs.msg import Clock
 
+    from push_common.runtime import BackgroundNode
     from push_interfaces.msg import PushCommand, PushResult
     from push_interfaces.srv import ResetBox
-    from push_planner.launching import Launcher
-    from push_planner.node_main import BackgroundNode
-    from push_sim.sim_node import QOS_CLOCK
+    from push_planner.runs.launching import Launcher
     from push_sim.executor_node import QOS_RELIABLE
+    from push_sim.sim_node import QOS_CLOCK
 
     launcher = Launcher(Path(tempfile.mkdtemp(prefix="bench_sim_")))
     client = BackgroundNode("bench_sim")
@@ -134,7 +134,7 @@ def bench_ros(pushes: int) -> dict:
             t = time.perf_counter()
             pub.publish(cmd)
             with cond:
-                if not cond.wait_for(lambda: cmd.id in state["results"], timeout=60.0):
+                if not cond.wait_for(lambda cid=cmd.id: cid in state["results"], timeout=60.0):
                     raise RuntimeError(f"no result for push {cmd.id}")
                 t_done, res = state["results"][cmd.id]
             wall = t_done - t
@@ -149,7 +149,7 @@ def bench_ros(pushes: int) -> dict:
 
 
 def reach_map() -> None:
-    from push_sim.config import WorldConfig
+    from push_common.world_config import WorldConfig
     from push_sim.kinematics import BaxterKinematics, PlanningError, plan_push
 
     cfg = WorldConfig()
@@ -178,7 +178,7 @@ def reach_map() -> None:
 
 
 def main(argv=None) -> int:
-    from push_planner.launching import exit_on_sigterm
+    from push_planner.runs.launching import exit_on_sigterm
     exit_on_sigterm()  # a terminated run still stops the nodes it started
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pushes", type=int, default=8, help="pushes per part (default 8)")

@@ -23,23 +23,27 @@ Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 3
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from push_common.geometry import state_delta_box
+from push_common.world_config import Rectangle, world_config
 from push_models.base import set_torch_threads
 from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.heatmap import uncertainty_heatmap
-from push_models.model_server import load_forward_model
+from push_models.io import load_forward_model
 from push_sim.collection import CollectionPlan, protocol_config
-from push_sim.config import Rectangle, world_config
 from push_sim.direct import collect
-from push_sim.geometry import state_delta_box
 from push_sim.world import PushWorld
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import write_json
 
 ANGLE_SCALE = 0.1
 
@@ -150,10 +154,12 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
                                "scalar_mm": 1000 * float(e[m, 2].mean())}
             print(f"{name}: {g:10s} n={table[g]['n']:3d}  error (scalar mm / pos mm / yaw deg):"
                   f" E-MDN {table[g]['emdn']['scalar_mm']:5.1f} / {table[g]['emdn']['pos_mm']:5.1f}"
-                  f" / {table[g]['emdn']['yaw_deg']:4.1f}   Box2D {table[g]['box2d']['scalar_mm']:5.1f}"
+                  f" / {table[g]['emdn']['yaw_deg']:4.1f}   Box2D "
+                  f"{table[g]['box2d']['scalar_mm']:5.1f}"
                   f" / {table[g]['box2d']['pos_mm']:5.1f} / {table[g]['box2d']['yaw_deg']:4.1f}"
                   f"   E-MDN sigma-hat {table[g]['emdn_sigma_hat_mm']:.1f} mm", flush=True)
-    return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)), "train": int(len(tr)),
+    return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)),
+            "train": int(len(tr)),
             "test": int(len(te)), "epochs": epochs, "collect_s": t_collect,
             "train_s": t_train, "heatmap": heat, "errors": table}
 
@@ -180,9 +186,7 @@ def main(argv=None) -> int:
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
                          args.through_centre, args.zone) for w in args.worlds]
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+    write_json(args.json, results, indent=1)
     return 0
 
 

@@ -12,16 +12,19 @@ Run: python -m bench.bench_zones [--repeats 20] [--worlds planar baxter] [--spee
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from push_sim.config import world_config
+from push_common.world_config import PushPlanConfig, world_config
 from push_sim.direct import kinematics_for, plan_config_for, push_once
-from push_sim.kinematics import PushPlanConfig
 from push_sim.world import PushWorld
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import write_json
 
 ANGLE_SCALE = 0.1  # m / rad
 
@@ -90,9 +93,7 @@ def main(argv=None) -> int:
                   f"{np.mean(outside):.1f} mm, ratio {np.mean(inside) / np.mean(outside):.1f} "
                   f"(target >= 3 and >= 8 mm)")
     print(f"({time.time() - t0:.0f} s)")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+    write_json(args.json, rows, indent=1)
     return 0
 
 

@@ -156,7 +156,8 @@ def section_world_models(rows) -> list[str]:
                 "| sigma-hat heat map | inside the zone | clear of it | ratio | |",
                 "|---|---|---|---|---|",
                 f"| total | {h['total']['inside_mm']:.1f} mm | {h['total']['outside_mm']:.1f} mm "
-                f"| {h['total']['ratio']:.2f} | target >= 2: {_verdict(h['total']['ratio'] >= 2)} |",
+                f"| {h['total']['ratio']:.2f} | target >= 2: "
+                f"{_verdict(h['total']['ratio'] >= 2)} |",
                 f"| epistemic | {h['epistemic']['inside_mm']:.1f} mm | "
                 f"{h['epistemic']['outside_mm']:.1f} mm | {h['epistemic']['ratio']:.2f} | |", "",
                 "| test pushes starting | n | E-MDN error mm (pos mm / yaw deg) | Box2D error mm "
@@ -203,9 +204,9 @@ def section_service(d) -> list[str]:
                    f"{r['p99']:.2f} ms |")
     for name, ms in d["mppi_step_ms"].items():
         out.append(f"| MPPI step N=150, T=2, L=20, model {name} | {ms:.1f} ms (median) | |")
-    return out + ["", "Under load (8 clients x 1000 requests) see `PUSH_TEST_SLOW=1 "
-                  "scripts/test.sh test/test_load.py`: it prints p50/p99 and requires every "
-                  "reply (issue 8)."]
+    return out + ["", "Under load (8 clients x 1000 requests) see `scripts/test.sh "
+                  "test/graph/test_load.py --slow -s`: it prints p50/p99 and requires every "
+                  "reply."]
 
 
 def section_mppi(d) -> list[str]:
@@ -213,7 +214,8 @@ def section_mppi(d) -> list[str]:
            f"One control step (L + 1 iterations of T model calls), E-MDN M=10 3x20, "
            f"{d['threads']} thread, {d['stat']} of interleaved rounds, {d['clock']} clock.", "",
            "| N | T | L | ours ms | pytorch_mppi ms | speedup | floor (model calls alone) ms "
-           "| ours / floor | bound: pytorch_mppi / floor |", "|---|---|---|---|---|---|---|---|---|"]
+           "| ours / floor | bound: pytorch_mppi / floor |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['ours'] * 1e3:.2f} | "
                    f"{r['ptmppi_lean'] * 1e3:.2f} | {r['speedup_lean']:.2f}x | "
@@ -262,6 +264,9 @@ def main(argv=None) -> int:
                       f"`{args.folder / (name + '.log')}`.", ""]
             continue
         lines += fn(data) + [""]
+    recorded = Path(__file__).resolve().with_name("recorded.md")
+    if recorded.exists():  # hand-kept figures that run_all.sh does not measure again
+        lines += recorded.read_text().rstrip().splitlines() + [""]
     args.results.write_text("\n".join(lines))
     print(f"wrote {args.results}" + (f" ({len(failed)} benchmark(s) failed: "
                                      f"{', '.join(failed)})" if failed else ""))

@@ -1,4 +1,4 @@
-# The study's uncertainty-averse planner in the planar world (push_planner.aversion): Algorithm 1
+# The study's uncertainty-averse planner in the planar world (push_planner.runs.aversion): Algorithm 1
 # with Experiment 2's planner plus gamma * sigma-hat in the running cost for the first
 # gamma_pushes pushes of a goal, then gamma = 0 (the paper's schedule, scaled to the study's
 # push budget of 40). The horizon is 8 pushes (40 cm), not the paper's 2 (10 cm): a zone edge

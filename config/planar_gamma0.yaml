@@ -1,4 +1,4 @@
-# The study's baseline in the planar world (push_planner.aversion): Experiment 2's planner with
+# The study's baseline in the planar world (push_planner.runs.aversion): Experiment 2's planner with
 # no uncertainty penalty and a horizon of 8 pushes (as planar_averse.yaml). Pushes pass through the box centre, as the planar data were collected.
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_gamma0.yaml
 mppi_node:

@@ -1,8 +1,8 @@
 """The one forward-model interface that the planner, the model server and the tools use (pure).
 
-Legend for shapes (STYLE 6): N rows, M ensemble members, K mixture components, nx = 3 state
+Legend for shapes: N rows, M ensemble members, K mixture components, nx = 3 state
 ``[x, y, theta]`` (world frame, m, m, rad), nu = 3 action ``[direction_x, direction_y, contact]``
-(box frame, see push_sim.geometry).
+(box frame, see push_common.geometry).
 
 Scalar uncertainty (the sigma-hat of the paper's cost, defined once here and in
 msg_docs/PredictPush.md)::
@@ -141,6 +141,21 @@ class ForwardModel(abc.ABC):
     #: Short type name stored in model files ("emdn", "gp", "physics").
     model_type: str = "abstract"
     angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
+    #: The config dataclass of the model (a ``validate()`` method, an ``angle_length_scale``).
+    config_class: type = object
+
+    def _take_config(self, config, default=None) -> None:
+        """Adopt ``config`` (None: ``default`` or ``config_class()``) after checking its type and
+        values; sets ``config``, ``angle_length_scale`` and an empty ``metadata``."""
+        if config is None:
+            config = default if default is not None else self.config_class()
+        if not isinstance(config, self.config_class):
+            raise TypeError(f"config must be a {self.config_class.__name__}, "
+                            f"got {type(config).__name__}")
+        config.validate()
+        self.config = config
+        self.angle_length_scale = float(config.angle_length_scale)
+        self.metadata: dict = {}
 
     @abc.abstractmethod
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
@@ -220,3 +235,110 @@ def check_predict_rows(states, actions) -> None:
     if states.dim() != 2 or states.shape[1] != 3 or actions.shape != states.shape:
         raise ValueError(f"predict expects states [N, 3] and actions [N, 3], got "
                          f"{tuple(states.shape)} and {tuple(actions.shape)}")
+
+
+@dataclasses.dataclass
+class EngineConfig:
+    """What the physics-engine models (push_models.box2d_model, push_models.physics) share: the
+    nominal box, friction numbers, pusher and stroke, and the engine's stepping.
+
+    Lengths in metres, masses kg, times s, friction coefficients dimensionless. Subclasses add
+    their engine's own fields and checks (:meth:`checks`) and may change the defaults.
+    """
+
+    box_size: tuple = (0.16, 0.10, 0.08)
+    box_mass: float = 0.4
+    box_friction: float = 0.4
+    pusher_friction: float = 0.3
+    pusher_radius: float = 0.01
+    push_length: float = 0.05
+    standoff: float = 0.02
+    pusher_speed: float = 0.05
+    time_step: float = 1.0 / 240.0
+    settle_time: float = 0.3
+    angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            if isinstance(getattr(self, f.name), (list, tuple)):
+                setattr(self, f.name, tuple(float(v) for v in getattr(self, f.name)))
+        self.validate()
+
+    def checks(self) -> list:
+        """``(field, ok, expected)`` of the shared fields; subclasses extend the list."""
+        return [
+            ("box_size", len(self.box_size) == 3 and all(v > 0 for v in self.box_size),
+             "three sizes > 0"),
+            ("box_mass", self.box_mass > 0, "> 0"),
+            ("box_friction", self.box_friction > 0, "> 0"),
+            ("pusher_friction", self.pusher_friction >= 0, ">= 0"),
+            ("pusher_radius", 0 < self.pusher_radius < min(self.box_size[:2]) / 2,
+             "> 0 and below half the smaller box side"),
+            ("push_length", self.push_length > 0, "> 0"),
+            ("standoff", self.standoff >= 0, ">= 0"),
+            ("pusher_speed", self.pusher_speed > 0, "> 0"),
+            ("time_step", 0 < self.time_step <= 0.05, "in (0, 0.05]"),
+            ("settle_time", self.settle_time >= 0, ">= 0"),
+            ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
+        ]
+
+    def validate(self) -> None:
+        """Raise ValueError naming the class, the bad field, its value and what was expected."""
+        check_config(self, self.checks())
+
+    def to_dict(self) -> dict:
+        """The fields as JSON values (tuples as lists), as model files store them."""
+        return {k: list(v) if isinstance(v, tuple) else v
+                for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        return config_from_dict(cls, d)
+
+
+class EngineModel(ForwardModel):
+    """A forward model that runs a physics engine with an :class:`EngineConfig` (Box2D,
+    pybullet): its model file holds the config and no tensors.
+
+    Subclasses implement ``predict_delta_numpy(states [N, 3], actions [N, 3]) -> (mean, var)``,
+    the box-frame change and its variance (float64 arrays); :meth:`predict` turns them into
+    world-frame next states and sigmas.
+    """
+
+    config_class = EngineConfig
+    #: Whether the variance is the spread of sampled engine parameters (epistemic), or noise
+    #: the engine cannot tell apart (aleatoric; epistemic sigma 0).
+    epistemic_variance: bool = False
+
+    def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
+        """Next states (ForwardModel). states, actions [N, 3] tensors; runs on the CPU."""
+        from push_common.geometry import apply_delta_box, rotation
+        check_predict_rows(states, actions)
+        s = states.detach().cpu().double().numpy()
+        bad = ~np.all(np.isfinite(s), axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"states must be finite: row {i} is {s[i].tolist()} "
+                             f"({int(bad.sum())} such rows)")
+        mean, var = self.predict_delta_numpy(s, actions.detach().cpu().double().numpy())
+        nxt = apply_delta_box(s, mean)
+        R = rotation(s[:, 2])
+        wvar = np.column_stack([R[:, 0, 0] ** 2 * var[:, 0] + R[:, 0, 1] ** 2 * var[:, 1],
+                                R[:, 1, 0] ** 2 * var[:, 0] + R[:, 1, 1] ** 2 * var[:, 1],
+                                var[:, 2]])
+        sigma = torch.as_tensor(np.sqrt(wvar), dtype=states.dtype, device=states.device)
+        epistemic = sigma.clone() if self.epistemic_variance else torch.zeros_like(sigma)
+        return Prediction(torch.as_tensor(nxt, dtype=states.dtype, device=states.device), sigma,
+                          epistemic, scalar_uncertainty(sigma, self.angle_length_scale))
+
+    def state_for_save(self):
+        return self.config.to_dict(), {}
+
+    @classmethod
+    def from_saved(cls, config: dict, tensors: dict):
+        return cls(cls.config_class.from_dict(config))
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d.update(config=self.config.to_dict(), metadata=self.metadata)
+        return d

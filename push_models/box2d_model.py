@@ -21,12 +21,12 @@ Model of a push, top-down, zero gravity (Box2D 2.3, pybox2d 2.3.10):
   whose combined limit surface couples force and torque: at n = 2 the mean difference from the
   pybullet physics model at the nominal friction drops from 9.9 mm / 8.8 deg to 6.2 mm /
   4.8 deg, at twice the cost (bench/bench_box2d.py --vs-physics). The default is n = 2: a box
-  pushed off-centre must turn, and N = 150 still takes 26 ms (target 50 ms); n = 1 is the
-  single-joint model;
+  pushed off-centre must turn, and N = 150 stays within the 50 ms target (bench/RESULTS.md);
+  n = 1 is the single-joint model;
 * the pusher is a kinematic circle of ``pusher_radius``; box-pusher friction ``pusher_friction``
   (Box2D mixes sqrt(f_a f_b), and both fixtures carry it); no restitution;
 * the pusher's surface starts ``standoff`` before the contact point given by
-  push_sim.geometry (its centre ``standoff + pusher_radius`` before it), moves
+  push_common.geometry (its centre ``standoff + pusher_radius`` before it), moves
   ``standoff + push_length`` along the push direction at (at most) ``pusher_speed`` in a whole
   number of steps, stops, and the box settles for ``settle_time``.
 
@@ -44,13 +44,13 @@ unused slots are put to sleep (they cost nothing) and bodies never fall asleep b
 no sleep timer carries over. Before each call every used pusher is moved clear of its box and a
 zero-length step is taken, which destroys all box-pusher contacts; the first real step is taken
 with warm starting off, which zeroes the friction joints' accumulated impulses. So no call
-depends on the previous one (test/test_models_box2d.py). The grid lies inside [1024, 2048)^2
+depends on the previous one (test/unit/test_models_box2d.py). The grid lies inside [1024, 2048)^2
 Box2D units, one float32 binade, so a row gives bit-for-bit the same answer in every slot for up
 to floor(1024 / (spacing * length_scale))^2 = 400 rows at the defaults; further slots continue
 beyond it, where answers agree to float32 rounding. A push is invariant under planar rigid
 motions (the table is uniform), so every row is simulated with the box at its slot's origin and
 yaw 0 and the resulting box-frame change is applied to the given state
-(push_sim.geometry.apply_delta_box).
+(push_common.geometry.apply_delta_box).
 
 Stepping (defaults): ``time_step`` 1/60 s, 8 velocity and 3 position iterations, continuous
 collision off (the pusher moves 0.8 mm per step, the box is 100 mm long). Against a fine setting
@@ -60,33 +60,29 @@ position difference mean 0.37 mm, 95th percentile 0.94 mm; angle mean 0.21 deg, 
 where the pusher slips off the corner in one setting and not in the other (chaotic). Time step
 1/120 s lowers the mean difference by a third at twice the cost; more iterations do not.
 
-Cost (bench/bench_box2d.py, this 2-core machine, one thread, pusher at 0.05 m/s: 84 push + 9
-settle steps): N=1 0.4 ms, N=150 26 ms, N=1000 193 ms per call at the default friction_points
-2 (friction_points 1: 0.3, 15, 136 ms). :meth:`Box2DConfig.from_world_config` shortens the time
+Cost: linear in N (one Box2D world, N slots; 84 push + 9 settle steps at 0.05 m/s), measured by
+bench/bench_box2d.py (bench/RESULTS.md). :meth:`Box2DConfig.from_world_config` shortens the time
 step for faster pushers.
 
 Uncertainty: deterministic. sigma = ``residual_sigma`` (box frame, constant per output; rotated
-to the world as in base.delta_box_to_world), default 0; :func:`fit_box2d` sets it to the RMS
-residual on its training rows. It is reported as aleatoric: sigma_epistemic = 0 (the model has no
-notion of where it lacks data).
+to the world as in base.delta_box_to_world), default 0; push_models.box2d_fit.fit_box2d sets it
+to the RMS residual on its training rows. It is reported as aleatoric: sigma_epistemic = 0 (the
+model has no notion of where it lacks data).
 
-Shapes (STYLE 6): N rows, nx = nu = 3.
+Shapes: N rows, nx = nu = 3.
 """
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 import torch
 
-from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, config_from_dict,
-                              scalar_uncertainty, training_tensors)
-from push_sim.geometry import apply_delta_box, push_stroke_world, rotation, wrap_angle
+from push_common.geometry import push_stroke_world, wrap_angle
+from push_models.base import EngineConfig, EngineModel
 
 _LOG = logging.getLogger(__name__)
 
@@ -95,8 +91,6 @@ _B2_MAX_TRANSLATION = 2.0
 #: Slots start here (Box2D units): [1024, 2048) is one float32 binade.
 _GRID_LOW = 1024.0
 _GRID_WIDTH = 1024.0
-#: Parameters that :func:`fit_box2d` may identify.
-FIT_PARAMETERS = ("box_friction", "pusher_friction", "torque_scale")
 
 
 def mean_radius(size_x: float, size_y: float, n: int = 400) -> float:
@@ -108,11 +102,11 @@ def mean_radius(size_x: float, size_y: float, n: int = 400) -> float:
 
 
 @dataclass
-class Box2DConfig:
+class Box2DConfig(EngineConfig):
     """Parameters of a :class:`Box2DModel`.
 
-    Lengths in metres, masses kg, times s, speeds m/s, friction coefficients dimensionless.
-    The defaults are the nominal box of push_sim.config.WorldConfig at a 0.05 m/s stroke.
+    The shared fields are push_models.base.EngineConfig's. The defaults are the nominal box of
+    push_common.world_config.WorldConfig at a 0.05 m/s stroke.
 
     Attributes (the less obvious ones; module docstring for the model):
         box_friction: box-table mu of the friction joint(s): maxForce = mu m g.
@@ -127,16 +121,8 @@ class Box2DConfig:
         residual_sigma: constant aleatoric sigma (m, m, rad) in the box frame (fit_box2d).
     """
 
-    box_size: tuple = (0.16, 0.10, 0.08)
-    box_mass: float = 0.4
-    box_friction: float = 0.4
-    pusher_friction: float = 0.3
     torque_scale: float = 1.0
     friction_points: int = 2
-    pusher_radius: float = 0.01
-    push_length: float = 0.05
-    standoff: float = 0.02
-    pusher_speed: float = 0.05
     gravity: float = 9.81
     time_step: float = 1.0 / 60.0
     settle_time: float = 0.15
@@ -145,12 +131,6 @@ class Box2DConfig:
     length_scale: float = 100.0
     spacing: float = 0.5
     residual_sigma: tuple = (0.0, 0.0, 0.0)
-    angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
-
-    def __post_init__(self):
-        self.box_size = tuple(float(v) for v in self.box_size)
-        self.residual_sigma = tuple(float(v) for v in self.residual_sigma)
-        self.validate()
 
     def reach(self, box_friction: Optional[float] = None) -> float:
         """How far (m) a slot's bodies can get from its origin: the box's half diagonal, the
@@ -163,7 +143,7 @@ class Box2DConfig:
             + slide
 
     def validate(self) -> None:
-        """Raise ValueError naming the bad field and value."""
+        """Raise ValueError naming the bad field and value; non-finite numbers first."""
         finite = all(math.isfinite(float(v)) for v in
                      (*self.box_size, self.box_mass, self.box_friction, self.pusher_friction,
                       self.torque_scale, self.pusher_radius, self.push_length, self.standoff,
@@ -172,23 +152,14 @@ class Box2DConfig:
                       self.angle_length_scale))
         if not finite:
             raise ValueError(f"Box2DConfig: every number must be finite, got {self.to_dict()}")
-        checks = [
-            ("box_size", len(self.box_size) == 3 and all(v > 0 for v in self.box_size),
-             "three sizes > 0"),
-            ("box_mass", self.box_mass > 0, "> 0"),
-            ("box_friction", self.box_friction > 0, "> 0"),
-            ("pusher_friction", self.pusher_friction >= 0, ">= 0"),
+        super().validate()
+
+    def checks(self) -> list:
+        return super().checks() + [
             ("torque_scale", self.torque_scale > 0, "> 0"),
             ("friction_points", int(self.friction_points) == self.friction_points
              and 1 <= self.friction_points <= 5, "an integer in [1, 5]"),
-            ("pusher_radius", 0 < self.pusher_radius < min(self.box_size[:2]) / 2,
-             "> 0 and below half the smaller box side"),
-            ("push_length", self.push_length > 0, "> 0"),
-            ("standoff", self.standoff >= 0, ">= 0"),
-            ("pusher_speed", self.pusher_speed > 0, "> 0"),
             ("gravity", self.gravity > 0, "> 0"),
-            ("time_step", 0 < self.time_step <= 0.05, "in (0, 0.05]"),
-            ("settle_time", self.settle_time >= 0, ">= 0"),
             ("velocity_iterations", int(self.velocity_iterations) == self.velocity_iterations
              and self.velocity_iterations >= 1, "an integer >= 1"),
             ("position_iterations", int(self.position_iterations) == self.position_iterations
@@ -205,34 +176,26 @@ class Box2DConfig:
              f"<= {_GRID_WIDTH / 2 / self.length_scale:.2f} m (two slots per grid side)"),
             ("residual_sigma", len(self.residual_sigma) == 3
              and all(v >= 0 for v in self.residual_sigma), "three values >= 0"),
-            ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
         ]
-        check_config(self, checks)
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["box_size"] = list(self.box_size)
-        d["residual_sigma"] = list(self.residual_sigma)
-        return d
 
     @classmethod
     def from_world_config(cls, world=None, plan=None, **overrides) -> "Box2DConfig":
-        """Nominal numbers of a push_sim.config.WorldConfig (box size and mass, the nominal
+        """Nominal numbers of a push_common.world_config.WorldConfig (box size and mass, the nominal
         box-table and the pusher-box friction, pusher radius) and the stroke speed of a
-        push_sim.kinematics.PushPlanConfig (defaults: the default ones); ``overrides`` win.
+        push_common.world_config.PushPlanConfig (defaults: the default ones); ``overrides`` win.
         Nothing about the world's friction tiles is taken.
 
         The time step keeps the pusher's travel per step at most that of the default (1/60 s at
         0.05 m/s, 0.83 mm): 1 / (60 * ceil(push_speed / 0.05)) s. 300 random pushes differ from
         a fine setting (1/240 s at 0.05 m/s, 1/960 s at 0.4 m/s; 50/50 iterations) by
         0.3 mm / 0.16 deg on average at 0.05 m/s (1/60 s) and 0.2 mm / 0.07 deg at 0.4 m/s
-        (1/480 s, 31 ms for N = 150); at 0.4 m/s with 1/60 s it would be 3.9 mm / 0.9 deg.
+        (1/480 s); at 0.4 m/s with 1/60 s it would be 3.9 mm / 0.9 deg.
         """
         if world is None:
-            from push_sim.config import WorldConfig
+            from push_common.world_config import WorldConfig
             world = WorldConfig()
         if plan is None:
-            from push_sim.kinematics import PushPlanConfig
+            from push_common.world_config import PushPlanConfig
             plan = PushPlanConfig()
         speed = float(overrides.get("pusher_speed", plan.push_speed))
         values = dict(box_size=tuple(world.box_size), box_mass=world.box_mass,
@@ -243,12 +206,9 @@ class Box2DConfig:
         values.update(overrides)
         return cls(**values)
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "Box2DConfig":
-        return config_from_dict(cls, d)
 
 
-class Box2DModel(ForwardModel):
+class Box2DModel(EngineModel):
     """Box2D push simulation with nominal, uniform parameters as a forward model (module
     docstring).
 
@@ -257,14 +217,11 @@ class Box2DModel(ForwardModel):
     """
 
     model_type = "box2d"
+    config_class = Box2DConfig
 
     def __init__(self, config: Optional[Box2DConfig] = None):
-        self.config = config if config is not None else Box2DConfig.from_world_config()
-        if not isinstance(self.config, Box2DConfig):
-            raise TypeError(f"config must be a Box2DConfig, got {type(self.config).__name__}")
-        self.config.validate()
-        self.angle_length_scale = float(self.config.angle_length_scale)
-        self.metadata: dict = {}
+        self._take_config(config, default=Box2DConfig.from_world_config() if config is None
+                          else None)
         n, (sx, sy) = int(self.config.friction_points), self.config.box_size[:2]
         # friction joints at the centres of n x n cells (Box2D units), each with its cell's
         # share of the force and its cell's mean radius for the torque
@@ -359,7 +316,7 @@ class Box2DModel(ForwardModel):
             actions: [R, 3] (direction_x, direction_y, contact), box frame; the direction need
                 not be unit, must not be zero; contact is clipped to [0, 1].
             box_friction, pusher_friction, torque_scale: optional scalars replacing the
-                config's for this call (used by :func:`fit_box2d`).
+                config's for this call (used by :func:`push_models.box2d_fit.fit_box2d`).
         Returns:
             [R, 3] (dx, dy metres along the start box's axes, dtheta rad, wrapped), float64.
         Raises:
@@ -466,30 +423,6 @@ class Box2DModel(ForwardModel):
         v = torch.as_tensor(var, dtype=states.dtype)
         return m, v, torch.zeros_like(v)
 
-    def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
-        """Next states (ForwardModel). states, actions [N, 3] tensors; runs on the CPU.
-
-        Raises:
-            TypeError/ValueError: not tensors, wrong shapes, non-finite rows or zero directions.
-        """
-        check_predict_rows(states, actions)
-        s = states.detach().cpu().double().numpy()
-        bad = ~np.all(np.isfinite(s), axis=1)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"states must be finite: row {i} is {s[i].tolist()} "
-                             f"({int(bad.sum())} such rows)")
-        mean, var = self.predict_delta_numpy(s, actions.detach().cpu().double().numpy())
-        nxt = apply_delta_box(s, mean)
-        R = rotation(s[:, 2])
-        wvar = np.column_stack([R[:, 0, 0] ** 2 * var[:, 0] + R[:, 0, 1] ** 2 * var[:, 1],
-                                R[:, 1, 0] ** 2 * var[:, 0] + R[:, 1, 1] ** 2 * var[:, 1],
-                                var[:, 2]])
-        sigma = torch.as_tensor(np.sqrt(wvar), dtype=states.dtype, device=states.device)
-        return Prediction(torch.as_tensor(nxt, dtype=states.dtype, device=states.device), sigma,
-                          torch.zeros_like(sigma), scalar_uncertainty(sigma,
-                                                                      self.angle_length_scale))
-
     def close(self) -> None:
         """Drop the Box2D world (a new one is built on the next prediction)."""
         self._world = None
@@ -500,20 +433,12 @@ class Box2DModel(ForwardModel):
         self._awake = 0
 
     # ------------------------------------------------------------------ persistence
-    def state_for_save(self):
-        return self.config.to_dict(), {}
-
-    @classmethod
-    def from_saved(cls, config: dict, tensors: dict) -> "Box2DModel":
-        return cls(Box2DConfig.from_dict(config))
-
     def describe(self) -> dict:
         d = super().describe()
         c = self.config
         fitted = self.metadata.get("fit", {}).get("parameters") if isinstance(
             self.metadata.get("fit"), dict) else None
-        d.update(config=c.to_dict(), metadata=self.metadata,
-                 knows=("a planar Box2D box of nominal size and mass on a uniform table: one "
+        d.update(knows=("a planar Box2D box of nominal size and mass on a uniform table: one "
                         f"box-table friction ({c.box_friction:.3g}), one pusher-box friction "
                         f"({c.pusher_friction:.3g}), torque limit {c.torque_scale:.3g} x "
                         "mu m g r_mean; nothing about friction that varies over the table"),
@@ -521,139 +446,3 @@ class Box2DModel(ForwardModel):
                  uncertainty=("constant aleatoric sigma (box frame) "
                               f"{list(c.residual_sigma)}, epistemic 0"))
         return d
-
-
-# ---------------------------------------------------------------------- fitting
-def _nelder_mead(f, x0, step, lo, hi, max_evals: int, tol: float):
-    """Minimise f over the box [lo, hi] (points clipped into it) with Nelder-Mead; returns
-    (x, f(x), evaluations)."""
-    n = len(x0)
-    pts = [np.clip(np.asarray(x0, float), lo, hi)]
-    for k in range(n):
-        p = pts[0].copy()
-        p[k] = p[k] + step[k] if p[k] + step[k] <= hi[k] else p[k] - step[k]
-        pts.append(np.clip(p, lo, hi))
-    vals = [f(p) for p in pts]
-    evals = len(pts)
-    while evals < max_evals:
-        order = np.argsort(vals)
-        pts, vals = [pts[i] for i in order], [vals[i] for i in order]
-        if vals[-1] - vals[0] <= tol * max(abs(vals[0]), 1e-12):
-            break
-        centroid = np.mean(pts[:-1], axis=0)
-        xr = np.clip(centroid + (centroid - pts[-1]), lo, hi)
-        fr = f(xr)
-        evals += 1
-        if fr < vals[0]:
-            xe = np.clip(centroid + 2 * (centroid - pts[-1]), lo, hi)
-            fe = f(xe)
-            evals += 1
-            pts[-1], vals[-1] = (xe, fe) if fe < fr else (xr, fr)
-        elif fr < vals[-2]:
-            pts[-1], vals[-1] = xr, fr
-        else:
-            xc = np.clip(centroid + 0.5 * (pts[-1] - centroid), lo, hi)
-            fc = f(xc)
-            evals += 1
-            if fc < vals[-1]:
-                pts[-1], vals[-1] = xc, fc
-            else:
-                for k in range(1, n + 1):
-                    pts[k] = pts[0] + 0.5 * (pts[k] - pts[0])
-                    vals[k] = f(pts[k])
-                    evals += 1
-    i = int(np.argmin(vals))
-    return pts[i], vals[i], evals
-
-
-def fit_box2d(inputs, targets, config: Optional[Box2DConfig] = None,
-              parameters: Sequence[str] = ("pusher_friction", "torque_scale"),
-              bounds: Optional[dict] = None, grid_points: int = 5, max_evals: int = 40,
-              tol: float = 1e-4) -> Box2DModel:
-    """Identify a few physical parameters of the Box2D model on transitions, as one would
-    identify a real box, and set its residual sigma.
-
-    A coarse grid over ``bounds`` (``grid_points`` per parameter) picks a start, then
-    Nelder-Mead (at most ``max_evals`` more simulations of all rows) refines it, minimising the
-    mean of dx^2 + dy^2 + (angle_length_scale * dtheta)^2 (box frame, m^2). ``residual_sigma``
-    becomes the per-output RMS residual at the optimum. Only the actions matter (a push is
-    invariant under planar motions); the states are checked and otherwise unused, and
-    ``config.push_length`` must be the data's push length.
-
-    At quasi-static pushing speeds the box-table friction barely changes a push (it scales the
-    force and the torque limit together, so only the short slide after the pusher stops
-    depends on it): the default fits pusher_friction and torque_scale only.
-
-    Args:
-        inputs: [n, 6] rows [x, y, theta, direction_x, direction_y, contact] (push_models.dataset).
-        targets: [n, 3] box-frame deltas (dx, dy, dtheta).
-        config: starting config (default :meth:`Box2DConfig.from_world_config`).
-        parameters: names from :data:`FIT_PARAMETERS`.
-        bounds: {name: (low, high)}; defaults box_friction (0.05, 1.5), pusher_friction
-            (0.0, 1.5), torque_scale (0.3, 2.0).
-    Returns:
-        a :class:`Box2DModel` with the fitted config; ``metadata["fit"]`` records the
-        parameters, their start and fitted values, the loss, the RMS residuals and the count.
-    Raises:
-        ValueError: bad shapes, non-finite rows, unknown parameter names or bad bounds.
-    """
-    X, Y = training_tensors(inputs, targets, np.float64)
-    X, Y = X.numpy(), Y.numpy()
-    base = config if config is not None else Box2DConfig.from_world_config()
-    if not isinstance(base, Box2DConfig):
-        raise TypeError(f"config must be a Box2DConfig, got {type(base).__name__}")
-    names = tuple(parameters)
-    unknown = [p for p in names if p not in FIT_PARAMETERS]
-    if not names or unknown or len(set(names)) != len(names):
-        raise ValueError(f"fit_box2d: parameters {list(names)}: expected distinct names from "
-                         f"{FIT_PARAMETERS}")
-    if int(grid_points) < 2 or int(max_evals) < 0:
-        raise ValueError(f"fit_box2d: grid_points={grid_points!r} (>= 2), "
-                         f"max_evals={max_evals!r} (>= 0) expected")
-    default_bounds = {"box_friction": (0.05, 1.5), "pusher_friction": (0.0, 1.5),
-                      "torque_scale": (0.3, 2.0)}
-    bounds = {**default_bounds, **(bounds or {})}
-    lo = np.array([float(bounds[p][0]) for p in names])
-    hi = np.array([float(bounds[p][1]) for p in names])
-    floor = np.array([1e-3 if p != "pusher_friction" else 0.0 for p in names])
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)
-            and np.all(lo >= floor)):
-        raise ValueError(f"fit_box2d: bounds {dict((p, bounds[p]) for p in names)}: expected "
-                         f"finite low < high, low >= 0 (> 0 for box_friction, torque_scale)")
-    model = Box2DModel(dataclasses.replace(base, residual_sigma=(0.0, 0.0, 0.0)))
-    L = model.angle_length_scale
-    actions = X[:, 3:6]
-    w = np.array([1.0, 1.0, L * L])
-
-    def residuals(x):
-        kw = dict(zip(names, (float(v) for v in x)))
-        pred = model.simulate_delta(actions, **kw)
-        r = pred - Y
-        r[:, 2] = wrap_angle(r[:, 2])
-        return r
-
-    def loss(x):
-        r = residuals(x)
-        return float(np.mean(r * r @ w))
-
-    start = np.array([float(getattr(base, p)) for p in names])
-    axes = [np.linspace(lo[k], hi[k], int(grid_points)) for k in range(len(names))]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(names))
-    grid_losses = [loss(g) for g in grid]
-    x0 = grid[int(np.argmin(grid_losses))]
-    step = (hi - lo) / (int(grid_points) - 1) / 2
-    x, fx, evals = (x0, min(grid_losses), 0) if max_evals == 0 else \
-        _nelder_mead(loss, x0, step, lo, hi, int(max_evals), tol)
-    r = residuals(x)
-    rms = np.sqrt(np.mean(r * r, axis=0))
-    fitted = dict(zip(names, (float(v) for v in x)))
-    model = Box2DModel(dataclasses.replace(base, residual_sigma=tuple(float(v) for v in rms),
-                                           **fitted))
-    model.metadata = {"fit": {
-        "parameters": list(names), "start": dict(zip(names, start.tolist())),
-        "fitted": fitted, "bounds": {p: [float(lo[k]), float(hi[k])] for k, p in
-                                     enumerate(names)},
-        "loss_m2": fx, "rms_residual": rms.tolist(), "transitions": int(len(X)),
-        "evaluations": int(len(grid) + evals)}}
-    _LOG.info("fit_box2d: %s, rms residual %s on %d transitions", fitted, rms.tolist(), len(X))
-    return model

@@ -32,7 +32,7 @@ gives 76 % / 94 %, the rule 71 % / 92 %. Matching the 68 % quantile alone (a cov
 quantile) gives 68 % / 90 % in both cases: it spends the whole miss on 2 sigma. The measured
 comparison on both worlds is printed by ``python -m bench.bench_epistemic --part calibration``.
 
-Shapes (STYLE 6): n rows, 3 dimensions (dx, dy, dtheta of the box-frame change).
+Shapes: n rows, 3 dimensions (dx, dy, dtheta of the box-frame change).
 """
 from __future__ import annotations
 
@@ -44,8 +44,8 @@ from typing import Iterator
 import numpy as np
 import torch
 
+from push_common.geometry import wrap_angle
 from push_models.base import ForwardModel
-from push_sim.geometry import wrap_angle
 
 _LOG = logging.getLogger(__name__)
 

@@ -10,7 +10,7 @@ A **transition** comes from one ``/push_result`` message (push_interfaces/msg/Pu
 * ``push_length`` (m) of the command.
 
 Model input ``h = [x_t, u_t]`` = ``[x, y, theta, direction_x, direction_y, contact]`` ([N, 6]);
-model target = :func:`push_sim.geometry.state_delta_box` ``(x_t, x_{t+1})`` ([N, 3]): (dx, dy) in
+model target = :func:`push_common.geometry.state_delta_box` ``(x_t, x_{t+1})`` ([N, 3]): (dx, dy) in
 metres along the box's axes *at the start state* (the box frame of ``x_t``) and dtheta in radians
 wrapped to (-pi, pi]. ``apply_delta_box(x_t, target) == x_{t+1}``.
 
@@ -20,7 +20,7 @@ transition), ...), non-finite numbers, a zero direction, contact outside [0, 1] 
 <= 0 (``invalid_command``), a status that contradicts ``success``, a message that does not
 decode, a repeated message (same stamp and command id), and optionally a box outside the table.
 
-Legend (STYLE 6): N transitions, nx = 3 state, nu = 3 action.
+Legend: N transitions, nx = 3 state, nu = 3 action.
 """
 from __future__ import annotations
 
@@ -35,8 +35,11 @@ from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
+from push_common.geometry import state_delta_box
+from push_common.region import Region
+from push_common.region import check_region as _check_region
+from push_common.status import STATUS_NAMES
 from push_models.bags import BagError, expand_bag_paths, open_bag
-from push_sim.geometry import state_delta_box
 
 LOG = logging.getLogger(__name__)
 
@@ -44,9 +47,7 @@ RESULT_TOPIC = "/push_result"
 RESULT_TYPE = "push_interfaces/msg/PushResult"
 INPUT_COLUMNS = ("x", "y", "theta", "direction_x", "direction_y", "contact")
 TARGET_COLUMNS = ("dx_box", "dy_box", "dtheta")
-# PushResult status codes (push_interfaces/msg/PushResult.msg) -> skip reason of a failed push.
-STATUS_NAMES = {0: "success", 1: "invalid_command", 2: "busy", 3: "ik_failed",
-                4: "out_of_workspace", 5: "box_off_table", 6: "execution_failed", 7: "duplicate"}
+# PushResult status codes (push_common.status) -> skip reason of a failed push.
 SKIP_REASONS = tuple(f"failed:{name}" for code, name in STATUS_NAMES.items() if code) + (
     "failed:unknown_status", "inconsistent_status", "non_finite", "zero_direction",
     "invalid_command", "undecodable",
@@ -55,9 +56,6 @@ SKIP_REASONS = tuple(f"failed:{name}" for code, name in STATUS_NAMES.items() if 
 
 class DatasetError(Exception):
     """Bad input to the data set; the message names the file or value and what is wrong."""
-
-
-Region = tuple[float, float, float, float]  # (x_min, x_max, y_min, y_max), metres, world frame
 
 
 def parse_region(text: str) -> Region:
@@ -69,15 +67,10 @@ def parse_region(text: str) -> Region:
     return check_region(values)
 
 
+
 def check_region(region: Sequence[float]) -> Region:
     """Validate a region (x_min, x_max, y_min, y_max); DatasetError naming the values."""
-    values = tuple(float(v) for v in region)
-    if len(values) != 4 or not all(np.isfinite(values)):
-        raise DatasetError(f"region {region!r}: expected four finite numbers xmin,xmax,ymin,ymax")
-    x0, x1, y0, y1 = values
-    if not (x0 < x1 and y0 < y1):
-        raise DatasetError(f"region {region!r}: needs xmin < xmax and ymin < ymax")
-    return values
+    return _check_region(region, "region", DatasetError)
 
 
 def in_regions(xy: np.ndarray, regions: Iterable[Sequence[float]]) -> np.ndarray:
@@ -351,7 +344,7 @@ def read_bag(path, topic: str = RESULT_TOPIC, table: Optional[Region] = None
                 report.results += 1
                 try:
                     msg = store.deserialize_cdr(raw, msgtype)
-                except Exception:  # rosbags raises several types for bad bytes
+                except Exception:  # noqa: BLE001 - rosbags: many types for bad bytes
                     report.skipped["undecodable"] += 1
                     continue
                 reason = skip_reason(msg, table)

@@ -17,9 +17,14 @@ import logging
 import sys
 from pathlib import Path
 
-
-from push_models.dataset import (INPUT_COLUMNS, DatasetError, Transitions, coverage,
-                                 parse_region, read_transitions)
+from push_models.dataset import (
+    INPUT_COLUMNS,
+    DatasetError,
+    Transitions,
+    coverage,
+    parse_region,
+    read_transitions,
+)
 
 PROG = "push_dataset"
 

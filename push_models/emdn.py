@@ -5,7 +5,7 @@ frame and action direction_x, direction_y, contact in the box frame) with tanh h
 a Bishop mixture-density head: per row, K diagonal Gaussian components over the 3-d target,
 softmax mixing weights ``pi_k`` (shared by the three output dimensions, as in the paper's
 Eq. mixture) and exponential standard deviations. The target is the change of state expressed
-in the box frame of the start state (push_sim.geometry.state_delta_box), angle wrapped.
+in the box frame of the start state (push_common.geometry.state_delta_box), angle wrapped.
 
 Ensemble combination (paper Eq. ensemble_mean / ensemble_variance, Lakshminarayanan et al.)::
 
@@ -37,9 +37,9 @@ growing, differently per member, so the epistemic sigma grows with the distance 
 and never saturates. The hidden biases of p_m have std PRIOR_BIAS_STD = 3 (Osband's networks use
 the usual small ones): most ReLU kinks then lie outside the data, p_m is close to linear on it
 and cheap to cancel. With biases of std 1 beta = 1 cost 23 % RMSE on the low-noise synthetic
-task of test/test_models_emdn.py; with 3 it costs 1-4 %. The prior is part of the loss (its
+task of test/unit/test_models_emdn.py; with 3 it costs 1-4 %. The prior is part of the loss (its
 input gradient enters the FGSM step) but has no parameters; at inference it adds M * P rows to
-the first matmul, one ReLU and one batched matmul (about +20 us on ~150 us at N = 150).
+the first matmul, one ReLU and one batched matmul.
 
 Measured (``python -m bench.bench_epistemic --epochs 3000 --seed S --variants none prior=1
 prior=2 relu``, planar world, 400 pushes of which 279 / 298 train and 70 / 75 held out, seeds
@@ -60,11 +60,12 @@ out as well (its exp grows without limit) and they are not the paper's network.
 
 All members are trained and evaluated in one batched computation: weights are stacked as
 ``[M, in, out]`` tensors inside one flat parameter buffer and every layer is one
-``torch.bmm``/``baddbmm``. Training (``fit``) uses hand-written gradients (checked against
-autograd in test/test_models_emdn.py), a fused Adam on the flat buffer and no autograd graph,
-because at the paper's setting (326 transitions, batch 5, 3000 epochs) it takes about 200 000
-sequential optimiser steps and per-op overhead dominates. Loss per member and step, as in
-Lakshminarayanan et al.::
+``torch.bmm``/``baddbmm``. Training (``fit``, push_models.emdn_trainer) uses hand-written
+gradients (checked against autograd in test/unit/test_models_emdn.py), Adam on the flat buffer
+and no autograd graph, because at the paper's setting (326 transitions, batch 5, 3000
+epochs) it takes about 200 000 sequential optimiser steps of tiny tensors, where per-op
+overhead dominates (bench/bench_emdn_step.py compares a step with autograd's). Loss per
+member and step, as in Lakshminarayanan et al.::
 
     NLL(h) + NLL(h_adv),   h_adv = h + eps * sign(d NLL / d h)      (fast gradient sign)
 
@@ -72,26 +73,19 @@ with ``h`` the normalised input (each feature divided by its training std), so `
 fraction of each feature's scale. Each member draws its own shuffling of the data every epoch
 (no bootstrap); members differ by initialisation and shuffling.
 
-Performance (2-core Xeon with AVX-512, torch 2.13 CPU, one intra-op thread; the machine is
-shared, so numbers vary with its load; bench/bench_models.py prints the current ones):
+Performance (bench/bench_emdn_step.py and bench/bench_models.py print the figures; the machine
+is shared, so they vary with its load):
 
-* Training: one optimiser step of all M=10 members (3 x 20, batch 5, adversarial) is about 70
-  small torch ops and no autograd graph: ~180 us/step on a quiet machine, ~260 us at load
-  average 2.5, ~400-550 us at load average 4-6, so the paper's 3000 epochs x 66 batches =
-  198 000 steps take ~40 s (quiet), 51 s (load 2.5) to ~80-110 s (load 4-6). The Python loop is over steps only, never over members or rows.
-  ``fit`` runs on one thread: two OpenMP threads on these tiny tensors are slower, and several
-  times slower when another process holds the other core.
+* Training: one optimiser step of all M members is about 70 small torch ops and no autograd
+  graph; the Python loop is over steps only, never over members or rows. ``fit`` runs on one
+  thread: two OpenMP threads on these tiny tensors are slower, and several times slower when
+  another process holds the other core.
 * Inference: the normalisation is folded into the first and last layers, activations are kept
   feature-major ([M, H, N]: bias adds along contiguous memory, no slow strided inner-dim-3
   ops), the first layer of all members is one matmul with the bias as a column, large N runs in
-  blocks of 1024 rows (cache), and the world-frame conversion works on rows. At N=150,
-  M=10, 3 x 20 the network alone is ~3 MFLOP of small batched matmuls plus 90 000 tanh, about
-  95 us on this CPU in eager PyTorch (one thread), so the 100 us target is not reached:
-  measured (median / best, load average 2.5) ``predict_delta`` 118 / 110 us,
-  ``predict_mean_uncertainty`` (what an MPPI rollout needs) 160 / 146 us, ``predict`` (full
-  Prediction) 229 / 182 us; N=1500 about 1 ms, N=40 000 about 27-36 ms.
+  blocks of 1024 rows (cache), and the world-frame conversion works on rows.
 
-Shapes (STYLE 6): N rows, M members, K components, B batch, nx = nu = 3.
+Shapes: N rows, M members, K components, B batch, nx = nu = 3.
 """
 from __future__ import annotations
 
@@ -105,10 +99,18 @@ from typing import Callable, Optional
 import numpy as np
 import torch
 
-from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, check_var_scale,
-                              config_from_dict, scalar_uncertainty, training_tensors,
-                              wrap_angle_t)
+from push_models.base import (
+    DEFAULT_ANGLE_LENGTH_SCALE,
+    ForwardModel,
+    Prediction,
+    check_config,
+    check_predict_rows,
+    check_var_scale,
+    config_from_dict,
+    scalar_uncertainty,
+    training_tensors,
+    wrap_angle_t,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -395,16 +397,6 @@ class EnsembleMDN(ForwardModel):
         return (y - self.y_mean) / self.y_std
 
     # ------------------------------------------------------------------ inference
-    def member_moments(self, states: torch.Tensor, actions: torch.Tensor):
-        """Per-member mixture moments in raw units (box-frame delta), no autograd.
-
-        Args: states [N, 3], actions [N, 3] (float32 or float64).
-        Returns: mean [M, N, 3], var [M, N, 3] (float32; transposed views).
-        """
-        with torch.no_grad():
-            mu, var = self._moments_t(states.float(), actions.float())
-            return mu.transpose(1, 2), var.transpose(1, 2)
-
     def _moments_t(self, states, actions):
         """Member moments in feature-major layout: mean [M, 3, N], var [M, 3, N]."""
         c = self.config
@@ -442,7 +434,7 @@ class EnsembleMDN(ForwardModel):
         """Ensemble moments [3, N]: mean, total var, epistemic var (box-frame delta).
 
         Large batches go through in blocks of _CHUNK_ROWS rows so that the [M, H, rows]
-        activations stay in cache (3-4x faster at N = 40 000 than one block).
+        activations stay in cache (faster at N = 40 000 than one block: bench/bench_models.py).
         """
         N = states.shape[0]
         if N > 2 * _CHUNK_ROWS:
@@ -465,7 +457,7 @@ class EnsembleMDN(ForwardModel):
     def set_calibration(self, var_scale) -> None:
         """Multiply the ensemble's aleatoric and epistemic box-frame variances by ``var_scale``
         [3] (dx, dy, dtheta; > 0), or None for the raw ensemble (push_models.calibration).
-        The members' own moments (:meth:`member_moments`) stay raw."""
+        The members' own moments stay raw."""
         self.calibration = check_var_scale(var_scale)
         self.refresh_inference()
 
@@ -517,7 +509,7 @@ class EnsembleMDN(ForwardModel):
 
         Args:
             inputs: [n, 6] array-like ``[x, y, theta, direction_x, direction_y, contact]``.
-            targets: [n, 3] box-frame deltas (push_sim.geometry.state_delta_box).
+            targets: [n, 3] box-frame deltas (push_common.geometry.state_delta_box).
             progress: called as ``progress(epoch, mean_nll)`` after every epoch (1-based).
             generator: torch.Generator for the shuffling; default seeded by ``config.seed + 1``.
             num_threads: torch intra-op threads during training (1 is fastest for these tiny
@@ -543,7 +535,8 @@ class EnsembleMDN(ForwardModel):
             torch.set_num_threads(int(num_threads))
         t0 = time.perf_counter()
         try:
-            history = _Trainer(self).run(Xn, Yn, generator, progress)
+            from push_models.emdn_trainer import EMDNTrainer
+            history = EMDNTrainer(self).run(Xn, Yn, generator, progress)
         finally:
             torch.set_num_threads(old_threads)
         history["train_seconds"] = time.perf_counter() - t0
@@ -608,171 +601,3 @@ def _world_var_t(c2, s2, var_t):
     (the diagonal of R diag(v) R^T; the angle's variance is unchanged)."""
     vx, vy, vt = var_t.unbind(-2)
     return torch.stack((torch.addcmul(c2 * vx, s2, vy), torch.addcmul(s2 * vx, c2, vy), vt), -1)
-
-
-class _Trainer:
-    """Hand-differentiated, all-members-at-once training loop of an :class:`EnsembleMDN`.
-
-    Per step, with ``a_0 = h`` [M, B, 6] and ``out`` the last layer:
-
-    1. (adversarial) forward on h, backward to the input only, ``h_adv = h + eps*sign(g_h)``;
-    2. forward on ``[h; h_adv]`` [M, 2B, 6], backward into the flat gradient buffer, each half
-       weighted by 1/B (the loss is the sum of the two batch means);
-    3. one fused Adam update of the flat parameter buffer (torch.optim.Adam's formula).
-    """
-
-    def __init__(self, model: EnsembleMDN):
-        self.m = model
-        c = model.config
-        self.c = c
-        self.K = c.n_mixtures
-        self.floor = torch.tensor(float(c.min_sigma))
-        self.one = torch.tensor(1.0)
-        self.eps = torch.tensor(float(c.adversarial_eps))
-        self.grad = torch.zeros_like(model.flat)
-        self.gW, self.gb = model._views(self.grad)
-        self.WT = [w.transpose(1, 2) for w in model.weights]  # views: follow in-place updates
-        self.exp_avg = torch.zeros_like(model.flat)
-        self.exp_avg_sq = torch.zeros_like(model.flat)
-        self.step_t = torch.zeros((), dtype=torch.float32)
-        self.tanh = c.activation == "tanh"
-        prior = model.prior_views()
-        self.prior = None
-        if prior is not None:  # fixed: (W1, b1, beta W2, W1^T, beta W2^T), no gradient of its own
-            W1, b1, W2 = prior
-            W2b = W2 * float(c.prior_scale)
-            self.prior = (W1, b1, W2b, W1.transpose(1, 2).contiguous(),
-                          W2b.transpose(1, 2).contiguous())
-        self.mean_slice = slice(self.K if self.K > 1 else 0, 4 * self.K if self.K > 1 else 3)
-
-    # output gradient -------------------------------------------------------------
-    def head_grad(self, out, y, scale):
-        """d(sum over rows of NLL * scale)/d out, [M, R, n_out]; y [M, R, 3], scale 0-dim."""
-        K, floor = self.K, self.floor
-        if K == 1:
-            e = torch.exp(out)[..., 3:]             # exp of the whole block: contiguous, fast
-            inv = torch.add(e, floor).reciprocal_()
-            z = torch.sub(y, out[..., :3]).mul_(inv)
-            inv.mul_(scale)
-            g_mu = torch.mul(z, inv).neg_()
-            g_ls = torch.addcmul(self.one, z, z, value=-1.0).mul_(e).mul_(inv)
-            return torch.cat((g_mu, g_ls), -1)
-        M, R = out.shape[0], out.shape[1]
-        logits = out[..., :K]
-        mu = out[..., K:4 * K].reshape(M, R, K, 3)
-        e = torch.exp(out[..., 4 * K:]).reshape(M, R, K, 3)
-        inv = 1.0 / (e + floor)
-        z = (y.unsqueeze(2) - mu) * inv
-        log_pi = torch.log_softmax(logits, -1)
-        lp = log_pi + (-0.5 * z * z + torch.log(inv)).sum(-1)
-        r = torch.softmax(lp, -1)                                        # responsibilities
-        g_a = (log_pi.exp() - r) * scale
-        rr = r.unsqueeze(-1)
-        g_mu = -(rr * z * inv) * scale
-        g_ls = rr * (1.0 - z * z) * e * inv * scale
-        return torch.cat((g_a, g_mu.reshape(M, R, 3 * K), g_ls.reshape(M, R, 3 * K)), -1)
-
-    def forward(self, h):
-        """Activations [a_0 .. a_{L-1}] (and, with the prior, its hidden ReLU activation
-        [M, R, P] last) and output; h [M, R, 6]. The prior's beta p(h) [M, R, 3] is added to
-        every component's mean: d out / d (network output) stays the identity."""
-        acts = [h]
-        a = h
-        W, b = self.m.weights, self.m.biases
-        L = len(W)
-        act = torch.tanh if self.tanh else torch.relu
-        for i in range(L - 1):
-            a = act(torch.baddbmm(b[i], a, W[i]))
-            acts.append(a)
-        out = torch.baddbmm(b[L - 1], a, W[L - 1])
-        if self.prior is not None:
-            W1, b1, W2b = self.prior[:3]
-            ap = torch.relu(torch.baddbmm(b1, h, W1))
-            p = torch.bmm(ap, W2b)
-            out[..., self.mean_slice] += p if self.K == 1 else p.repeat(1, 1, self.K)
-            acts.append(ap)
-        return acts, out
-
-    def act_backward(self, g, a):
-        if self.tanh:
-            return torch.ops.aten.tanh_backward(g, a)
-        return g * (a > 0)
-
-    def input_grad(self, acts, g):
-        """Gradient w.r.t. the input a_0 given the output gradient g (through the network
-        and, with one, the prior)."""
-        WT = self.WT
-        g_out = g
-        for i in range(len(WT) - 1, 0, -1):
-            g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
-        g_h = torch.bmm(g, WT[0])
-        if self.prior is not None:
-            W1T, W2bT = self.prior[3:]
-            g_mu = g_out[..., self.mean_slice]
-            if self.K > 1:  # the same prior in every component's mean: sum their gradients
-                g_mu = g_mu.reshape(g_mu.shape[0], g_mu.shape[1], self.K, 3).sum(2)
-            g_ap = torch.bmm(g_mu, W2bT).mul_(acts[-1] > 0)
-            g_h = g_h.baddbmm_(g_ap, W1T)
-        return g_h
-
-    def param_grad(self, acts, g):
-        """Write parameter gradients into the flat gradient buffer."""
-        WT, gW, gb = self.WT, self.gW, self.gb
-        for i in range(len(WT) - 1, -1, -1):
-            torch.bmm(acts[i].transpose(1, 2), g, out=gW[i])
-            torch.sum(g, 1, keepdim=True, out=gb[i])
-            if i:
-                g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
-
-    def adversarial(self, h, y):
-        """h_adv = h + eps * sign(d NLL_m / d h) per member; h [M, B, 6], y [M, B, 3]."""
-        acts, out = self.forward(h)
-        g = self.input_grad(acts, self.head_grad(out, y, self.one))
-        return torch.addcmul(h, torch.sign(g), self.eps)
-
-    def step(self, h, y, scale):
-        """One optimiser step on h [M, B, 6], y [M, B, 3]; scale: 0-dim tensor 1/B."""
-        if self.c.adversarial:
-            h = torch.cat((h, self.adversarial(h, y)), 1)
-            y = torch.cat((y, y), 1)
-        acts, out = self.forward(h)
-        self.param_grad(acts, self.head_grad(out, y, scale))
-        self.step_t += 1
-        torch._fused_adam_([self.m.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [],
-                           [self.step_t], lr=self.c.lr, beta1=0.9, beta2=0.999,
-                           weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
-
-    def full_nll(self, Xn, Yn) -> float:
-        """Mean over members and rows of the clean NLL (with the Gaussian constant)."""
-        with torch.no_grad():
-            nll = self.m.member_nll(Xn, Yn)
-        return float(nll.mean()) + 1.5 * math.log(2 * math.pi)
-
-    def run(self, Xn, Yn, generator, progress):
-        c = self.c
-        M, n = c.n_members, Xn.shape[0]
-        history = {"epoch_nll": [], "steps": 0}
-        steps = 0
-        scales = {}
-        with torch.no_grad():
-            for epoch in range(1, c.epochs + 1):
-                perm = torch.argsort(torch.rand(M, n, generator=generator), dim=1)
-                for h, y in zip(Xn[perm].split(c.batch_size, 1), Yn[perm].split(c.batch_size, 1)):
-                    B = h.shape[1]
-                    scale = scales.get(B)
-                    if scale is None:
-                        scale = scales[B] = torch.tensor(1.0 / B)
-                    self.step(h, y, scale)
-                    steps += 1
-                nll = self.full_nll(Xn, Yn)
-                if not math.isfinite(nll):
-                    raise FloatingPointError(
-                        f"E-MDN training diverged at epoch {epoch} (NLL {nll})")
-                history["epoch_nll"].append(nll)
-                if progress is not None:
-                    progress(epoch, nll)
-        history["steps"] = steps
-        if history["epoch_nll"]:
-            _LOG.info("E-MDN trained: %d epochs, %d steps, final NLL %.4f", c.epochs, steps,
-                      history["epoch_nll"][-1])
-        return history

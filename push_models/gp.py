@@ -1,7 +1,7 @@
 """Gaussian-process forward model (gpytorch), the paper's second learned model (pure).
 
 Three independent GPs (a gpytorch batch of 3, "batch-independent multitask"), one per target
-dimension of the box-frame state change (dx, dy, dtheta; push_sim.geometry.state_delta_box), on
+dimension of the box-frame state change (dx, dy, dtheta; push_common.geometry.state_delta_box), on
 the normalised input ``h = [x, y, theta, direction_x, direction_y, contact]``. Each has a
 constant mean, a scaled ARD kernel (RBF or Matern 5/2 / 3/2 over the 6 inputs) and Gaussian
 noise; hyperparameters maximise the exact marginal likelihood (Adam or L-BFGS).
@@ -21,10 +21,10 @@ Fast predictive path (exact GP): after fitting, the Cholesky factor of ``K + noi
 inverted once and cached with ``alpha = K^-1 (y - m)``; a prediction is then two batched
 matmuls (mean ``K_*x alpha``, variance ``k_** - |L^-1 K_x*|^2``), the exact posterior (no
 Lanczos approximation), evaluated in ``GPConfig.predict_dtype``. It is checked against
-gpytorch's own posterior in test/test_models_gp.py. The SVGP predicts through gpytorch in eval
+gpytorch's own posterior in test/unit/test_models_gp.py. The SVGP predicts through gpytorch in eval
 mode with ``fast_pred_var`` (its caches are kept between calls).
 
-Shapes (STYLE 6): N rows, n training points, nx = nu = 3.
+Shapes: N rows, n training points, nx = nu = 3.
 """
 from __future__ import annotations
 
@@ -39,10 +39,18 @@ import gpytorch
 import numpy as np
 import torch
 
-from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, check_var_scale,
-                              config_from_dict, delta_box_to_world, scalar_uncertainty,
-                              training_tensors)
+from push_models.base import (
+    DEFAULT_ANGLE_LENGTH_SCALE,
+    ForwardModel,
+    Prediction,
+    check_config,
+    check_predict_rows,
+    check_var_scale,
+    config_from_dict,
+    delta_box_to_world,
+    scalar_uncertainty,
+    training_tensors,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -176,15 +184,11 @@ class GaussianProcessModel(ForwardModel):
     """
 
     model_type = "gp"
+    config_class = GPConfig
     supports_calibration = True
 
     def __init__(self, config: Optional[GPConfig] = None):
-        self.config = config if config is not None else GPConfig()
-        if not isinstance(self.config, GPConfig):
-            raise TypeError(f"config must be a GPConfig, got {type(self.config).__name__}")
-        self.config.validate()
-        self.angle_length_scale = float(self.config.angle_length_scale)
-        self.metadata: dict = {}
+        self._take_config(config)
         self.sparse = False
         self.gp = None
         self.likelihood = None

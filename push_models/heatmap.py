@@ -18,8 +18,9 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
+from push_common.geometry import centre_contact
 from push_models.base import DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, scalar_uncertainty
-from push_sim.geometry import centre_contact
+from push_models.dataset import in_regions
 
 
 def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union[int, tuple] = 50,
@@ -42,7 +43,7 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
             False draws them afresh per cell.
         component: "total" (sigma-hat, the paper's) or "epistemic" (lack-of-data part only).
         through_centre: each sampled push's line passes through the box centre (contact from
-            push_sim.geometry.centre_contact with ``half_extents`` (a, b), m), the actions of
+            push_common.geometry.centre_contact with ``half_extents`` (a, b), m), the actions of
             data collected that way; default: contact ~ U[0, 1].
     Returns:
         grid [H, W] float64 (row i is y = ys[i], column j is x = xs[j]; metres), xs [W], ys [H]
@@ -89,3 +90,12 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
                                                      DEFAULT_ANGLE_LENGTH_SCALE))
     grid = unc.view(ny, nx, n_actions).mean(-1).numpy()
     return grid, xs, ys
+
+
+def region_ratio(grid, xs, ys, regions) -> dict:
+    """Mean uncertainty inside the regions, outside them, and their ratio."""
+    X, Y = np.meshgrid(xs, ys)
+    inside = in_regions(np.stack([X.ravel(), Y.ravel()], -1), regions).reshape(grid.shape)
+    mi = float(grid[inside].mean()) if inside.any() else float("nan")
+    mo = float(grid[~inside].mean()) if (~inside).any() else float("nan")
+    return {"mean_inside": mi, "mean_outside": mo, "ratio": mi / mo if mo > 0 else float("nan")}

@@ -1,4 +1,4 @@
-"""One self-describing file per forward model (STYLE 10), loaded without executing its code.
+"""One self-describing file per forward model, loaded without executing its code.
 
 File format (``FORMAT_VERSION`` 2): ``torch.save`` of a plain dict that holds only tensors, str,
 int, float, bool, list and dict::
@@ -187,3 +187,33 @@ def load_model(path) -> ForwardModel:
                              f"({type(e).__name__}: {e})") from e
     model.metadata = data["metadata"]
     return model
+
+
+BUILTIN_PHYSICS = "physics"
+BUILTIN_PHYSICS_ACCURATE = "physics-accurate"
+BUILTIN_BOX2D = "box2d"
+
+
+def load_forward_model(path: str):
+    """Load ``path``: a model file, or a built-in physics model; raises ValueError with the reason.
+
+    ``physics`` is the pybullet physics baseline with planning settings (time step 1/120 s,
+    pusher at 0.4 m/s, 0.08 s settling, 10 solver iterations), about ten times faster than
+    ``physics-accurate`` (PhysicsConfig's defaults: 1/240 s, 0.1 m/s, 0.3 s, 50) and 2.7 mm /
+    2.3 degrees from it on average over the same random pushes (bench/RESULTS.md). MPPI makes
+    T (L + 1) model calls per push, so only the planning settings are usable for it.
+
+    ``box2d`` is the paper's MPPI-Box2D baseline (push_models.box2d_model): a planar Box2D push
+    with the world's nominal box and friction numbers and nothing else (not an oracle); its cost
+    is in bench/RESULTS.md. A box2d model fitted on data (push_train --model box2d) is a file.
+    """
+    if path == BUILTIN_BOX2D:
+        from push_models.box2d_model import Box2DConfig, Box2DModel
+        return Box2DModel(Box2DConfig.from_world_config())
+    if path in (BUILTIN_PHYSICS, BUILTIN_PHYSICS_ACCURATE):
+        from push_models.physics import PhysicsConfig, PhysicsModel
+        if path == BUILTIN_PHYSICS_ACCURATE:
+            return PhysicsModel(PhysicsConfig())
+        return PhysicsModel(PhysicsConfig(time_step=1.0 / 120.0, pusher_speed=0.4,
+                                          settle_time=0.08, solver_iterations=10))
+    return load_model(path)

@@ -6,8 +6,8 @@ model's mean next state, total and epistemic sigma and the scalar uncertainty ou
 
 Parameter ``model_path``: a model file written by push_train, ``box2d`` for the built-in Box2D
 baseline (nominal parameters), or ``physics`` for the pybullet physics model (the world's own
-engine and nominal friction). Setting it at run time loads the new file first and switches atomically
-when it loaded; a bad file is refused with the reason and the old model keeps serving.
+engine and nominal friction). Setting it at run time loads the new file first and switches
+atomically when it loaded; a bad file is refused with the reason and the old model keeps serving.
 """
 from __future__ import annotations
 
@@ -15,49 +15,34 @@ import json
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult, IntegerRange
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from push_models.base import set_torch_threads
-from push_planner.node_main import spin
+from push_common.qos import LATCHED, PREDICT_QOS
+from push_common.ros_params import changes, declare, read
+from push_common.runtime import run_node
+from push_common.settings import setting
 from push_interfaces.srv import PredictPush
+from push_models.base import set_torch_threads
+from push_models.io import load_forward_model
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
-from push_models.service_qos import PREDICT_QOS
-
-BUILTIN_PHYSICS = "physics"
-BUILTIN_PHYSICS_ACCURATE = "physics-accurate"
-BUILTIN_BOX2D = "box2d"
 
 
-def load_forward_model(path: str):
-    """Load ``path``: a model file, or a built-in physics model; raises ValueError with the reason.
+@dataclass(frozen=True)
+class ServerSettings:
+    """model_server's parameters; every one may change while it serves."""
 
-    ``physics`` is the pybullet physics baseline with planning settings (time step 1/120 s,
-    pusher at 0.4 m/s, 0.08 s settling, 10 solver iterations): 0.09 s for N = 150 rows against
-    1.0 s for ``physics-accurate`` (PhysicsConfig's defaults: 1/240 s, 0.1 m/s, 0.3 s, 50), and
-    2.7 mm / 2.3 degrees from it on average over the same random pushes. MPPI makes 42 model calls
-    per push at the paper's setting, so only the planning settings are usable for it.
-
-    ``box2d`` is the paper's MPPI-Box2D baseline (push_models.box2d_model): a planar Box2D push
-    with the world's nominal box and friction numbers and nothing else (not an oracle), about
-    26 ms for N = 150 rows. A box2d model fitted on data (push_train --model box2d) is a file.
-    """
-    if path == BUILTIN_BOX2D:
-        from push_models.box2d_model import Box2DConfig, Box2DModel
-        return Box2DModel(Box2DConfig.from_world_config())
-    if path in (BUILTIN_PHYSICS, BUILTIN_PHYSICS_ACCURATE):
-        from push_models.physics import PhysicsConfig, PhysicsModel
-        if path == BUILTIN_PHYSICS_ACCURATE:
-            return PhysicsModel(PhysicsConfig())
-        return PhysicsModel(PhysicsConfig(time_step=1.0 / 120.0, pusher_speed=0.4,
-                                          settle_time=0.08, solver_iterations=10))
-    from push_models.io import load_model
-    return load_model(path)
+    model_path: str = setting("", "Model file to serve (written by push_train), 'box2d' for the "
+                                  "built-in Box2D baseline, or 'physics' ('physics-accurate') "
+                                  "for the built-in pybullet physics model. Empty: no model, "
+                                  "every request is answered success=false until one is set.")
+    max_rows: int = setting(MAX_ROWS, "Largest N accepted in one request.", lo=1, hi=MAX_ROWS)
+    stats_period: float = setting(30.0, "Seconds between log lines with request rate and "
+                                        "latency (0: off).", lo=0.0)
 
 
 class ModelServer(Node):
@@ -65,21 +50,7 @@ class ModelServer(Node):
 
     def __init__(self):
         super().__init__("model_server")
-        self.declare_parameter(
-            "model_path", "", ParameterDescriptor(
-                description="Model file to serve (written by push_train), 'box2d' for the "
-                            "built-in Box2D baseline, or 'physics' ('physics-accurate') for the "
-                            "built-in pybullet physics model. "
-                            "Empty: no model, every request is answered success=false until "
-                            "one is set."))
-        self.declare_parameter(
-            "max_rows", MAX_ROWS, ParameterDescriptor(
-                description="Largest N accepted in one request.",
-                integer_range=[IntegerRange(from_value=1, to_value=MAX_ROWS, step=1)]))
-        self.declare_parameter(
-            "stats_period", 30.0, ParameterDescriptor(
-                description="Seconds between log lines with request rate and latency (0: off)."))
-
+        self.settings = declare(self, ServerSettings)
         self._model = None
         self._model_name = ""
         self._model_path = ""
@@ -88,15 +59,14 @@ class ModelServer(Node):
         self._requests = 0
         self._refused = 0
         self._stats_since = time.monotonic()
+        self._stats_timer = None
 
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self._info_pub = self.create_publisher(String, "/forward_model/info", latched)
+        self._info_pub = self.create_publisher(String, "/forward_model/info", LATCHED)
 
-        path = self.get_parameter("model_path").value
+        path = self.settings.model_path
         if path:
             try:
-                self._swap(path)
+                self._use(path, load_forward_model(path))
             except Exception as exc:  # noqa: BLE001 - a bad file must not kill the server
                 self.get_logger().error(f"could not load model_path '{path}': {exc}")
                 self._publish_info(error=str(exc))
@@ -107,14 +77,12 @@ class ModelServer(Node):
 
         self._srv = self.create_service(PredictPush, "/forward_model/predict", self._on_predict,
                                         qos_profile=PREDICT_QOS)
-        period = float(self.get_parameter("stats_period").value)
-        if period > 0:
-            self.create_timer(period, self._log_stats)
+        self._start_stats(self.settings.stats_period)
         self.get_logger().info("serving /forward_model/predict")
 
     # --- model management -----------------------------------------------------------------
-    def _swap(self, path: str) -> None:
-        model = load_forward_model(path)  # raises on a bad file; the old model stays
+    def _use(self, path: str, model) -> None:
+        """Serve ``model`` (loaded from ``path``) from the next request on."""
         with self._lock:
             self._model = model
             self._model_path = path
@@ -122,30 +90,48 @@ class ModelServer(Node):
         self.get_logger().info(f"loaded model {self._model_name}")
         self._publish_info()
 
+    def _start_stats(self, period: float) -> None:
+        if self._stats_timer is not None:
+            self.destroy_timer(self._stats_timer)
+            self._stats_timer = None
+        if period > 0:
+            self._stats_timer = self.create_timer(period, self._log_stats)
+
     def _publish_info(self, error: str = "") -> None:
         info = {"model_path": self._model_path, "loaded": self._model
                 is not None, "name": self._model_name, "error": error}
         if self._model is not None:
             try:
                 info["description"] = self._model.describe()
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:  # noqa: BLE001 - the info topic reports it, serving goes on
                 info["description_error"] = str(exc)
         self._info_pub.publish(String(data=json.dumps(info, default=str)))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "model_path":
-                if not isinstance(p.value, str) or not p.value:
-                    return SetParametersResult(successful=False,
-                                               reason="model_path must be a non-empty string")
-                try:
-                    self._swap(p.value)
-                except Exception as exc:  # noqa: BLE001
-                    reason = f"kept {self._model_name or 'no model'}: cannot load '{p.value}': {exc}"
-                    self.get_logger().error(reason)
-                    return SetParametersResult(successful=False, reason=reason)
-            elif p.name == "stats_period" and not (isinstance(p.value, float) and p.value >= 0):
-                return SetParametersResult(successful=False, reason="stats_period must be >= 0")
+        """The whole change is checked first (the settings, and a new model_path loaded);
+        only then is any of it applied, so a refused change leaves the server as it was."""
+        changed = changes(params)
+        try:
+            settings = read(self, ServerSettings, changed)
+        except (TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        model = None
+        if "model_path" in changed:
+            if not settings.model_path:
+                return SetParametersResult(successful=False,
+                                           reason="model_path must be a non-empty string")
+            try:
+                model = load_forward_model(settings.model_path)
+            except Exception as exc:  # noqa: BLE001 - any failure to load refuses the file
+                reason = (f"kept {self._model_name or 'no model'}: cannot load "
+                          f"'{settings.model_path}': {exc}")
+                self.get_logger().error(reason)
+                return SetParametersResult(successful=False, reason=reason)
+        if model is not None:
+            self._use(settings.model_path, model)
+        if settings.stats_period != self.settings.stats_period:
+            self._start_stats(settings.stats_period)
+        self.settings = settings
         return SetParametersResult(successful=True)
 
     # --- service ----------------------------------------------------------------------------
@@ -155,7 +141,7 @@ class ModelServer(Node):
         response.model_name = self._model_name
         try:
             states, actions = parse_request(request.states, request.actions,
-                                            int(self.get_parameter("max_rows").value))
+                                            self.settings.max_rows)
             with self._lock:
                 model = self._model
                 if model is None:
@@ -200,6 +186,5 @@ class ModelServer(Node):
 
 def main(args=None):
     set_torch_threads()
-    rclpy.init(args=args)
-    node = ModelServer()
-    spin(node, num_threads=1)  # one request at a time: the model is not shared across threads
+    # One request at a time: the model is not shared across threads.
+    return run_node(ModelServer, "model_server", num_threads=1, args=args)

@@ -2,7 +2,7 @@
 
 Each prediction simulates the push of the box alone on a plane (no arm): a kinematic pusher (a
 vertical cylinder held by a fixed constraint whose pivot is moved every step) starts
-``standoff`` before the contact point given by push_sim.geometry.push_stroke_world, moves
+``standoff`` before the contact point given by push_common.geometry.push_stroke_world, moves
 ``standoff + push_length`` along the push direction at ``pusher_speed``, stops, and the box
 settles for ``settle_time``. The box's end pose gives the next state.
 
@@ -12,11 +12,11 @@ and reused (the pool grows when a call needs more); before each call the used bo
 clear and collision detection is run, which empties their contact manifolds, so no answer
 depends on what a slot simulated before. The grid lies inside [64, 128)^2 m, one floating-point
 binade, so a row's answer is bit-for-bit the same in every slot: a batch of N gives exactly the
-answers of N single calls (test/test_models_physics.py), for up to (64 / spacing)^2 = 1024 rows
+answers of N single calls (test/unit/test_models_physics.py), for up to (64 / spacing)^2 = 1024 rows
 at the default spacing. A push is invariant under planar rigid
 motions of the scene (the table is uniform), so every row is simulated with the box at its
 slot's origin and yaw 0, and the resulting box-frame change is applied to the given state
-(push_sim.geometry.apply_delta_box). The regression target of the learned models is that same
+(push_common.geometry.apply_delta_box). The regression target of the learned models is that same
 box-frame change.
 
 Friction: Bullet multiplies the two bodies' lateral friction coefficients. The plane has 1.0,
@@ -31,16 +31,15 @@ standard deviation over the K results (box frame, rotated to the world as in
 base.delta_box_to_world) are returned. That spread comes from not knowing the physical
 parameters, so it is reported as epistemic (sigma_epistemic = sigma).
 
-Cost (bench/bench_models.py, 2-core machine under load average 2-4): linear in N*K, about
-6-7 ms of CPU per simulated push (240 Bullet steps: 0.7 s of pushing plus 0.3 s of settling at
-240 Hz); N=1 takes ~6 ms per call, N=150 ~1 s per call. Far too slow for MPPI's 42 calls per
-control step at N=150; fine for evaluation and for planners with few samples.
+Cost: linear in N*K; every row is a whole simulated push (240 Bullet steps at the defaults:
+0.7 s of pushing plus 0.3 s of settling at 240 Hz). At the defaults it is too slow for MPPI's
+T (L + 1) calls per control step at N = 150 (bench/bench_models.py; bench/RESULTS.md); the
+planning settings of push_models.io.load_forward_model("physics") are the usable ones.
 
-Shapes (STYLE 6): N rows, K samples, nx = nu = 3.
+Shapes: N rows, K samples, nx = nu = 3.
 """
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -51,31 +50,18 @@ import pybullet
 import torch
 from pybullet_utils.bullet_client import BulletClient
 
-from push_models.base import (DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, Prediction,
-                              check_config, check_predict_rows, config_from_dict,
-                              scalar_uncertainty)
-from push_sim.geometry import apply_delta_box, push_stroke_world, rotation, wrap_angle
+from push_common.geometry import push_stroke_world, wrap_angle
+from push_models.base import EngineConfig, EngineModel
 
 _LOG = logging.getLogger(__name__)
 
 
 @dataclass
-class PhysicsConfig:
-    """Parameters of a :class:`PhysicsModel` (defaults match the simulated world).
+class PhysicsConfig(EngineConfig):
+    """Parameters of a :class:`PhysicsModel` (defaults match the simulated world); the shared
+    fields are push_models.base.EngineConfig's."""
 
-    Lengths in metres, masses kg, times s, friction coefficients dimensionless.
-    """
-
-    box_size: tuple = (0.16, 0.10, 0.08)
-    box_mass: float = 0.4
-    box_friction: float = 0.4
-    pusher_friction: float = 0.3
-    pusher_radius: float = 0.01
-    push_length: float = 0.05
-    standoff: float = 0.02
     pusher_speed: float = 0.1
-    time_step: float = 1.0 / 240.0
-    settle_time: float = 0.3
     solver_iterations: int = 50
     pusher_max_force: float = 200.0
     spacing: float = 2.0
@@ -83,27 +69,9 @@ class PhysicsConfig:
     friction_spread: float = 0.3
     contact_sigma: float = 0.05
     seed: int = 0
-    angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
 
-    def __post_init__(self):
-        self.box_size = tuple(float(v) for v in self.box_size)
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise ValueError naming the bad field and value."""
-        checks = [
-            ("box_size", len(self.box_size) == 3 and all(v > 0 for v in self.box_size),
-             "three sizes > 0"),
-            ("box_mass", self.box_mass > 0, "> 0"),
-            ("box_friction", self.box_friction > 0, "> 0"),
-            ("pusher_friction", self.pusher_friction >= 0, ">= 0"),
-            ("pusher_radius", 0 < self.pusher_radius < min(self.box_size[:2]) / 2,
-             "> 0 and below half the smaller box side"),
-            ("push_length", self.push_length > 0, "> 0"),
-            ("standoff", self.standoff >= 0, ">= 0"),
-            ("pusher_speed", self.pusher_speed > 0, "> 0"),
-            ("time_step", 0 < self.time_step <= 0.05, "in (0, 0.05]"),
-            ("settle_time", self.settle_time >= 0, ">= 0"),
+    def checks(self) -> list:
+        return super().checks() + [
             ("solver_iterations", self.solver_iterations >= 1, ">= 1"),
             ("pusher_max_force", self.pusher_max_force > 0, "> 0"),
             ("spacing", self.spacing > 2 * (max(self.box_size[:2]) + self.push_length
@@ -111,21 +79,14 @@ class PhysicsConfig:
             ("uncertainty_samples", self.uncertainty_samples >= 0, ">= 0"),
             ("friction_spread", 0 <= self.friction_spread < 1, "in [0, 1)"),
             ("contact_sigma", self.contact_sigma >= 0, ">= 0"),
-            ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
         ]
-        check_config(self, checks)
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["box_size"] = list(self.box_size)
-        return d
 
     @classmethod
     def from_world_config(cls, world=None, **overrides) -> "PhysicsConfig":
-        """The box, friction and stepping numbers of a push_sim.config.WorldConfig (default
+        """The box, friction and stepping numbers of a push_common.world_config.WorldConfig (default
         one), so that the physics model and the simulated world agree; ``overrides`` win."""
         if world is None:
-            from push_sim.config import WorldConfig
+            from push_common.world_config import WorldConfig
             world = WorldConfig()
         values = dict(box_size=tuple(world.box_size), box_mass=world.box_mass,
                       box_friction=world.box_table_friction,
@@ -135,12 +96,9 @@ class PhysicsConfig:
         values.update(overrides)
         return cls(**values)
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "PhysicsConfig":
-        return config_from_dict(cls, d)
 
 
-class PhysicsModel(ForwardModel):
+class PhysicsModel(EngineModel):
     """pybullet push simulation as a forward model (module docstring).
 
     Args:
@@ -149,15 +107,12 @@ class PhysicsModel(ForwardModel):
     """
 
     model_type = "physics"
+    config_class = PhysicsConfig
+    epistemic_variance = True  # the spread over sampled frictions and contacts
 
     def __init__(self, config: Optional[PhysicsConfig] = None,
                  rng: Optional[np.random.Generator] = None):
-        self.config = config if config is not None else PhysicsConfig()
-        if not isinstance(self.config, PhysicsConfig):
-            raise TypeError(f"config must be a PhysicsConfig, got {type(self.config).__name__}")
-        self.config.validate()
-        self.angle_length_scale = float(self.config.angle_length_scale)
-        self.metadata: dict = {}
+        self._take_config(config)
         self.rng = rng if rng is not None else np.random.default_rng(self.config.seed)
         self._client = None
         self._boxes: list = []
@@ -331,20 +286,6 @@ class PhysicsModel(ForwardModel):
         v = torch.as_tensor(var, dtype=states.dtype)
         return m, v, v.clone()
 
-    def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
-        """Next states (ForwardModel). states, actions [N, 3] tensors; runs on the CPU."""
-        check_predict_rows(states, actions)
-        s = states.detach().cpu().double().numpy()
-        mean, var = self.predict_delta_numpy(s, actions.detach().cpu().double().numpy())
-        nxt = apply_delta_box(s, mean)
-        R = rotation(s[:, 2])
-        wvar = np.column_stack([R[:, 0, 0] ** 2 * var[:, 0] + R[:, 0, 1] ** 2 * var[:, 1],
-                                R[:, 1, 0] ** 2 * var[:, 0] + R[:, 1, 1] ** 2 * var[:, 1],
-                                var[:, 2]])
-        sigma = torch.as_tensor(np.sqrt(wvar), dtype=states.dtype, device=states.device)
-        return Prediction(torch.as_tensor(nxt, dtype=states.dtype, device=states.device), sigma,
-                          sigma.clone(), scalar_uncertainty(sigma, self.angle_length_scale))
-
     def close(self) -> None:
         """Disconnect the pybullet client (the model reconnects on the next prediction)."""
         if self._client is not None:
@@ -360,18 +301,6 @@ class PhysicsModel(ForwardModel):
     def __del__(self):
         try:
             self.close()
-        except Exception:  # interpreter shutdown: pybullet may already be gone
+        except Exception:  # noqa: BLE001 - at interpreter shutdown pybullet may be gone already
             pass
 
-    # ------------------------------------------------------------------ persistence
-    def state_for_save(self):
-        return self.config.to_dict(), {}
-
-    @classmethod
-    def from_saved(cls, config: dict, tensors: dict) -> "PhysicsModel":
-        return cls(PhysicsConfig.from_dict(config))
-
-    def describe(self) -> dict:
-        d = super().describe()
-        d.update(config=self.config.to_dict(), metadata=self.metadata)
-        return d

@@ -46,13 +46,15 @@ def parse_request(states, actions, max_rows: int = MAX_ROWS):
         rows = np.flatnonzero(bad_s | bad_a)
         raise RequestError(
             f"non-finite values in {rows.size} row(s), first at row {int(rows[0])}: "
-            f"state {s.reshape(n, 3)[rows[0]].tolist()}, action {a.reshape(n, 3)[rows[0]].tolist()}")
+            f"state {s.reshape(n, 3)[rows[0]].tolist()}, "
+            f"action {a.reshape(n, 3)[rows[0]].tolist()}")
     big = (np.abs(s.reshape(n, 3)) > MAX_ABS).any(1) | (np.abs(a.reshape(n, 3)) > MAX_ABS).any(1)
     if big.any():
         rows = np.flatnonzero(big)
         raise RequestError(
             f"values beyond +-{MAX_ABS:g} in {rows.size} row(s), first at row {int(rows[0])}: "
-            f"state {s.reshape(n, 3)[rows[0]].tolist()}, action {a.reshape(n, 3)[rows[0]].tolist()}")
+            f"state {s.reshape(n, 3)[rows[0]].tolist()}, "
+            f"action {a.reshape(n, 3)[rows[0]].tolist()}")
     return s.reshape(n, 3), a.reshape(n, 3)
 
 

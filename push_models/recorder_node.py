@@ -6,10 +6,10 @@ rosbags (push_models.bags.BagWriter, rosbag2 version 9) and flushes them to disk
 ``flush_period`` seconds, so a SIGKILL loses at most that much. SIGINT or SIGTERM closes a
 complete bag (metadata.yaml, MCAP summary) and logs received and written counts per topic.
 
-Parameters (defaults from push_models.bags.RecorderConfig):
-    topics (string[]), output (string), storage ("mcap" | "sqlite3"), compression ("none" |
-    "zstd"), max_file_size (bytes),
-    max_file_duration (s), flush_period (s), topic_scan_period (s), qos_depth.
+Parameters: the fields of :class:`RecorderConfig`, with their descriptions and ranges.
+``flush_period`` and ``topic_scan_period`` can be changed while recording; the others are fixed
+when the recorder starts (a change of them is refused). A change is validated whole before any of
+it is applied.
 
 QoS: per topic, chosen from the publishers' offered QoS as rosbag2 does: RELIABLE if every
 publisher is reliable (else BEST_EFFORT), TRANSIENT_LOCAL if every publisher is (else VOLATILE),
@@ -17,30 +17,67 @@ KEEP_LAST ``qos_depth``. The offered profiles are stored in the bag.
 
 Publishes ``~/status`` (diagnostic_msgs/DiagnosticStatus, e.g. /recorder/status) after every
 flush: level OK or ERROR, the bag path, received and written counts and matched publishers per
-topic. It is the
-recorder's heartbeat: collector_node pauses its pushes when it stops.
+topic. It is the recorder's heartbeat: collector_node pauses its pushes when it stops.
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
-import signal
-import threading
 import time
 from collections import Counter
 from datetime import datetime
 from pathlib import Path
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from push_models.bags import BagError, BagWriter, RecorderConfig, qos_record
+from push_common.ros_params import changes, declare, names, replace_from
+from push_common.runtime import run_node
+from push_common.settings import check_settings, setting
+from push_models.bags import COMPRESSIONS, STORAGES, BagError, BagWriter, check_storage, qos_record
+
+
+@dataclasses.dataclass(frozen=True)
+class RecorderConfig:
+    """Settings of ``recorder_node``: each field is one of its ROS parameters."""
+
+    #: Topics to record (a string array, declared by the node: settings hold numbers only).
+    topics: tuple = ("/push_command", "/push_result", "/box/pose")
+    output: str = setting("", "bag directory to create (must not exist); empty: "
+                              "bags/push_<date>_<time> in the working directory")
+    storage: str = setting("mcap", "storage plugin: mcap (Jazzy's default) or sqlite3",
+                           choices=STORAGES)
+    compression: str = setting("none", "none, or zstd (MCAP chunk compression; mcap storage "
+                                       "only)", choices=COMPRESSIONS)
+    max_file_size: int = setting(0, "split: bytes per data file (0: no split by size)",
+                                 lo=0, hi=2**62)
+    max_file_duration: float = setting(0.0, "split: seconds of messages per data file (0: no "
+                                            "split by time)", lo=0.0, hi=1e9)
+    flush_period: float = setting(0.5, "seconds between flushes to disk: at most this much is "
+                                       "lost on SIGKILL", lo=0.01, hi=1.0)
+    topic_scan_period: float = setting(1.0, "seconds between scans of the graph for topics to "
+                                            "record", lo=0.05, hi=60.0)
+    qos_depth: int = setting(1000, "subscription queue depth (KEEP_LAST)", lo=1, hi=100000)
+
+    def __post_init__(self):
+        """Raise ValueError (or TypeError) naming the bad value."""
+        topics = self.topics
+        if isinstance(topics, str) or not topics or \
+                not all(isinstance(t, str) and t.strip() for t in topics):
+            raise ValueError(f"topics must be a non-empty list of topic names, got {topics!r}")
+        object.__setattr__(self, "topics", tuple(topics))
+        check_settings(self)
+        check_storage(self.storage, self.compression)
+
+
+#: The parameters that can change while recording (the others are read once, at the start).
+LIVE = ("flush_period", "topic_scan_period")
+TOPICS_DOC = ("topics to record (absolute names); ones that appear later are picked up by the "
+              "topic scan")
 
 
 def message_class(msgtype: str):
@@ -58,43 +95,10 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__("recorder")
-        cfg = RecorderConfig()
-        ro = dict(read_only=True)
-        self.declare_parameter("topics", list(cfg.topics), ParameterDescriptor(
-            description="topics to record (absolute names); ones that appear later are picked "
-                        "up by the topic scan", **ro))
-        self.declare_parameter("output", cfg.output, ParameterDescriptor(
-            description="bag directory to create (must not exist); empty: "
-                        "bags/push_<date>_<time> in the working directory", **ro))
-        self.declare_parameter("storage", cfg.storage, ParameterDescriptor(
-            description="storage plugin: mcap (Jazzy's default) or sqlite3", **ro))
-        self.declare_parameter("compression", cfg.compression, ParameterDescriptor(
-            description="none, or zstd (MCAP chunk compression; mcap storage only)", **ro))
-        self.declare_parameter("max_file_size", cfg.max_file_size, ParameterDescriptor(
-            description="split: bytes per data file (0: no split by size)",
-            integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)], **ro))
-        self.declare_parameter("max_file_duration", cfg.max_file_duration, ParameterDescriptor(
-            description="split: seconds of messages per data file (0: no split by time)",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)], **ro))
-        self.declare_parameter("flush_period", cfg.flush_period, ParameterDescriptor(
-            description="seconds between flushes to disk: at most this much is lost on SIGKILL",
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1.0)]))
-        self.declare_parameter("topic_scan_period", cfg.topic_scan_period, ParameterDescriptor(
-            description="seconds between scans of the graph for topics to record",
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
-        self.declare_parameter("qos_depth", cfg.qos_depth, ParameterDescriptor(
-            description="subscription queue depth (KEEP_LAST)",
-            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)], **ro))
-
-        gp = self.get_parameter
-        cfg = RecorderConfig(
-            topics=tuple(gp("topics").value or ()), output=gp("output").value,
-            storage=gp("storage").value, compression=gp("compression").value,
-            max_file_size=gp("max_file_size").value,
-            max_file_duration=gp("max_file_duration").value,
-            flush_period=gp("flush_period").value,
-            topic_scan_period=gp("topic_scan_period").value, qos_depth=gp("qos_depth").value)
-        cfg.validate()  # ValueError: main() logs it and exits 2
+        self.declare_parameter("topics", list(RecorderConfig.topics),
+                               ParameterDescriptor(description=TOPICS_DOC, read_only=True))
+        cfg = declare(self, RecorderConfig)  # ValueError/TypeError: main() logs it, exits 2
+        cfg = dataclasses.replace(cfg, topics=tuple(self.get_parameter("topics").value or ()))
         self.cfg = cfg
         self.wanted = [self._absolute(t) for t in cfg.topics]
         output = cfg.output or f"bags/push_{datetime.now():%Y%m%d_%H%M%S}"
@@ -129,22 +133,24 @@ class RecorderNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if p.name == "flush_period" and not 0.01 <= float(p.value) <= 1.0:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"flush_period must be in [0.01, 1.0] s, got {p.value}")
-            if p.name == "topic_scan_period" and not 0.05 <= float(p.value) <= 60.0:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"topic_scan_period must be in [0.05, 60] s, got {p.value}")
-        for p in params:
-            if p.name == "flush_period":
-                self._flush_timer.cancel()
-                self._flush_timer = self.create_timer(float(p.value), self._flush)
-            elif p.name == "topic_scan_period":
-                self._scan_timer.cancel()
-                self._scan_timer = self.create_timer(float(p.value), self._scan)
+        """Validate the whole change, then apply it: only the periods change while recording."""
+        changed = changes(params)
+        fixed = [n for n in names(RecorderConfig) if n in changed and n not in LIVE]
+        if fixed:
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(fixed)}: fixed when the recorder starts; only {', '.join(LIVE)} "
+                f"change while recording"))
+        try:
+            cfg = replace_from(self.cfg, changed)
+        except (TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if cfg.flush_period != self.cfg.flush_period:
+            self._flush_timer.cancel()
+            self._flush_timer = self.create_timer(cfg.flush_period, self._flush)
+        if cfg.topic_scan_period != self.cfg.topic_scan_period:
+            self._scan_timer.cancel()
+            self._scan_timer = self.create_timer(cfg.topic_scan_period, self._scan)
+        self.cfg = cfg
         return SetParametersResult(successful=True)
 
     # -- discovery -----------------------------------------------------------------------------
@@ -202,7 +208,7 @@ class RecorderNode(Node):
         self.handled += 1
         try:
             self.writer.write(topic, self.get_clock().now().nanoseconds, data)
-        except Exception as exc:  # a full disk or a closed bag must not end the node
+        except Exception as exc:  # noqa: BLE001 - a full disk must not end it
             self.write_errors[topic] += 1
             self.get_logger().error(f"{topic}: message not written: {exc}",
                                     throttle_duration_sec=5.0)
@@ -211,7 +217,7 @@ class RecorderNode(Node):
         try:
             self.writer.flush()
             flushed = True
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - reported; recording goes on
             flushed = False
             self.get_logger().error(f"flush of {self.writer.path} failed: {exc}",
                                     throttle_duration_sec=5.0)
@@ -238,6 +244,12 @@ class RecorderNode(Node):
                                    value=str(sub.get_publisher_count() if sub else 0))]
         self._status_pub.publish(st)
 
+    def shutdown(self) -> int:
+        """Take what already arrived, close the bag and log the counts; 0 if every received
+        message was written."""
+        _drain(self.executor, self)
+        return self.finish()
+
     def finish(self) -> int:
         """Close the bag and log the counts; 0 if every received message was written."""
         if self.writer.closed:
@@ -247,7 +259,7 @@ class RecorderNode(Node):
         self._subs = {}
         try:
             path = self.writer.close()
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - logged, exit status 1
             self.get_logger().error(f"closing {self.writer.path} failed: {exc}")
             return 1
         ok = True
@@ -271,33 +283,9 @@ def _drain(executor, node: RecorderNode, limit_s: float = 1.0) -> None:
 
 
 def main(args=None):
-    # Our own SIGINT/SIGTERM handlers: the node stops between callbacks, never inside one, and
-    # closes the bag.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        node = RecorderNode()
-    except (ValueError, BagError) as exc:
-        rclpy.logging.get_logger("recorder").fatal(f"not started: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    rc = 0
-    try:
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        _drain(executor, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rc = node.finish()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    # The bag is closed between callbacks, never inside one (spin calls shutdown after the loop).
+    return run_node(RecorderNode, "recorder", num_threads=1, args=args,
+                    errors=(ValueError, TypeError, ParameterException, BagError))
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from push_sim.geometry import apply_delta_box, contact_point_box, wrap_angle
+from push_common.geometry import apply_delta_box, contact_point_box, wrap_angle
 
 BOX_SIZE_XY = (0.16, 0.10)
 

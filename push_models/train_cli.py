@@ -87,7 +87,11 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
     return train, val, test, info
 
 
-def _progress_bar(total: int, desc: str):
+def _with_progress(train_fn, train: Transitions, config, total: int, desc: str, progress: bool):
+    """``train_fn(states, actions, next_states, config, progress=...)`` with a tqdm bar of
+    ``total`` epochs (when ``progress``), closed also when training raises."""
+    if not progress:
+        return train_fn(train.states, train.actions, train.next_states, config, progress=None)
     from tqdm import tqdm
     bar = tqdm(total=total, desc=desc, unit="epoch", dynamic_ncols=True,
                disable=not sys.stderr.isatty() and total < 1)
@@ -96,7 +100,10 @@ def _progress_bar(total: int, desc: str):
         bar.update(1)
         if epoch % 10 == 0 or epoch == total:
             bar.set_postfix(loss=f"{loss:.4f}")
-    return bar, update
+    try:
+        return train_fn(train.states, train.actions, train.next_states, config, progress=update)
+    finally:
+        bar.close()
 
 
 def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
@@ -107,7 +114,7 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
     """Train an ``emdn`` or ``gp``, or fit a ``box2d`` model's friction and torque factor, on
     ``train``; returns (model, history). For box2d, ``epochs`` caps the Nelder-Mead
     simulations after the grid (default 40), the push length is the data's median and the
-    history is the fit record (push_models.box2d_model.fit_box2d).
+    history is the fit record (push_models.box2d_fit.fit_box2d).
 
     With ``validation`` transitions, an emdn's or gp's sigma is calibrated on them
     (push_models.calibration.calibrate with ``calibration_method``; skipped, with the reason in
@@ -144,28 +151,19 @@ def _train_model(kind, train, epochs, seed, members, hidden, batch_size, adversa
         if prior_scale is not None:
             kw["prior_scale"] = float(prior_scale)
         config = EMDNConfig(**kw)
-        bar, update = _progress_bar(config.epochs, "E-MDN") if progress else (None, None)
-        try:
-            return training.train_emdn(train.states, train.actions, train.next_states, config,
-                                       progress=update)
-        finally:
-            if bar is not None:
-                bar.close()
+        return _with_progress(training.train_emdn, train, config, config.epochs, "E-MDN",
+                              progress)
     if kind == "gp":
         from push_models.gp import GPConfig
         kw = {"seed": seed}
         if epochs is not None:
             kw["training_iters"] = epochs
         config = GPConfig(**kw)
-        bar, update = _progress_bar(config.training_iters, "GP") if progress else (None, None)
-        try:
-            return training.train_gp(train.states, train.actions, train.next_states, config,
-                                     progress=update)
-        finally:
-            if bar is not None:
-                bar.close()
+        return _with_progress(training.train_gp, train, config, config.training_iters, "GP",
+                              progress)
     if kind == "box2d":
-        from push_models.box2d_model import Box2DConfig, fit_box2d
+        from push_models.box2d_fit import fit_box2d
+        from push_models.box2d_model import Box2DConfig
         if len(train) < 2:
             raise CliError(f"box2d: only {len(train)} training transitions, need >= 2")
         config = Box2DConfig.from_world_config(push_length=float(np.median(train.push_length)))
@@ -235,7 +233,8 @@ def train_main(argv=None) -> int:
             try:
                 hidden = [int(v) for v in args.hidden.split(",")]
             except ValueError:
-                raise CliError(f"--hidden {args.hidden!r}: expected integers like 20,20,20")
+                raise CliError(f"--hidden {args.hidden!r}: expected integers like 20,20,20") \
+                    from None
         out = Path(args.out)
         if not out.parent.exists():
             raise CliError(f"--out {out}: folder {out.parent} does not exist")
@@ -300,7 +299,7 @@ def eval_main(argv=None) -> int:
     try:
         train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True)
         data = test if args.split == "test" else Transitions.concat([train, val, test])
-        from push_models.model_server import load_forward_model
+        from push_models.io import load_forward_model
         results = {}
         print(f"{len(data)} transitions ({args.split}) from {', '.join(args.bags)}")
         print(HEADER)

@@ -10,44 +10,67 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import (IntegerRange, Parameter, ParameterDescriptor, ParameterType,
-                                ParameterValue)
+from rcl_interfaces.msg import (
+    Parameter,
+    ParameterDescriptor,
+    ParameterType,
+    ParameterValue,
+    SetParametersResult,
+)
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from push_planner.node_main import spin
-from push_models.base import set_torch_threads
+from push_common.ros_params import changes, declare, read
+from push_common.runtime import run_node
+from push_common.settings import setting
 from push_interfaces.msg import PushResult
+from push_models.base import set_torch_threads
 from push_models.dataset import Transitions, skip_reason
+
+
+@dataclass(frozen=True)
+class TrainerSettings:
+    """trainer_node's parameters (and ``hidden``, a list of any length: HIDDEN)."""
+
+    model_type: str = setting("emdn", "Which model to train: 'emdn' or 'gp'.",
+                              choices=("emdn", "gp"))
+    output: str = setting("model.pt", "Model file to write.")
+    train_every: int = setting(0, "Train after this many new transitions (0: only on "
+                                  "/trainer/train).", lo=0, hi=10**9)
+    min_transitions: int = setting(10, "Refuse to train on fewer transitions.", lo=3, hi=10**9)
+    epochs: int = setting(3000, "E-MDN epochs (paper: 3000) or GP iterations.", lo=1, hi=10**7)
+    members: int = setting(10, "E-MDN ensemble size M.", lo=1)
+    seed: int = setting(0, "Training seed.", lo=0)
+    model_server: str = setting("model_server", "Node whose model_path is set after training "
+                                                "('': none); read at start-up.")
+
+
+HIDDEN = ParameterDescriptor(description="E-MDN hidden layer sizes, one integer >= 1 per layer.")
+
+
+def hidden_sizes(value) -> list[int]:
+    """The ``hidden`` parameter as layer sizes; ValueError unless integers >= 1."""
+    sizes = list(value or [])
+    if not sizes or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1
+                            for v in sizes):
+        raise ValueError(f"hidden must be one or more integers >= 1, got {sizes}")
+    return sizes
 
 
 class TrainerNode(Node):
     def __init__(self):
         super().__init__("trainer_node")
-        p = self.declare_parameter
-        p("model_type", "emdn", ParameterDescriptor(description="'emdn' or 'gp'."))
-        p("output", "model.pt", ParameterDescriptor(description="Model file to write."))
-        p("train_every", 0, ParameterDescriptor(
-            description="Train after this many new transitions (0: only on /trainer/train).",
-            integer_range=[IntegerRange(from_value=0, to_value=10**9, step=1)]))
-        p("min_transitions", 10, ParameterDescriptor(
-            description="Refuse to train on fewer transitions.",
-            integer_range=[IntegerRange(from_value=3, to_value=10**9, step=1)]))
-        p("epochs", 3000, ParameterDescriptor(
-            description="E-MDN epochs (paper: 3000) or GP iterations.",
-            integer_range=[IntegerRange(from_value=1, to_value=10**7, step=1)]))
-        p("members", 10, ParameterDescriptor(description="E-MDN ensemble size M."))
-        p("hidden", [20, 20, 20], ParameterDescriptor(description="E-MDN hidden layer sizes."))
-        p("seed", 0, ParameterDescriptor(description="Training seed."))
-        p("model_server", "model_server", ParameterDescriptor(
-            description="Node whose model_path is set after training ('' : none)."))
+        self.settings = declare(self, TrainerSettings)
+        self.declare_parameter("hidden", [20, 20, 20], HIDDEN)
+        self.hidden = hidden_sizes(self.get_parameter("hidden").value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._lock = threading.Lock()
         self._rows: list = []
         self._seen: set = set()
@@ -60,10 +83,24 @@ class TrainerNode(Node):
         self.create_subscription(PushResult, "/push_result", self._on_result, qos,
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Trigger, "/trainer/train", self._on_train, callback_group=cb)
-        server = self.get_parameter("model_server").value
+        server = self.settings.model_server
         self._param_client = self.create_client(
             SetParameters, f"/{server}/set_parameters", callback_group=cb) if server else None
         self.get_logger().info("trainer_node: collecting /push_result; call /trainer/train")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Checked whole before any of it applies; the next training uses the new values."""
+        changed = changes(params)
+        if "model_server" in changed:
+            return SetParametersResult(successful=False,
+                                       reason="model_server can only be set at start-up")
+        try:
+            settings = read(self, TrainerSettings, changed)
+            hidden = hidden_sizes(changed["hidden"]) if "hidden" in changed else self.hidden
+        except (TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.settings, self.hidden = settings, hidden
+        return SetParametersResult(successful=True)
 
     def _on_result(self, msg: PushResult) -> None:
         reason = skip_reason(msg, None)
@@ -81,7 +118,7 @@ class TrainerNode(Node):
                                list(msg.pose_after), msg.command.push_length,
                                key[0] * 10**9 + key[1], key[2]))
             self._since_training += 1
-            every = int(self.get_parameter("train_every").value)
+            every = self.settings.train_every
             due = every > 0 and self._since_training >= every
         if due:
             threading.Thread(target=self._train, daemon=True).start()
@@ -104,7 +141,8 @@ class TrainerNode(Node):
             return False, "training already running"
         try:
             data = self.transitions()
-            need = int(self.get_parameter("min_transitions").value)
+            cfg, hidden = self.settings, list(self.hidden)
+            need = cfg.min_transitions
             if len(data) < need:
                 return False, f"only {len(data)} transitions (need {need}); skipped: " \
                               f"{self._skipped}"
@@ -113,21 +151,20 @@ class TrainerNode(Node):
             from push_models.io import save_model
             from push_models.train_cli import SPLIT, train_model
             from push_models.training import evaluate
-            seed = int(self.get_parameter("seed").value)
+            seed = cfg.seed
             train, val, test = data.split(SPLIT, seed=seed)
             if len(test) == 0:
                 test = train
-            kind = self.get_parameter("model_type").value
+            kind = cfg.model_type
             t0 = time.perf_counter()
             self.get_logger().info(f"training {kind} on {len(train)} transitions")
             # calibrated on the validation part as push_train does (skipped, and said so in
             # the file's metadata, while there are too few validation transitions)
             model, history = train_model(
-                kind, train, int(self.get_parameter("epochs").value), seed,
-                int(self.get_parameter("members").value),
-                list(self.get_parameter("hidden").value), progress=False, validation=val)
+                kind, train, cfg.epochs, seed, cfg.members, hidden, progress=False,
+                validation=val)
             metrics = evaluate(model, test.states, test.actions, test.next_states)
-            out = Path(self.get_parameter("output").value).resolve()
+            out = Path(cfg.output).resolve()
             out.parent.mkdir(parents=True, exist_ok=True)
             save_model(model, out, metadata={
                 "source": "trainer_node /push_result stream", "transitions": len(data),
@@ -165,6 +202,4 @@ class TrainerNode(Node):
 
 def main(args=None):
     set_torch_threads()
-    rclpy.init(args=args)
-    node = TrainerNode()
-    spin(node, num_threads=3)
+    return run_node(TrainerNode, "trainer_node", num_threads=3, args=args)

@@ -3,7 +3,7 @@
 Inputs everywhere are transitions ``(states [n, 3], actions [n, 3], next_states [n, 3])``
 (world-frame states ``[x, y, theta]``, box-frame actions ``[direction_x, direction_y,
 contact]``), as numpy arrays or tensors. The models learn the box-frame change
-``push_sim.geometry.state_delta_box(states, next_states)``.
+``push_common.geometry.state_delta_box(states, next_states)``.
 """
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from typing import Callable, Optional
 import numpy as np
 import torch
 
+from push_common.geometry import state_delta_box, wrap_angle
 from push_models.base import ForwardModel
 from push_models.emdn import EMDNConfig, EnsembleMDN
-from push_sim.geometry import state_delta_box, wrap_angle
 
 # push_models.gp (gpytorch) is imported by train_gp only: E-MDN users do not pay its import.
 

@@ -1,6 +1,6 @@
-"""Low-uncertainty path optimisation, the paper's Algorithm 2 (STOMP-like; pure numpy).
+"""Low-uncertainty path optimisation, the paper's Algorithm 2 (STOMP-like; pure).
 
-Shapes (STYLE 6): T waypoints (start and goal included), N samples per iteration, [..., 2] points
+Shapes: T waypoints (start and goal included), N samples per iteration, [..., 2] points
 ``(x, y)`` in the world frame, metres.
 
 The problem (Eq. sigma_cost)::
@@ -14,7 +14,7 @@ over the interior waypoints ``x_1 .. x_{T-2}`` of a path whose ends are the star
     dx[n, i]  ~ N(0, noise_std^2 I_2)                 i = 1 .. T-2,  n = 1 .. N
     x[n, i]   = clip(x_i + dx[n, i])                  (state constraints)
     S[n]      = cost of sample path n
-    w[n]      = weights(S)                            Eq. pi_weight
+    w[n]      = weights(S)                            Eq. pi_weight (push_planner.path_integral)
     x_i       = clip(x_i + sum_n w[n] (x[n, i] - x_i))   Eq. pi_delta_x, effective perturbation
 
 Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
@@ -33,6 +33,8 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   perturbation with less of the other waypoints' noise and converges in fewer iterations.
   Temperature as in push_planner.mppi: ``"normalised"`` (h (S - S_min) / (S_max - S_min), the
   default, with PI^2's typical h = 10) or ``"softmax"`` (S / h).
+* Cost terms: the sum of push_planner.critics' :class:`UncertaintyCost` (Eq. sigma_cost) and,
+  with ``smoothness_weight`` > 0, :class:`SmoothnessCost`.
 * Smoothness (``smoothness_weight`` > 0, default 0 = the paper): adds
   ``smoothness_weight * sum_i |x_{i+1} - 2 x_i + x_{i-1}|^2`` (squared second differences,
   m^2) to S. Without it nothing in the cost holds the waypoints apart or in order: they may
@@ -49,19 +51,20 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
 from __future__ import annotations
 
 import logging
-import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
+import torch
+
+from push_planner.config import PathOptimizerConfig
+from push_planner.critics import Critic, Rollouts, SmoothnessCost, UncertaintyCost, total_terms
+from push_planner.path_integral import path_integral_weights
 
 logger = logging.getLogger(__name__)
 
 CostFn = Callable[[np.ndarray], np.ndarray]
 _OUTSIDE = ("edge", "inf")
-_SCALINGS = ("mean", "sum")
-_WEIGHTINGS = ("path", "cost_to_go")
-_TEMPERATURE_MODES = ("normalised", "softmax")
 
 
 class Heatmap:
@@ -101,16 +104,6 @@ class Heatmap:
         y = np.asarray(ys, dtype=float)
         X, Y = np.meshgrid(x, y)
         return cls(np.asarray(fn(np.stack([X, Y], -1)), dtype=float), x, y, outside)
-
-    @property
-    def lower(self) -> np.ndarray:
-        """[2] (x, y) of the map's lower-left corner."""
-        return np.array([self.xs[0], self.ys[0]])
-
-    @property
-    def upper(self) -> np.ndarray:
-        """[2] (x, y) of the map's upper-right corner."""
-        return np.array([self.xs[-1], self.ys[-1]])
 
     def __call__(self, xy) -> np.ndarray:
         """Bilinear sigma at points ``xy`` [..., 2] -> [...] (float64)."""
@@ -165,86 +158,6 @@ def heatmap_from_model(model, workspace: Sequence[float], cell_size: float,
 
 
 @dataclass
-class PathOptimizerConfig:
-    """Parameters of :func:`optimise_path` (module docstring for the choices).
-
-    Attributes:
-        num_waypoints: T, waypoints including start and goal (>= 3).
-        num_samples: N, sampled paths per iteration (>= 1).
-        alpha: the positive constant multiplying the cost.
-        noise_std: standard deviation of the waypoint perturbations (m, > 0).
-        epsilon: threshold of the cost change that stops the optimisation (>= 0).
-        patience: consecutive iterations under epsilon before stopping (>= 1).
-        max_iterations: iteration cap (>= 0).
-        x_min, x_max: (x, y) workspace bounds (m), x_min < x_max.
-        smoothness_weight: weight of the squared second differences (>= 0; 0 = the paper).
-        temperature: h (> 0).
-        temperature_mode: "normalised" or "softmax" (as in push_planner.mppi).
-        weighting: "path" or "cost_to_go".
-        cost_scaling: "mean" (alpha / P sum) or "sum" (alpha sum).
-        densify: extra sigma checks inside each segment (>= 0).
-    """
-
-    num_waypoints: int = 20
-    num_samples: int = 30
-    alpha: float = 1.0
-    noise_std: float = 0.05
-    epsilon: float = 1e-6
-    patience: int = 1
-    max_iterations: int = 300
-    x_min: tuple[float, float] = (-1.0, -1.0)
-    x_max: tuple[float, float] = (1.0, 1.0)
-    smoothness_weight: float = 0.0
-    temperature: float = 10.0
-    temperature_mode: str = "normalised"
-    weighting: str = "path"
-    cost_scaling: str = "mean"
-    densify: int = 0
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> "PathOptimizerConfig":
-        """Raise ValueError/TypeError naming the bad field and value; return self."""
-        for name, lo in (("num_waypoints", 3), ("num_samples", 1), ("patience", 1),
-                         ("max_iterations", 0), ("densify", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise TypeError(f"{name} must be an int, got {v!r}")
-            if v < lo:
-                raise ValueError(f"{name} must be >= {lo}, got {v}")
-            setattr(self, name, int(v))
-        for name in ("alpha", "noise_std", "temperature", "epsilon", "smoothness_weight"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-                    or not math.isfinite(float(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-            setattr(self, name, float(v))
-        for name in ("alpha", "noise_std", "temperature"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("epsilon", "smoothness_weight"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("x_min", "x_max"):
-            v = tuple(float(c) for c in getattr(self, name))
-            if len(v) != 2 or not all(math.isfinite(c) for c in v):
-                raise ValueError(f"{name} must be 2 finite numbers (x, y), got {v!r}")
-            setattr(self, name, v)
-        if not (self.x_min[0] < self.x_max[0] and self.x_min[1] < self.x_max[1]):
-            raise ValueError(f"x_min must be below x_max in x and y, got x_min={self.x_min} "
-                             f"x_max={self.x_max}")
-        for name, allowed in (("temperature_mode", _TEMPERATURE_MODES),
-                              ("weighting", _WEIGHTINGS), ("cost_scaling", _SCALINGS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        return self
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-@dataclass
 class PathResult:
     """What :func:`optimise_path` returns.
 
@@ -276,32 +189,12 @@ class PathResult:
         """The cost of ``best_waypoints``: never above :attr:`initial_cost`."""
         return float(min(self.cost_history))
 
-    @property
-    def best_cost(self) -> float:
-        return float(min(self.cost_history))
 
-
-def weights_numpy(costs: np.ndarray, temperature: float, mode: str = "normalised",
-                  axis: int = 0) -> np.ndarray:
-    """Eq. pi_weight along ``axis`` of ``costs`` (numpy twin of mppi.path_integral_weights).
-
-    Non-finite costs get weight 0; a slice with no finite cost gets all-zero weights.
-    """
-    S = np.asarray(costs, dtype=float)
-    finite = np.isfinite(S)
-    lo = np.where(finite, S, np.inf).min(axis=axis, keepdims=True)
-    with np.errstate(invalid="ignore", over="ignore"):
-        if mode == "normalised":
-            hi = np.where(finite, S, -np.inf).max(axis=axis, keepdims=True)
-            span = np.maximum(hi - lo, np.finfo(float).tiny)
-            z = -temperature * (S - lo) / span
-        elif mode == "softmax":
-            z = -(S - lo) / temperature
-        else:
-            raise ValueError(f"mode must be one of {_TEMPERATURE_MODES}, got {mode!r}")
-        e = np.where(finite, np.exp(np.where(finite, z, 0.0)), 0.0)
-    total = e.sum(axis=axis, keepdims=True)
-    return e / np.where(total > 0, total, 1.0)
+def weights(costs: np.ndarray, config: PathOptimizerConfig) -> np.ndarray:
+    """Eq. pi_weight along axis 0 of ``costs`` [N, ...] with the config's temperature (float64;
+    non-finite costs get weight 0, a column without a finite cost all-zero weights)."""
+    return path_integral_weights(torch.from_numpy(np.ascontiguousarray(costs, dtype=float)),
+                                 config.temperature, config.temperature_mode).numpy()
 
 
 def _points(paths: np.ndarray, densify: int) -> np.ndarray:
@@ -313,6 +206,16 @@ def _points(paths: np.ndarray, densify: int) -> np.ndarray:
     return a[..., :, None, :] + f[:, None] * d[..., :, None, :]
 
 
+def path_critics(config: PathOptimizerConfig, num_points: int) -> list[Critic]:
+    """The cost terms of a path checked at ``num_points`` points: the uncertainty (alpha, or
+    alpha / P for ``cost_scaling="mean"``) and, if its weight is > 0, the smoothness."""
+    scale = config.alpha / num_points if config.cost_scaling == "mean" else config.alpha
+    out: list[Critic] = [UncertaintyCost(scale)]
+    if config.smoothness_weight > 0.0:
+        out.append(SmoothnessCost(config.smoothness_weight))
+    return out
+
+
 def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
                per_waypoint: bool = False) -> np.ndarray:
     """Cost S of paths [..., T, 2] -> [...] (or [..., T] per-waypoint terms that sum to S).
@@ -320,19 +223,14 @@ def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
     Per-waypoint term i: alpha-scaled sigma at waypoint i and the densified points of segment
     i -> i+1, plus the smoothness term centred on waypoint i.
     """
-    c = config
     T = paths.shape[-2]
-    k = c.densify
-    P = T + (T - 1) * k
-    scale = c.alpha / P if c.cost_scaling == "mean" else c.alpha
+    k = config.densify
     seg = np.asarray(sigma(_points(paths, k)), dtype=float)              # [..., T-1, k+1]
     last = np.asarray(sigma(paths[..., -1, :]), dtype=float)             # [...]
-    terms = np.concatenate([seg.sum(-1), last[..., None]], -1) * scale   # [..., T]
-    if c.smoothness_weight > 0.0:
-        dd = paths[..., 2:, :] - 2.0 * paths[..., 1:-1, :] + paths[..., :-2, :]
-        sm = c.smoothness_weight * (dd * dd).sum(-1)                     # [..., T-2]
-        terms = terms.copy()
-        terms[..., 1:-1] += sm
+    at_waypoint = np.concatenate([seg.sum(-1), last[..., None]], -1)     # [..., T]
+    # The critics read step-major arrays: waypoints first.
+    r = Rollouts(states=np.moveaxis(paths, -2, 0), sigma=np.moveaxis(at_waypoint, -1, 0))
+    terms = np.moveaxis(total_terms(path_critics(config, T + (T - 1) * k), r), 0, -1)
     return terms if per_waypoint else terms.sum(-1)
 
 
@@ -345,7 +243,7 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
         start_xy, goal_xy: (x, y) in metres, inside ``[x_min, x_max]``; they stay fixed.
         sigma: a :class:`Heatmap` or any callable ``xy [..., 2] -> sigma [...]``.
         config: :class:`PathOptimizerConfig` (default one if None).
-        rng: numpy Generator for the perturbations (STYLE 9); default ``default_rng(0)``.
+        rng: numpy Generator for the perturbations; default ``default_rng(0)``.
     Returns:
         :class:`PathResult`.
     """
@@ -374,19 +272,18 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
     best = wp.copy()
     calm = 0
     converged = False
-    it = 0
-    for it in range(1, c.max_iterations + 1):
+    for _ in range(c.max_iterations):
         noisy = np.broadcast_to(wp, (N, T, 2)).copy()
         noisy[:, 1:-1] += rng.standard_normal((N, T - 2, 2)) * c.noise_std
         np.clip(noisy[:, 1:-1], lo, hi, out=noisy[:, 1:-1])
         delta = noisy[:, 1:-1] - wp[1:-1]                                # effective [N, T-2, 2]
         if c.weighting == "path":
-            w = weights_numpy(path_costs(noisy, sigma, c), c.temperature, c.temperature_mode)
+            w = weights(path_costs(noisy, sigma, c), c)
             step = np.einsum("n,nik->ik", w, delta)
         else:
             terms = path_costs(noisy, sigma, c, per_waypoint=True)       # [N, T]
             to_go = np.cumsum(terms[:, ::-1], 1)[:, ::-1]                # cost from i to goal
-            w = weights_numpy(to_go[:, 1:-1], c.temperature, c.temperature_mode)  # [N, T-2]
+            w = weights(to_go[:, 1:-1], c)                              # [N, T-2]
             step = np.einsum("ni,nik->ik", w, delta)
         wp[1:-1] = np.clip(wp[1:-1] + step, lo, hi)
         new = float(path_costs(wp, sigma, c))
@@ -402,7 +299,8 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
         else:
             calm = 0
         cost = new
+    iterations = len(history) - 1
     logger.debug("optimise_path: %d iterations, cost %.6g -> %.6g, converged=%s",
-                 it, history[0], history[-1], converged)
-    return PathResult(waypoints=wp, cost_history=history, iterations=it,
+                 iterations, history[0], history[-1], converged)
+    return PathResult(waypoints=wp, cost_history=history, iterations=iterations,
                       converged=converged, best_waypoints=best)

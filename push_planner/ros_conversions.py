@@ -9,13 +9,7 @@ from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from push_sim.geometry import wrap_angle
-
-
-def yaw_from_quaternion(q) -> float:
-    """Yaw (rad, (-pi, pi]) of a quaternion about +z."""
-    return float(wrap_angle(math.atan2(2.0 * (q.w * q.z + q.x * q.y),
-                                       1.0 - 2.0 * (q.y * q.y + q.z * q.z))))
+from push_common.geometry import yaw_from_quaternion
 
 
 def state_to_quaternion(theta: float) -> Quaternion:
@@ -29,7 +23,7 @@ def pose_to_state(pose: Pose) -> Optional[np.ndarray]:
     if not all(math.isfinite(v) for v in values) or (q.x * q.x + q.y * q.y + q.z * q.z
                                                      + q.w * q.w) < 1e-12:
         return None
-    return np.array([pose.position.x, pose.position.y, yaw_from_quaternion(q)])
+    return np.array([pose.position.x, pose.position.y, yaw_from_quaternion((q.x, q.y, q.z, q.w))])
 
 
 def state_to_pose(state, z: float = 0.0) -> Pose:

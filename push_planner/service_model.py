@@ -1,4 +1,5 @@
-"""A ForwardModel that asks ``model_server`` over DDS (ROS glue, not maths).
+"""A ForwardModel that asks ``model_server`` over DDS (ROS glue, not maths), and the planner
+nodes' choice between it and a model loaded in-process.
 
 ``predict`` sends one batched PredictPush request and blocks until the answer arrives. The node
 that owns the client must be spun by an executor in another thread (mppi_node plans in a worker
@@ -11,10 +12,20 @@ import threading
 import numpy as np
 import torch
 
+from push_common.qos import PREDICT_QOS
 from push_interfaces.srv import PredictPush
 from push_models.base import ForwardModel, Prediction
 from push_models.predict_request import from_field, to_field
-from push_models.service_qos import PREDICT_QOS
+
+
+def in_process_model(path: str):
+    """The model of a planner node's ``model_path``: the file (or built-in name) loaded with
+    push_models.io.load_forward_model, or None for "" (ask the service). Raises what loading
+    raises."""
+    if not path:
+        return None
+    from push_models.io import load_forward_model  # torch-heavy: only when a file is named
+    return load_forward_model(path)
 
 
 class ModelUnavailable(RuntimeError):
@@ -74,3 +85,18 @@ class ServiceForwardModel(ForwardModel):
                        np.asarray(actions, float).reshape(-1, 3))
         return Prediction(from_field(r.mean), from_field(r.sigma),
                           from_field(r.sigma_epistemic), from_field(r.uncertainty, 1).ravel())
+
+
+def model_sources(node, settings, callback_group) -> tuple[ServiceForwardModel, object]:
+    """What a planner node plans with: the PredictPush client of ``settings.predict_service``
+    and the in-process model of ``settings.model_path`` (None when it is empty, or when it does
+    not load: the reason is logged and the node uses the service)."""
+    service = ServiceForwardModel(node, settings.predict_service,
+                                  timeout=settings.model_timeout, callback_group=callback_group)
+    try:
+        model = in_process_model(settings.model_path)
+    except Exception as exc:  # noqa: BLE001 - any loading error: plan with the service
+        node.get_logger().error(f"cannot load model_path '{settings.model_path}': {exc}; "
+                                "using the service")
+        model = None
+    return service, model

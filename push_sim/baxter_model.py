@@ -18,8 +18,9 @@ from __future__ import annotations
 import importlib.metadata
 import logging
 import re
-from dataclasses import dataclass
 from pathlib import Path
+
+from push_common.world_config import PusherSpec
 
 _LOG = logging.getLogger(__name__)
 
@@ -29,21 +30,6 @@ PACKAGE_URI = "package://example-robot-data/"
 
 ARMS = ("right", "left")
 ARM_JOINT_SUFFIXES = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
-
-
-@dataclass(frozen=True)
-class PusherSpec:
-    """Geometry of the pusher rod fixed to each gripper (metres, kilograms)."""
-
-    radius: float = 0.01
-    length: float = 0.08
-    mass: float = 0.05
-
-    def __post_init__(self):
-        for name in ("radius", "length", "mass"):
-            value = getattr(self, name)
-            if not value > 0.0:
-                raise ValueError(f"PusherSpec.{name} must be > 0, got {value!r}")
 
 
 def arm_joint_names(arm: str) -> list[str]:
@@ -84,46 +70,33 @@ def original_urdf_path() -> Path:
     return path
 
 
+def _inertial_xml(origin: str, mass: float, ixx: float, izz: float) -> str:
+    return (f'<inertial>{origin}<mass value="{mass:.6f}"/><inertia ixx="{ixx:.3e}" ixy="0" '
+            f'ixz="0" iyy="{ixx:.3e}" iyz="0" izz="{izz:.3e}"/></inertial>')
+
+
+def _fixed_joint_xml(name: str, z: float, parent: str, child: str) -> str:
+    return (f'<joint name="{name}" type="fixed"><origin rpy="0 0 0" xyz="0 0 {z:.6f}"/>'
+            f'<parent link="{parent}"/><child link="{child}"/></joint>')
+
+
 def _pusher_xml(arm: str, spec: PusherSpec) -> str:
+    """The rod link on ``arm``'s gripper and its tip link (module docstring)."""
     r, h, m = spec.radius, spec.length, spec.mass
-    ixx = m * (3.0 * r * r + h * h) / 12.0
-    izz = m * r * r / 2.0
-    return f"""
-  <!-- Pusher rod added by push_sim.baxter_model (not part of baxter_description). -->
-  <link name="{arm}_pusher">
-    <visual>
-      <origin rpy="0 0 0" xyz="0 0 {h / 2:.6f}"/>
-      <geometry><cylinder length="{h:.6f}" radius="{r:.6f}"/></geometry>
-      <material name="pusher_orange"><color rgba="1.0 0.5 0.0 1"/></material>
-    </visual>
-    <collision>
-      <origin rpy="0 0 0" xyz="0 0 {h / 2:.6f}"/>
-      <geometry><cylinder length="{h:.6f}" radius="{r:.6f}"/></geometry>
-    </collision>
-    <inertial>
-      <origin rpy="0 0 0" xyz="0 0 {h / 2:.6f}"/>
-      <mass value="{m:.6f}"/>
-      <inertia ixx="{ixx:.3e}" ixy="0" ixz="0" iyy="{ixx:.3e}" iyz="0" izz="{izz:.3e}"/>
-    </inertial>
-  </link>
-  <joint name="{arm}_pusher_joint" type="fixed">
-    <origin rpy="0 0 0" xyz="0 0 0"/>
-    <parent link="{arm}_gripper"/>
-    <child link="{arm}_pusher"/>
-  </joint>
-  <link name="{arm}_pusher_tip">
-    <inertial>
-      <origin rpy="0 0 0" xyz="0 0 0"/>
-      <mass value="0.0001"/>
-      <inertia ixx="1e-08" ixy="0" ixz="0" iyy="1e-08" iyz="0" izz="1e-08"/>
-    </inertial>
-  </link>
-  <joint name="{arm}_pusher_tip_joint" type="fixed">
-    <origin rpy="0 0 0" xyz="0 0 {h:.6f}"/>
-    <parent link="{arm}_pusher"/>
-    <child link="{arm}_pusher_tip"/>
-  </joint>
-"""
+    centre = f'<origin rpy="0 0 0" xyz="0 0 {h / 2:.6f}"/>'
+    rod = f'{centre}<geometry><cylinder length="{h:.6f}" radius="{r:.6f}"/></geometry>'
+    material = '<material name="pusher_orange"><color rgba="1.0 0.5 0.0 1"/></material>'
+    tip_origin = '<origin rpy="0 0 0" xyz="0 0 0"/>'
+    return "\n".join([
+        "  <!-- Pusher rod added by push_sim.baxter_model (not part of baxter_description). -->",
+        f'  <link name="{arm}_pusher"><visual>{rod}{material}</visual>'
+        f'<collision>{rod}</collision>'
+        f'{_inertial_xml(centre, m, m * (3.0 * r * r + h * h) / 12.0, m * r * r / 2.0)}</link>',
+        "  " + _fixed_joint_xml(f"{arm}_pusher_joint", 0.0, f"{arm}_gripper", f"{arm}_pusher"),
+        f'  <link name="{arm}_pusher_tip">{_inertial_xml(tip_origin, 0.0001, 1e-8, 1e-8)}</link>',
+        "  " + _fixed_joint_xml(f"{arm}_pusher_tip_joint", h, f"{arm}_pusher",
+                                f"{arm}_pusher_tip"),
+        ""])
 
 
 def prepare_urdf(out_dir: Path | str, pusher: PusherSpec | None = PusherSpec()) -> Path:

@@ -7,9 +7,10 @@ over ``/push_command``, ``/push_result`` and ``/sim/reset_box``.
 * **Push**: direction angle uniform over the *feasible* directions (rejection sampling of a uniform
   angle, so the accepted angles stay uniform over the feasible set), contact uniform in [0, 1]
   (or, with ``through_centre``, the contact whose push line passes through the box centre, so
-  that the nominal box does not turn, as in the paper's simulation), fixed ``push_length``. Feasible: the box centre moved by ``push_length`` along the push
-  direction (an upper bound of where it goes) stays inside ``workspace`` shrunk by ``margin`` and
-  outside every ``avoid`` region.
+  that the nominal box does not turn, as in the paper's simulation), fixed ``push_length``.
+  Feasible: the box centre moved by ``push_length`` along the push direction (an upper bound of
+  where it goes) stays inside ``workspace`` shrunk by ``margin`` and outside every ``avoid``
+  region.
 * **Reset** (``/sim/reset_box``): to a pose drawn uniformly in ``start_region`` (or, with
   ``cover_evenly``, anywhere in ``workspace``), yaw uniform in ``theta_range``, never with the
   centre in an ``avoid`` region and always with the box entirely on ``table``. When: at the start,
@@ -27,7 +28,7 @@ Protocols (:func:`protocol_config`, collector_node's ``protocol``):
   world's initial box pose, at its yaw, so that the data thins out with distance from there.
 
 Regions are (x_min, x_max, y_min, y_max) in metres, world frame. Defaults come from
-push_sim.config.WorldConfig (box workspace, table, box size) of the chosen world.
+push_common.world_config.WorldConfig (box workspace, table, box size) of the chosen world.
 """
 from __future__ import annotations
 
@@ -38,18 +39,23 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from push_sim.config import WorldConfig
-from push_sim.geometry import centre_contact, wrap_angle  # noqa: F401 (re-exported)
+from push_common.geometry import centre_contact, wrap_angle
+from push_common.region import Region, check_region
+from push_common.settings import setting
+from push_common.status import (  # noqa: F401 (the collector's codes)
+    STATUS_BOX_OFF_TABLE,
+    STATUS_BUSY,
+    STATUS_DUPLICATE,
+    STATUS_EXECUTION_FAILED,
+    STATUS_IK_FAILED,
+    STATUS_NAMES,
+    STATUS_OUT_OF_WORKSPACE,
+    STATUS_SUCCESS,
+    status_name,
+)
+from push_common.world_config import WorldConfig, check_config
 
 _WORLD = WorldConfig()
-Region = tuple[float, float, float, float]
-
-# PushResult status codes (push_interfaces/msg/PushResult.msg).
-STATUS_SUCCESS, STATUS_INVALID, STATUS_BUSY, STATUS_IK_FAILED = 0, 1, 2, 3
-STATUS_OUT_OF_WORKSPACE, STATUS_BOX_OFF_TABLE = 4, 5
-STATUS_EXECUTION_FAILED, STATUS_DUPLICATE = 6, 7
-STATUS_NAMES = {0: "success", 1: "invalid_command", 2: "busy", 3: "ik_failed",
-                4: "out_of_workspace", 5: "box_off_table", 6: "execution_failed", 7: "duplicate"}
 # Failures after which the box is put back, and the reset reason they give.
 RESET_AFTER = {STATUS_IK_FAILED: "reach", STATUS_OUT_OF_WORKSPACE: "reach",
                STATUS_BOX_OFF_TABLE: "box_off_table", STATUS_EXECUTION_FAILED: "execution_failed"}
@@ -63,15 +69,6 @@ def _grow(r: Region, d: float) -> Region:
     return (r[0] - d, r[1] + d, r[2] - d, r[3] + d)
 
 
-def check_region(name: str, r: Sequence[float]) -> Region:
-    """Validate (x_min, x_max, y_min, y_max); ValueError naming the value."""
-    values = tuple(float(v) for v in r)
-    if len(values) != 4 or not all(math.isfinite(v) for v in values) \
-            or not (values[0] < values[1] and values[2] < values[3]):
-        raise ValueError(f"{name} must be (x_min, x_max, y_min, y_max) with min < max, got {r!r}")
-    return values
-
-
 def inside(r: Region, x: float, y: float, margin: float = 0.0) -> bool:
     return r[0] + margin <= x <= r[1] - margin and r[2] + margin <= y <= r[3] - margin
 
@@ -82,66 +79,51 @@ def regions_from_flat(values: Sequence[float]) -> list[Region]:
     if len(values) % 4:
         raise ValueError(f"avoid regions need 4 numbers each (x_min, x_max, y_min, y_max), got "
                          f"{len(values)} numbers")
-    return [check_region(f"avoid region {i}", values[4 * i:4 * i + 4])
+    return [check_region(values[4 * i:4 * i + 4], f"avoid region {i}")
             for i in range(len(values) // 4)]
 
 
 @dataclass
 class CollectionConfig:
-    """Settings of a random-push collection (``collector_node`` parameters have these defaults).
+    """Settings of a random-push collection (``collector_node`` declares each as a parameter of
+    the same name; ``avoid`` is its ``avoid_regions``). Regions are [x_min, x_max, y_min, y_max]
+    (m, world frame)."""
 
-    Attributes:
-        pushes: successful pushes to collect.
-        push_length: pusher travel after contact, metres.
-        reset_every: put the box back after this many successful pushes (0: only when needed).
-        start_region: where reset poses are drawn (box centre), world frame.
-        workspace: where the box may be; leaving it triggers a reset.
-        table: the table top; a reset pose keeps the whole box on it.
-        cover_evenly: draw reset poses over the whole workspace instead of the start region.
-        avoid: regions where no push starts (for the lesion experiment).
-        theta_range: (low, high) of the reset yaw, radians.
-        box_size: (size_x, size_y) of the box, metres.
-        margin: metres kept from the workspace edge by a push's predicted end.
-        max_tries: angle samples before a state counts as having no feasible push.
-        through_centre: every push's line passes through the box centre (the contact follows
-            from the direction; see :func:`centre_contact`).
-    """
-
-    pushes: int = 300
-    push_length: float = 0.05
-    reset_every: int = 10
-    start_region: Region = _rect(_WORLD.box_workspace)
-    workspace: Region = _grow(_rect(_WORLD.box_workspace), 0.05)
-    table: Region = _rect(_WORLD.table_rectangle)
-    cover_evenly: bool = False
-    avoid: list = field(default_factory=list)
-    theta_range: tuple = (-math.pi, math.pi)
-    box_size: tuple = (_WORLD.box_size[0], _WORLD.box_size[1])
-    margin: float = 0.0
-    max_tries: int = 200
-    through_centre: bool = False
+    pushes: int = setting(300, "Successful pushes to collect.", lo=1, hi=10**7)
+    push_length: float = setting(0.05, "Pusher travel after contact (m).", lo=0.001, hi=0.5)
+    reset_every: int = setting(10, "Put the box back after this many successful pushes (0: only "
+                                   "when needed).", lo=0, hi=10**6)
+    start_region: Region = setting(_rect(_WORLD.box_workspace), "Where reset poses are drawn "
+                                                                "(box centre).")
+    workspace: Region = setting(_grow(_rect(_WORLD.box_workspace), 0.05),
+                                "Where the box may be; leaving it triggers a reset.")
+    table: Region = setting(_rect(_WORLD.table_rectangle), "The table top; a reset pose keeps "
+                                                           "the whole box on it.")
+    cover_evenly: bool = setting(False, "Draw reset poses uniformly over the workspace instead "
+                                        "of the start region.")
+    avoid: list = field(default_factory=list)  # regions where no push starts or ends (lesions)
+    theta_range: tuple = setting((-math.pi, math.pi), "[low, high] of the reset yaw (rad).")
+    box_size: tuple = setting((_WORLD.box_size[0], _WORLD.box_size[1]),
+                              "[size_x, size_y] of the box (m).", lo=0.0, lo_open=True)
+    margin: float = setting(0.0, "Metres a push's predicted end keeps from the workspace edge.",
+                            lo=0.0, hi=0.49)
+    max_tries: int = setting(200, "Angle samples before a state counts as having no feasible "
+                                  "push.", lo=1)
+    through_centre: bool = setting(False, "Every push's line passes through the box centre (the "
+                                          "contact follows from the direction; see "
+                                          "centre_contact), so that the nominal box does not "
+                                          "turn.")
 
     def validate(self) -> None:
-        """Raise ValueError naming the bad value."""
-        if self.pushes < 1:
-            raise ValueError(f"pushes must be >= 1, got {self.pushes}")
-        if not (math.isfinite(self.push_length) and 0.0 < self.push_length <= 0.5):
-            raise ValueError(f"push_length must be in (0, 0.5] m, got {self.push_length}")
-        if self.reset_every < 0:
-            raise ValueError(f"reset_every must be >= 0, got {self.reset_every}")
+        """Check every setting, then the regions and the reset poses; raise ValueError naming
+        the bad value."""
+        check_config(self)
         for name in ("start_region", "workspace", "table"):
-            setattr(self, name, check_region(name, getattr(self, name)))
-        self.avoid = [check_region("avoid region", r) for r in self.avoid]
-        lo, hi = (float(v) for v in self.theta_range)
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            setattr(self, name, check_region(getattr(self, name), name))
+        self.avoid = [check_region(r, "avoid region") for r in self.avoid]
+        if not self.theta_range[0] <= self.theta_range[1]:
             raise ValueError(f"theta_range must be (low, high) with low <= high, "
                              f"got {self.theta_range}")
-        if len(self.box_size) != 2 or not all(v > 0 for v in self.box_size):
-            raise ValueError(f"box_size must be two positive lengths, got {self.box_size}")
-        if not 0.0 <= self.margin < 0.5:
-            raise ValueError(f"margin must be in [0, 0.5) m, got {self.margin}")
-        if self.max_tries < 1:
-            raise ValueError(f"max_tries must be >= 1, got {self.max_tries}")
         name = "workspace" if self.cover_evenly else "start_region"
         region = self.workspace if self.cover_evenly else self.start_region
         probe = np.random.default_rng(0)
@@ -257,7 +239,7 @@ class CollectionPlan:
             self.stats.consecutive_failures = 0
             self.since_reset += 1
             return None
-        self.stats.failures[STATUS_NAMES.get(int(status), f"status_{int(status)}")] += 1
+        self.stats.failures[status_name(status)] += 1
         self.stats.consecutive_failures += 1
         return RESET_AFTER.get(int(status))
 

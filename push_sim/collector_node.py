@@ -26,37 +26,70 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
-import rclpy
-from push_interfaces.msg import PushCommand, PushResult
 from diagnostic_msgs.msg import DiagnosticStatus
-from push_interfaces.srv import ResetBox
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from push_planner.node_main import construct
-from push_sim.collection import (PROTOCOLS, STATUS_BUSY, STATUS_NAMES, CollectionConfig,
-                                 CollectionPlan, protocol_config, regions_from_flat)
-from push_sim.config import WORLD_NAMES, world_config
+from push_common.ros_params import changes, declare, read
+from push_common.runtime import run_node
+from push_common.settings import Meta, setting
+from push_common.world_config import WorldChoice, world_config
+from push_interfaces.msg import PushCommand, PushResult
+from push_interfaces.srv import ResetBox
+from push_sim.collection import (
+    PROTOCOLS,
+    STATUS_BUSY,
+    STATUS_NAMES,
+    CollectionPlan,
+    protocol_config,
+    regions_from_flat,
+)
+from push_sim.node_params import declare_list, read_list, refuse, refuse_fixed, startup_only
 
 HEARTBEAT_MARGIN = 0.05  # s: a result this much older than a recorder heartbeat is on its disk
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-def _float_range(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
+@dataclass(frozen=True)
+class CollectorSettings:
+    """collector_node's own parameters; the collection's are CollectionConfig's (its ``avoid``
+    regions: ``avoid_regions``)."""
+
+    protocol: str = setting("start_region", "Data protocol: 'start_region' resets to anywhere in "
+                                            "start_region; 'even' covers the workspace evenly; "
+                                            "'paper' resets to the world's start pose (within "
+                                            "1 cm, its yaw) every reset_every pushes, as the "
+                                            "paper's robot did.", choices=PROTOCOLS)
+    seed: int = setting(0, "Seed of the random pushes and resets.", lo=0, hi=2**31 - 1)
+    result_timeout: float = setting(30.0, "Seconds to wait for a PushResult.", lo=0.1, hi=3600.0)
+    reset_timeout: float = setting(10.0, "Seconds to wait for /sim/reset_box.", lo=0.1, hi=600.0)
+    startup_timeout: float = setting(60.0, "Seconds to wait for the simulation (and recorder) to "
+                                           "appear.", lo=0.1, hi=3600.0)
+    max_consecutive_failures: int = setting(50, "Give up (exit 1) after this many failed pushes "
+                                                "in a row.", lo=1, hi=10**6)
+    log_every: int = setting(10, "Log progress every this many successful pushes.", lo=1,
+                             hi=10**6)
+    first_id: int = setting(1, "Id of the first PushCommand; later ones count up.", lo=1,
+                            hi=2**62)
+    wait_for_recorder: str = setting("", "Node name of a recorder to wait for before the first "
+                                         "push and to pause for whenever it is gone (empty: do "
+                                         "not wait).")
+    recorder_timeout: float = setting(5.0, "Seconds without the recorder's status heartbeat "
+                                           "after which it counts as gone (only once a "
+                                           "heartbeat has been seen).", lo=0.1, hi=600.0)
 
 
-def _int_range(lo, hi):
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+# What may change while the collection runs; the rest is read once, at start-up.
+RUN_TIME = ("result_timeout", "reset_timeout", "max_consecutive_failures", "log_every",
+            "recorder_timeout")
+AVOID = Meta(doc="Regions where no push starts or ends, 4 numbers each [x_min, x_max, y_min, "
+                 "y_max, ...] (m, world); for lesioned data; [] for none.", kind="floats")
 
 
 class CollectorNode(Node):
@@ -64,103 +97,23 @@ class CollectorNode(Node):
 
     def __init__(self):
         super().__init__("collector")
-        ro = dict(read_only=True)
-        d = self.declare_parameter
-        d("world", "baxter", ParameterDescriptor(
-            description=f"the simulated world, one of {list(WORLD_NAMES)}: the defaults of "
-                        "start_region, workspace, table and box_size come from it", **ro))
-        d("protocol", "start_region", ParameterDescriptor(
-            description=f"data protocol, one of {list(PROTOCOLS)}: 'start_region' resets to "
-                        "anywhere in start_region; 'even' covers the workspace evenly; 'paper' "
-                        "resets to the world's start pose (within 1 cm, its yaw) every "
-                        "reset_every pushes, as the paper's robot did", **ro))
-        world_name, protocol = self._value("world"), self._value("protocol")
-        if world_name not in WORLD_NAMES:
-            raise ValueError(f"unknown world {world_name!r}; the worlds are {list(WORLD_NAMES)}")
-        c = protocol_config(protocol, world_config(world_name))   # ValueError: unknown protocol
-        d("pushes", c.pushes, ParameterDescriptor(
-            description="successful pushes to collect, then exit 0",
-            integer_range=_int_range(1, 10**7), **ro))
-        d("seed", 0, ParameterDescriptor(description="seed of the random pushes and resets",
-                                         integer_range=_int_range(0, 2**31 - 1), **ro))
-        d("push_length", c.push_length, ParameterDescriptor(
-            description="pusher travel after contact, m", floating_point_range=_float_range(
-                0.001, 0.5), **ro))
-        d("reset_every", c.reset_every, ParameterDescriptor(
-            description="reset the box after this many successful pushes (0: only when needed)",
-            integer_range=_int_range(0, 10**6), **ro))
-        d("start_region", list(c.start_region), ParameterDescriptor(
-            description="[x_min, x_max, y_min, y_max] (m, world) of reset poses", **ro))
-        d("workspace", list(c.workspace), ParameterDescriptor(
-            description="[x_min, x_max, y_min, y_max] (m, world) the box must stay in", **ro))
-        d("table", list(c.table), ParameterDescriptor(
-            description="[x_min, x_max, y_min, y_max] (m, world) of the table top", **ro))
-        d("cover_evenly", c.cover_evenly, ParameterDescriptor(
-            description="draw reset poses uniformly over the workspace, not the start region",
-            **ro))
-        d("avoid_regions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            description="regions where no push starts or ends, 4 numbers each "
-                        "[x_min, x_max, y_min, y_max, ...] (m, world); for lesioned data", **ro))
-        d("theta_range", list(c.theta_range), ParameterDescriptor(
-            description="[low, high] of the reset yaw, rad", **ro))
-        d("box_size", list(c.box_size), ParameterDescriptor(
-            description="[size_x, size_y] of the box, m", **ro))
-        d("through_centre", c.through_centre, ParameterDescriptor(
-            description="every push's line passes through the box centre (contact follows from "
-                        "the direction), so that the nominal box does not turn", **ro))
-        d("margin", c.margin, ParameterDescriptor(
-            description="metres a push's predicted end keeps from the workspace edge",
-            floating_point_range=_float_range(0.0, 0.49), **ro))
-        d("result_timeout", 30.0, ParameterDescriptor(
-            description="seconds to wait for a PushResult", floating_point_range=_float_range(
-                0.1, 3600.0)))
-        d("reset_timeout", 10.0, ParameterDescriptor(
-            description="seconds to wait for /sim/reset_box", floating_point_range=_float_range(
-                0.1, 600.0)))
-        d("startup_timeout", 60.0, ParameterDescriptor(
-            description="seconds to wait for the simulation (and recorder) to appear",
-            floating_point_range=_float_range(0.1, 3600.0)))
-        d("max_consecutive_failures", 50, ParameterDescriptor(
-            description="give up (exit 1) after this many failed pushes in a row",
-            integer_range=_int_range(1, 10**6)))
-        d("log_every", 10, ParameterDescriptor(
-            description="log progress every this many successful pushes",
-            integer_range=_int_range(1, 10**6)))
-        d("first_id", 1, ParameterDescriptor(
-            description="id of the first PushCommand; later ones count up",
-            integer_range=_int_range(1, 2**62), **ro))
-        d("wait_for_recorder", "", ParameterDescriptor(
-            description="node name of a recorder to wait for before the first push and to "
-                        "pause for whenever it is gone (empty: do not wait)", **ro))
-        d("recorder_timeout", 5.0, ParameterDescriptor(
-            description="seconds without the recorder's status heartbeat after which it counts "
-                        "as gone (only once a heartbeat has been seen)",
-            floating_point_range=_float_range(0.1, 600.0)))
-
-        gp = self._value
-        cfg = CollectionConfig(
-            pushes=gp("pushes"), push_length=gp("push_length"), reset_every=gp("reset_every"),
-            start_region=tuple(gp("start_region")), workspace=tuple(gp("workspace")),
-            table=tuple(gp("table")), cover_evenly=gp("cover_evenly"),
-            avoid=regions_from_flat(gp("avoid_regions") or []),
-            theta_range=tuple(gp("theta_range")), box_size=tuple(gp("box_size")),
-            margin=gp("margin"), through_centre=gp("through_centre"))
-        self.plan = CollectionPlan(cfg, np.random.default_rng(gp("seed")))  # ValueError: exit 2
-        self.result_timeout = float(gp("result_timeout"))
-        self.reset_timeout = float(gp("reset_timeout"))
-        self.startup_timeout = float(gp("startup_timeout"))
-        self.max_failures = int(gp("max_consecutive_failures"))
-        self.log_every = int(gp("log_every"))
-        self.next_id = int(gp("first_id"))
-        self.recorder = gp("wait_for_recorder").strip()
-        self.recorder_timeout = float(gp("recorder_timeout"))
+        world_name = declare(self, WorldChoice).world
+        self.settings = s = declare(self, CollectorSettings)
+        defaults = protocol_config(s.protocol, world_config(world_name))
+        declare_list(self, "avoid_regions", (), AVOID)
+        avoid = regions_from_flat(read_list(self, "avoid_regions", AVOID))
+        cfg = replace(declare(self, defaults, skip=("avoid",)), avoid=avoid)
+        self.plan = CollectionPlan(cfg, np.random.default_rng(s.seed))  # ValueError: exit 2
+        self._fixed = startup_only(self, RUN_TIME)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.next_id = s.first_id
+        self.recorder = s.wait_for_recorder.strip()
         self._heartbeat: Optional[float] = None   # monotonic time of the last recorder status
         self._matched_beats = 0   # heartbeats in a row that report both topics matched
         self._recorder_confirmed = False   # a heartbeat has reported both topics matched
         if self.recorder:
             name = self.recorder if self.recorder.startswith("/") else "/" + self.recorder
             self.create_subscription(DiagnosticStatus, name + "/status", self._on_heartbeat, 10)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.cmd_pub = self.create_publisher(PushCommand, "/push_command", QOS)
         self.create_subscription(PushResult, "/push_result", self._on_result, QOS)
@@ -169,7 +122,7 @@ class CollectorNode(Node):
         self.phase = "waiting"
         self.rc: Optional[int] = None          # set when finished: 0 done, 1 failed
         self.pose: Optional[np.ndarray] = None
-        self._deadline = time.monotonic() + self.startup_timeout
+        self._deadline = time.monotonic() + s.startup_timeout
         self._future = None
         self._reset_reason = ""
         self._reset_failures = 0
@@ -183,38 +136,21 @@ class CollectorNode(Node):
         self.create_timer(0.02, self._tick)
         self.get_logger().info(
             f"collecting {cfg.pushes} pushes of {cfg.push_length:g} m in the {world_name} world "
-            f"(protocol {protocol}, seed {gp('seed')}, reset "
+            f"(protocol {s.protocol}, seed {s.seed}, reset "
             f"every {cfg.reset_every}, {'even cover' if cfg.cover_evenly else 'start region'} "
             f"{cfg.workspace if cfg.cover_evenly else cfg.start_region}"
             + (f", avoiding {cfg.avoid}" if cfg.avoid else "") + ")")
 
-    def _value(self, name: str):
-        """A parameter's value; None for a typed parameter declared without a default."""
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
-
     def _on_set_parameters(self, params) -> SetParametersResult:
-        checks = {"result_timeout": (0.1, 3600.0), "reset_timeout": (0.1, 600.0),
-                  "startup_timeout": (0.1, 3600.0), "max_consecutive_failures": (1, 10**6),
-                  "log_every": (1, 10**6)}
-        for p in params:
-            if p.name in checks:
-                lo, hi = checks[p.name]
-                if not (isinstance(p.value, (int, float)) and lo <= p.value <= hi):
-                    return SetParametersResult(successful=False,
-                                               reason=f"{p.name} must be in [{lo}, {hi}], "
-                                                      f"got {p.value!r}")
-        for p in params:
-            if p.name == "result_timeout":
-                self.result_timeout = float(p.value)
-            elif p.name == "reset_timeout":
-                self.reset_timeout = float(p.value)
-            elif p.name == "max_consecutive_failures":
-                self.max_failures = int(p.value)
-            elif p.name == "log_every":
-                self.log_every = int(p.value)
+        """Only RUN_TIME parameters change while the node runs, checked whole first."""
+        changed = changes(params)
+        refusal = refuse_fixed(changed, self._fixed)
+        if refusal is not None:
+            return refusal
+        try:
+            self.settings = read(self, CollectorSettings, changed)
+        except (TypeError, ValueError) as exc:
+            return refuse(str(exc))
         return SetParametersResult(successful=True)
 
     # -- state machine -------------------------------------------------------------------------
@@ -258,7 +194,7 @@ class CollectorNode(Node):
             return ""
         if self._heartbeat is not None:
             age = time.monotonic() - self._heartbeat
-            if age > self.recorder_timeout:
+            if age > self.settings.recorder_timeout:
                 return f"a status heartbeat from {self.recorder} (none for {age:.1f} s)"
             # Matched publishers gate resuming after a loss only: a restarted recorder needs a
             # moment to subscribe. While recording goes on, a heartbeat that reports a topic
@@ -271,7 +207,7 @@ class CollectorNode(Node):
         try:
             subs = {name for name, _ in self.get_subscriber_names_and_types_by_node(
                 self.recorder, "/")}
-        except Exception:  # the node is not in the graph (yet, or any more)
+        except Exception:  # noqa: BLE001 - rclpy raises a bare error: the node is not in the graph (yet, or any more)
             return f"node {self.recorder}"
         missing = {"/push_command", "/push_result"} - subs
         if missing:
@@ -318,7 +254,8 @@ class CollectorNode(Node):
                     self._t0 = now
                     self._start_reset("start")
                 elif now > self._deadline:
-                    self._finish(1, f"gave up after {self.startup_timeout:g} s waiting for "
+                    self._finish(1, f"gave up after {self.settings.startup_timeout:g} s waiting "
+                                    f"for "
                                     f"{missing}")
             elif self.phase == "resetting":
                 self._poll_reset(now)
@@ -327,7 +264,7 @@ class CollectorNode(Node):
                     self._next_push(now)
             elif self.phase == "pushing":
                 self._poll_push(now)
-        except Exception as exc:  # a bug here must end the run with a message, not hang it
+        except Exception as exc:  # noqa: BLE001 - a bug here must end the run with a message, not hang it
             self._finish(1, f"collection stopped: {type(exc).__name__}: {exc}")
 
     def _start_reset(self, reason: str) -> None:
@@ -336,7 +273,7 @@ class CollectorNode(Node):
         request.pose = [float(v) for v in pose]
         self._future = self.reset_client.call_async(request)
         self._reset_reason = reason
-        self._deadline = time.monotonic() + self.reset_timeout
+        self._deadline = time.monotonic() + self.settings.reset_timeout
         self.phase = "resetting"
 
     def _poll_reset(self, now: float) -> None:
@@ -351,7 +288,7 @@ class CollectorNode(Node):
             why = response.message if response is not None else "no response"
         elif now > self._deadline:
             self.reset_client.remove_pending_request(self._future)
-            why = f"no answer within {self.reset_timeout:g} s"
+            why = f"no answer within {self.settings.reset_timeout:g} s"
         else:
             return
         self._reset_failures += 1
@@ -385,7 +322,7 @@ class CollectorNode(Node):
         self._pending_id, self._result = self.next_id, None
         self.next_id += 1
         self.plan.stats.commands += 1
-        self._deadline = now + self.result_timeout
+        self._deadline = now + self.settings.result_timeout
         self.phase = "pushing"
         self.cmd_pub.publish(msg)
 
@@ -398,7 +335,7 @@ class CollectorNode(Node):
         if result is None:
             if now > self._deadline:
                 self.get_logger().warning(f"no result for push {self._pending_id} within "
-                                          f"{self.result_timeout:g} s")
+                                          f"{self.settings.result_timeout:g} s")
                 self._after_failure(self.plan.record_timeout())
             return
         self._pending_id, self._result = None, None
@@ -427,7 +364,7 @@ class CollectorNode(Node):
                                    f"{STATUS_NAMES.get(result.status, result.status)}: "
                                    f"{result.message}")
         s = self.plan.stats.successes
-        if result.success and s % self.log_every == 0 and s != self._last_logged:
+        if result.success and s % self.settings.log_every == 0 and s != self._last_logged:
             self._last_logged = s
             self.get_logger().info(self.plan.stats.line(self.plan.cfg.pushes, self._elapsed()))
         if reason:
@@ -446,30 +383,23 @@ class CollectorNode(Node):
 
     def _check_failures(self) -> None:
         n = self.plan.stats.consecutive_failures
-        if n >= self.max_failures:
+        if n >= self.settings.max_consecutive_failures:
             self._finish(1, f"{n} pushes in a row failed; giving up")
 
+    def finished(self) -> bool:
+        """Whether the collection has ended (its exit status is set)."""
+        return self.rc is not None
+
+    def shutdown(self) -> int:
+        """The exit status: the collection's own, or 130 when it was interrupted first."""
+        if self.rc is None:
+            self.get_logger().info("interrupted: " + self.plan.stats.line(self.plan.cfg.pushes,
+                                                                          self._elapsed()))
+            return 130
+        return self.rc
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = construct(CollectorNode, "collector")
-    if node is None:
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    rc = 130
-    try:
-        while rclpy.ok() and node.rc is None:
-            executor.spin_once(timeout_sec=0.1)
-        rc = node.rc if node.rc is not None else 130
-    except (KeyboardInterrupt, ExternalShutdownException):
-        node.get_logger().info("interrupted: " + node.plan.stats.line(node.plan.cfg.pushes,
-                                                                      node._elapsed()))
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(CollectorNode, "collector", num_threads=1, args=args)
 
 
 if __name__ == "__main__":

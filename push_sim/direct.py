@@ -16,11 +16,17 @@ from typing import Optional
 
 import numpy as np
 
+from push_common.world_config import PushPlanConfig
 from push_sim import gantry, kinematics
-from push_sim.collection import (RESET_AFTER, STATUS_BOX_OFF_TABLE, STATUS_IK_FAILED,
-                                 STATUS_OUT_OF_WORKSPACE, STATUS_SUCCESS, CollectionPlan)
-from push_sim.kinematics import (BaxterKinematics, PlanningError, PushPlanConfig, Workspace,
-                                 plan_push)
+from push_sim.collection import (
+    RESET_AFTER,
+    STATUS_BOX_OFF_TABLE,
+    STATUS_IK_FAILED,
+    STATUS_OUT_OF_WORKSPACE,
+    STATUS_SUCCESS,
+    CollectionPlan,
+)
+from push_sim.kinematics import BaxterKinematics, PlanningError, Workspace, plan_push
 from push_sim.world import PushWorld
 
 

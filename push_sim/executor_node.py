@@ -32,31 +32,39 @@ from __future__ import annotations
 
 import math
 import threading
-from collections import deque
 import time
-from dataclasses import replace
+from collections import deque
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from push_planner.node_main import construct, spin
+from push_common.geometry import yaw_from_quaternion
+from push_common.ros_params import changes, declare, read, replace_from
+from push_common.runtime import run_node, stop_worker
+from push_common.settings import setting, settings_of
+from push_common.world_config import SurfaceConfig, WorldChoice, WorldConfig, world_config
 from push_interfaces.msg import PushCommand, PushResult
 from push_interfaces.srv import ExecuteTrajectory
-from push_sim import baxter_model, gantry
-from push_sim.config import WORLD_NAMES, world_config
-from push_sim.kinematics import (STATUS_OUT_OF_WORKSPACE, BaxterKinematics, KinematicsConfig,
-                                 PlanningError, PushPlanConfig, Workspace, plan_push)
-from push_sim.world import yaw_from_quaternion
+from push_sim import gantry
+from push_sim.kinematics import (
+    STATUS_OUT_OF_WORKSPACE,
+    BaxterKinematics,
+    KinematicsConfig,
+    PlanningError,
+    PushPlanConfig,
+    Workspace,
+    plan_push,
+)
+from push_sim.node_params import declare_parts, refuse, refuse_fixed
 
 QOS_RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE,
@@ -64,10 +72,6 @@ QOS_RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 NAN3 = [float("nan")] * 3
 # /box/pose messages kept to find the one published when a push had settled.
 RECENT_POSES = 200
-
-
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi)]
 
 
 def stamp_ns(stamp) -> int:
@@ -95,92 +99,72 @@ def validate_command(msg: PushCommand, max_push_length: float) -> tuple[Optional
     return None, note
 
 
+@dataclass(frozen=True)
+class ExecutorSettings:
+    """executor_node's own parameters; the push's are PushPlanConfig's, the arm's
+    KinematicsConfig's (GantryConfig's in the planar world), the envelope Workspace's
+    (``workspace_x`` ...), and the box, table and pusher WorldConfig's."""
+
+    max_push_length: float = setting(0.3, "Longest push accepted (m).", lo=0.001, hi=1.0)
+    settle_time: float = setting(2.0, "Longest simulated time the box may take to settle after "
+                                      "a push (s).", lo=0.0, hi=30.0)
+    execution_timeout: float = setting(120.0, "Wall-clock seconds to wait for the arm to finish "
+                                              "a push.", lo=1.0, hi=3600.0)
+    pose_timeout: float = setting(5.0, "Wall-clock seconds to wait for /box/pose and "
+                                       "/joint_states.", lo=0.1, hi=60.0)
+
+
+# The world's settings the executor plans with; the table's extent sets the gantry's limits.
+WORLD_SETTINGS = ("box_size", "table_height", "table_center", "table_size")
+# Read once, at start-up (the kinematics are built from them); the rest may change at run time.
+STARTUP = ("world", "arm", "table_center", "table_size", "pusher_radius", "pusher_length",
+           "pusher_mass")
+
+
+@dataclass(frozen=True)
+class _Config:
+    """Everything a push is planned and run with, swapped whole on a parameter change."""
+
+    node: ExecutorSettings
+    world: WorldConfig
+    plan: PushPlanConfig
+    kinematics: object          # KinematicsConfig or gantry.GantryConfig
+    workspace: Workspace        # as given (right arm); mirrored for the left arm when used
+
+
 class ExecutorNode(Node):
     """The push executor (module docstring)."""
 
     def __init__(self):
         super().__init__("executor_node")
         self._lock = threading.Lock()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        d = self.declare_parameter
-        d("world", "baxter", ParameterDescriptor(
-            description=f"Which world's robot pushes: one of {list(WORLD_NAMES)} ('baxter': IK "
-                        "on Baxter's arm; 'planar': the gantry pusher). It must match sim_node's.",
-            read_only=True))
-        self.world_name = self.get_parameter("world").value
-        if self.world_name not in WORLD_NAMES:
-            raise ValueError(f"unknown world {self.world_name!r}; the worlds are "
-                             f"{list(WORLD_NAMES)}")
-        world = world_config(self.world_name)
-        plan = PushPlanConfig()
-        kin = KinematicsConfig()
+        self.world_name = declare(self, WorldChoice).world
+        defaults = world_config(self.world_name)
+        skip = [f.name for f, _ in settings_of(WorldConfig) if f.name not in WORLD_SETTINGS]
+        # The table's surface is the simulator's business: the executor plans on a bare table.
+        bare = replace(defaults, surface=SurfaceConfig(),
+                       pusher=declare(self, defaults.pusher, prefix="pusher_"))
+        world = declare_parts(self, bare, skip=skip)
         if self.world_name == "planar":
             table = world.table_rectangle
             limits = gantry.joint_limits(table.x, table.y, world.table_height)
-            ws = Workspace(limits["pusher_x"], limits["pusher_y"], limits["pusher_z"])
+            workspace = Workspace(limits["pusher_x"], limits["pusher_y"], limits["pusher_z"])
             # The gantry is no arm: it moves between pushes as fast as its axes allow.
-            plan = replace(plan, **gantry.PLAN_SPEEDS)
+            plan, kin = replace(PushPlanConfig(), **gantry.PLAN_SPEEDS), gantry.GantryConfig()
         else:
-            ws = Workspace()
-        d("arm", "right", ParameterDescriptor(
-            description="Which arm pushes: 'right' or 'left' (the workspace is mirrored about "
-                        "y = 0 for the left arm).", read_only=True))
-        d("box_size", list(world.box_size), ParameterDescriptor(
-            description="Box size [x, y, z] in metres (x along the box frame's x axis).",
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY))
-        d("table_height", world.table_height, ParameterDescriptor(
-            description="z of the table top in the world frame, m.",
-            floating_point_range=_range(-1.5, 1.0)))
-        d("standoff", plan.standoff, ParameterDescriptor(
-            description="The pusher starts this far before the contact point, m.",
-            floating_point_range=_range(0.0, 0.1)))
-        d("clearance", plan.clearance, ParameterDescriptor(
-            description="Transit height of the pusher tip above the box top, m.",
-            floating_point_range=_range(0.01, 0.3)))
-        d("push_speed", plan.push_speed, ParameterDescriptor(
-            description="Pusher speed along the stroke, m/s.",
-            floating_point_range=_range(0.005, 0.5)))
-        d("transit_speed", plan.transit_speed, ParameterDescriptor(
-            description="Pusher speed on the transit above the table between pushes, m/s.",
-            floating_point_range=_range(0.01, 2.0)))
-        d("vertical_speed", plan.vertical_speed, ParameterDescriptor(
-            description="Pusher speed going down to and up from the push height, m/s.",
-            floating_point_range=_range(0.01, 2.0)))
-        d("velocity_scale", plan.velocity_scale, ParameterDescriptor(
-            description="Safety factor: joints move at most this fraction of their URDF velocity "
-                        "limit.", floating_point_range=_range(0.05, 1.0)))
-        d("position_tolerance", kin.position_tolerance, ParameterDescriptor(
-            description="Largest accepted FK position error of an IK solution, m.",
-            floating_point_range=_range(0.0005, 0.05)))
-        d("workspace_x", list(ws.x), ParameterDescriptor(
-            description="Cartesian safety envelope of the pusher tip: [x_min, x_max], m (right "
-                        "arm; mirrored for the left).", type=ParameterType.PARAMETER_DOUBLE_ARRAY))
-        d("workspace_y", list(ws.y), ParameterDescriptor(
-            description="[y_min, y_max] of the envelope, m.",
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY))
-        d("workspace_z", list(ws.z), ParameterDescriptor(
-            description="[z_min, z_max] of the envelope, m.",
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY))
-        d("max_push_length", 0.3, ParameterDescriptor(
-            description="Longest push accepted, m.", floating_point_range=_range(0.001, 1.0)))
-        d("settle_time", 2.0, ParameterDescriptor(
-            description="Longest simulated time the box may take to settle after a push, s.",
-            floating_point_range=_range(0.0, 30.0)))
-        d("execution_timeout", 120.0, ParameterDescriptor(
-            description="Wall-clock seconds to wait for the arm to finish a push.",
-            floating_point_range=_range(1.0, 3600.0)))
-        d("pose_timeout", 5.0, ParameterDescriptor(
-            description="Wall-clock seconds to wait for /box/pose and /joint_states.",
-            floating_point_range=_range(0.1, 60.0)))
-        self._apply_config()
+            workspace, plan, kin = Workspace(), PushPlanConfig(), KinematicsConfig()
+        self._kin_class = type(kin)
+        self._cfg = cfg = _Config(node=declare(self, ExecutorSettings), world=world,
+                                  plan=declare(self, plan), kinematics=declare(self, kin),
+                                  workspace=declare(self, workspace, prefix="workspace_"))
+        self._fixed = [n for n in STARTUP if self.has_parameter(n)]
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.world_name == "planar":
             self.arm = gantry.ARM
-            self.kinematics = gantry.GantryKinematics(limits, world.pusher)
-            self.kinematics.config = replace(self.kinematics.config,
-                                             position_tolerance=self.position_tolerance)
+            self.kinematics = gantry.GantryKinematics(limits, world.pusher, cfg.kinematics)
         else:
-            self.arm = self.get_parameter("arm").value
-            self.kinematics = BaxterKinematics(replace(kin, arm=self.arm), world.pusher)
+            self.arm = cfg.kinematics.arm
+            self.kinematics = BaxterKinematics(cfg.kinematics, world.pusher)
 
         self._latest_pose: Optional[PoseStamped] = None
         # (message, source timestamp in ns of the publisher's wall clock), in arrival order.
@@ -209,57 +193,29 @@ class ExecutorNode(Node):
 
     # --- parameters -----------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "arm" and p.value not in baxter_model.ARMS + (gantry.ARM,):
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"arm must be one of {baxter_model.ARMS} (Baxter; the planar world's "
-                           f"gantry ignores it), got {p.value!r}")
-            if p.name == "box_size":
-                v = list(p.value or [])
-                if len(v) != 3 or not all(math.isfinite(x) and x > 0.0 for x in v):
-                    return SetParametersResult(
-                        successful=False, reason=f"box_size must be 3 positive lengths, got {v}")
-            if p.name.startswith("workspace_"):
-                v = list(p.value or [])
-                if len(v) != 2 or not all(math.isfinite(x) for x in v) or not v[0] < v[1]:
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f"{p.name} must be [min, max] with min < max, got {v}")
-        if hasattr(self, "plan_config"):
-            try:
-                self._apply_config({p.name: p.value for p in params})
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+        """A change is checked whole (every config it touches rebuilt and validated) before any
+        of it is applied; STARTUP parameters are refused."""
+        changed = changes(params)
+        refusal = refuse_fixed(changed, self._fixed)
+        if refusal is not None:
+            return refusal
+        cfg = self._cfg
+        try:
+            new = _Config(node=read(self, ExecutorSettings, changed),
+                          world=replace_from(cfg.world, changed),
+                          plan=read(self, PushPlanConfig, changed),
+                          kinematics=read(self, self._kin_class, changed),
+                          workspace=read(self, Workspace, changed, prefix="workspace_"))
+        except (TypeError, ValueError) as exc:
+            return refuse(str(exc))
+        with self._lock:
+            self._cfg = new
+            self.kinematics.config = new.kinematics
         return SetParametersResult(successful=True)
 
-    def _apply_config(self, override: Optional[dict] = None) -> None:
-        override = override or {}
-
-        def g(name):
-            return override[name] if name in override else self.get_parameter(name).value
-
-        ws = Workspace(tuple(g("workspace_x")), tuple(g("workspace_y")), tuple(g("workspace_z")))
-        arm = g("arm")
-        plan = PushPlanConfig(standoff=float(g("standoff")), clearance=float(g("clearance")),
-                              push_speed=float(g("push_speed")),
-                              transit_speed=float(g("transit_speed")),
-                              vertical_speed=float(g("vertical_speed")),
-                              velocity_scale=float(g("velocity_scale")))
-        with self._lock:
-            self.plan_config = plan
-            self.workspace = ws.mirrored() if arm == "left" and \
-                getattr(self, "world_name", "baxter") == "baxter" else ws
-            self.box_size = tuple(float(v) for v in g("box_size"))
-            self.table_height = float(g("table_height"))
-            self.max_push_length = float(g("max_push_length"))
-            self.settle_time = float(g("settle_time"))
-            self.execution_timeout = float(g("execution_timeout"))
-            self.pose_timeout = float(g("pose_timeout"))
-            self.position_tolerance = float(g("position_tolerance"))
-        if hasattr(self, "kinematics"):
-            self.kinematics.config = replace(self.kinematics.config,
-                                             position_tolerance=self.position_tolerance)
+    def _workspace(self, cfg: _Config) -> Workspace:
+        """The envelope of the pushing arm: as given for the right arm, mirrored for the left."""
+        return cfg.workspace.mirrored() if self.arm == "left" else cfg.workspace
 
     # --- inputs ---------------------------------------------------------------------------------
     def _on_pose(self, msg: PoseStamped, info: dict) -> None:
@@ -320,7 +276,7 @@ class ExecutorNode(Node):
         sent_ns = int(info.get("source_timestamp", 0))
         try:
             with self._lock:
-                max_len = self.max_push_length
+                max_len = self._cfg.node.max_push_length
             why, note = validate_command(cmd, max_len)
             if why:
                 self._refuse(cmd, PushResult.STATUS_INVALID_COMMAND, f"invalid command: {why}")
@@ -345,14 +301,14 @@ class ExecutorNode(Node):
             self._worker = threading.Thread(target=self._run_push, args=(cmd, note, sent_ns),
                                             name=f"push-{cmd.id}", daemon=True)
             self._worker.start()
-        except Exception as exc:  # never die on a message
+        except Exception as exc:  # noqa: BLE001 - never die on a message
             self.get_logger().error(f"failed to handle push command {cmd.id}: {exc!r}")
 
     def _run_push(self, cmd: PushCommand, note: str, sent_ns: int) -> None:
         before = list(NAN3)
         try:
             result = self._execute_push(cmd, note, sent_ns)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure is answered as a PushResult
             self.get_logger().error(f"push {cmd.id} failed: {exc!r}")
             with self._pose_cond:
                 before = self._pose_of(self._latest_pose)
@@ -371,10 +327,11 @@ class ExecutorNode(Node):
 
     def _execute_push(self, cmd: PushCommand, note: str, sent_ns: int) -> PushResult:
         with self._lock:
-            plan_cfg, ws = self.plan_config, self.workspace
-            box_size, table_height = self.box_size, self.table_height
-            settle, timeout = self.settle_time, self.execution_timeout
-            pose_timeout = self.pose_timeout
+            cfg = self._cfg
+        plan_cfg, ws = cfg.plan, self._workspace(cfg)
+        box_size, table_height = cfg.world.box_size, cfg.world.table_height
+        settle, timeout = cfg.node.settle_time, cfg.node.execution_timeout
+        pose_timeout = cfg.node.pose_timeout
         # The first pose PUBLISHED after the command was (source timestamps, one wall clock), not
         # an older one still in the queue: a command sent right after a /sim/reset_box must see
         # the box where the reset put it. Arrival order cannot tell (two topics, two writers).
@@ -480,19 +437,13 @@ class ExecutorNode(Node):
 
     def shutdown(self) -> None:
         self._shutting_down = True
-        with self._pose_cond:
-            self._pose_cond.notify_all()
-        if self._worker is not None and self._worker.is_alive():
-            self._worker.join(timeout=2.0)
+        stop_worker(self._worker, self._pose_cond, timeout=2.0)
         self.kinematics.close()
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = construct(ExecutorNode, "executor_node")
-    if node is None:
-        return 2
-    spin(node, num_threads=1)  # callbacks are short; idle: 14 % of a core, 92 % with 3 threads
+    # Callbacks are short; more threads cost CPU while idle (README).
+    return run_node(ExecutorNode, "executor_node", num_threads=1, args=args)
 
 
 if __name__ == "__main__":

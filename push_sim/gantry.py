@@ -19,7 +19,8 @@ from typing import Sequence
 
 import numpy as np
 
-from push_sim.baxter_model import PusherSpec
+from push_common.settings import setting
+from push_common.world_config import PusherSpec, check_config
 
 JOINT_NAMES = ("pusher_x", "pusher_y", "pusher_z")
 ARM = "gantry"
@@ -37,15 +38,14 @@ PLAN_SPEEDS = dict(transit_speed=TRANSIT_SPEED, vertical_speed=VERTICAL_SPEED, v
 
 @dataclass(frozen=True)
 class GantryConfig:
-    """What the executor reads of a kinematics config (push_sim.kinematics.KinematicsConfig).
+    """What the executor reads of a kinematics config (push_sim.kinematics.KinematicsConfig)."""
 
-    Attributes:
-        position_tolerance: largest accepted tip position error (m); the gantry's FK is exact.
-        yaw_candidates: the rod's yaw (rad); fixed.
-    """
+    position_tolerance: float = setting(0.002, "Largest accepted tip position error (m); the "
+                                               "gantry's FK is exact.", lo=0.0005, hi=0.05)
+    yaw_candidates: tuple = setting((0.0,), "The rod's yaw (rad); fixed.")
 
-    position_tolerance: float = 0.002
-    yaw_candidates: tuple = (0.0,)
+    def __post_init__(self):
+        check_config(self)
 
 
 def joint_limits(table_x: Sequence[float], table_y: Sequence[float], table_height: float,
@@ -117,16 +117,11 @@ class GantryKinematics:
     def solve_path(self, waypoints, yaw: float, q_start: Sequence[float]) -> np.ndarray:
         """Joint positions [P, 3] of the waypoints (their own positions); PlanningError
         (STATUS_OUT_OF_WORKSPACE) for a waypoint beyond the joint limits."""
-        from push_sim.kinematics import STATUS_OUT_OF_WORKSPACE, PlanningError
+        from push_sim.kinematics import STATUS_OUT_OF_WORKSPACE, check_limits
         q = np.array([np.asarray(wp.position, dtype=float) for wp in waypoints])
         for k, row in enumerate(q):
-            below, above = row < self.lower - 1e-9, row > self.upper + 1e-9
-            if np.any(below | above):
-                a = int(np.argmax(below | above))
-                err = float(max(self.lower[a] - row[a], row[a] - self.upper[a]))
-                raise PlanningError(f"{JOINT_NAMES[a]} = {row[a]:.3f} m is outside "
-                                    f"[{self.lower[a]:.3f}, {self.upper[a]:.3f}] by {err:.3f} m",
-                                    STATUS_OUT_OF_WORKSPACE, k, waypoints[k].label, err)
+            check_limits(row, self.lower, self.upper, JOINT_NAMES, "m", STATUS_OUT_OF_WORKSPACE,
+                         k, waypoints[k].label)
         return q
 
     def close(self) -> None:

@@ -29,10 +29,16 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
+from push_common.geometry import (
+    FACE_MINUS_X,
+    FACE_MINUS_Y,
+    FACE_PLUS_X,
+    FACE_PLUS_Y,
+    push_stroke_world,
+)
+from push_common.settings import setting
+from push_common.world_config import PusherSpec, PushPlanConfig, check_config
 from push_sim import baxter_model
-from push_sim.baxter_model import PusherSpec
-from push_sim.geometry import (FACE_MINUS_X, FACE_MINUS_Y, FACE_PLUS_X, FACE_PLUS_Y,
-                               push_stroke_world)
 
 _LOG = logging.getLogger(__name__)
 
@@ -44,7 +50,7 @@ NEUTRAL = {
     "right": (0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0),
     "left": (0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0),
 }
-# Outward normals of the faces in the box frame (push_sim.geometry's face order).
+# Outward normals of the faces in the box frame (push_common.geometry's face order).
 _FACE_NORMALS = {FACE_MINUS_X: (-1.0, 0.0), FACE_MINUS_Y: (0.0, -1.0),
                  FACE_PLUS_X: (1.0, 0.0), FACE_PLUS_Y: (0.0, 1.0)}
 
@@ -62,23 +68,46 @@ class PlanningError(ValueError):
         self.error = error
 
 
+def check_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names: Sequence[str],
+                 unit: str, status: str, waypoint: Optional[int] = None, label: str = "") -> None:
+    """PlanningError(``status``) naming the first joint of ``q`` [J] outside [lower, upper]
+    (1e-9 slack) and by how much (``unit``: rad or m)."""
+    bad = (q < lower - 1e-9) | (q > upper + 1e-9)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        err = float(max(lower[k] - q[k], q[k] - upper[k]))
+        raise PlanningError(f"{names[k]} = {q[k]:.3f} {unit} is outside [{lower[k]:.3f}, "
+                            f"{upper[k]:.3f}] by {err:.3f} {unit}", status, waypoint, label, err)
+
+
+def close_bullet(client: BulletClient, tmp: tempfile.TemporaryDirectory) -> None:
+    """Disconnect a pybullet client (already gone is fine) and delete its temporary files."""
+    try:
+        client.disconnect()
+    except pybullet.error:
+        pass
+    tmp.cleanup()
+
+
 @dataclass(frozen=True)
 class Workspace:
     """Cartesian safety envelope of the pusher tip: an axis-aligned box in the world frame (m).
 
-    The default covers the tabletop in front of the right arm (x 0.40..0.90, y -0.75..0.25)
-    from 1 cm above the default table (z = -0.19) up to 0.30 m; every waypoint outside it is
-    refused before any IK is tried.
+    The default covers the tabletop in front of the right arm from 1 cm above the default table
+    up to 0.30 m; every waypoint outside it is refused before any IK is tried.
     """
 
-    x: tuple[float, float] = (0.40, 0.90)
-    y: tuple[float, float] = (-0.75, 0.25)
-    z: tuple[float, float] = (-0.19, 0.30)
+    x: tuple[float, float] = setting((0.40, 0.90), "[x_min, x_max] of the pusher tip's safety "
+                                                   "envelope (m, world; right arm, mirrored for "
+                                                   "the left).")
+    y: tuple[float, float] = setting((-0.75, 0.25), "[y_min, y_max] of the envelope (m).")
+    z: tuple[float, float] = setting((-0.19, 0.30), "[z_min, z_max] of the envelope (m).")
 
     def __post_init__(self):
+        check_config(self)
         for axis in "xyz":
             lo, hi = getattr(self, axis)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            if not lo < hi:
                 raise ValueError(f"Workspace.{axis} must be (low, high) with low < high, got "
                                  f"{(lo, hi)}")
 
@@ -107,81 +136,28 @@ class Workspace:
 
 @dataclass(frozen=True)
 class KinematicsConfig:
-    """IK settings and the tolerances of the forward-kinematics check.
+    """IK settings and the tolerances of the forward-kinematics check."""
 
-    Attributes:
-        arm: 'right' or 'left'.
-        position_tolerance: largest accepted tip position error (m) after IK.
-        orientation_tolerance: largest accepted tilt of the pusher from vertical (rad).
-        residual: refinement stops once the tip is this close (m).
-        null_space_iterations: iterations of the null-space IK call.
-        refine_rounds: damped-least-squares refinement calls at most.
-        max_joint_step: largest joint change (rad) between neighbouring Cartesian waypoints;
-            more means the solver jumped to another branch.
-        yaw_candidates: gripper yaws (rad, about world z) tried in order for a whole push; the
-            pusher rod is round, so the yaw is free, but one push keeps one yaw.
-    """
-
-    arm: str = "right"
-    position_tolerance: float = 0.01
-    orientation_tolerance: float = 0.1
-    residual: float = 1e-4
-    null_space_iterations: int = 100
-    refine_rounds: int = 10
-    max_joint_step: float = 0.5
-    yaw_candidates: tuple[float, ...] = (-math.pi / 2, math.pi, math.pi / 2, 0.0)
+    arm: str = setting("right", "Which arm pushes: 'right' or 'left' (the workspace is mirrored "
+                                "about y = 0 for the left arm).", choices=baxter_model.ARMS)
+    position_tolerance: float = setting(0.01, "Largest accepted tip position error (m) of an IK "
+                                              "solution (the FK check).", lo=0.0005, hi=0.05)
+    orientation_tolerance: float = setting(0.1, "Largest accepted tilt of the pusher from "
+                                                "vertical (rad).", lo=0.0, lo_open=True)
+    residual: float = setting(1e-4, "IK refinement stops once the tip is this close (m).",
+                              lo=0.0, lo_open=True)
+    null_space_iterations: int = setting(100, "Iterations of the null-space IK call.", lo=1)
+    refine_rounds: int = setting(10, "Damped-least-squares refinement calls at most.", lo=0)
+    max_joint_step: float = setting(0.5, "Largest joint change (rad) between neighbouring "
+                                         "Cartesian waypoints; more means the solver jumped to "
+                                         "another branch.", lo=0.0, lo_open=True)
+    yaw_candidates: tuple[float, ...] = setting(
+        (-math.pi / 2, math.pi, math.pi / 2, 0.0),
+        "Gripper yaws (rad, about world z) tried in order for a whole push; the pusher rod is "
+        "round, so the yaw is free, but one push keeps one yaw.")
 
     def __post_init__(self):
-        if self.arm not in baxter_model.ARMS:
-            raise ValueError(f"arm must be one of {baxter_model.ARMS}, got {self.arm!r}")
-        for name in ("position_tolerance", "orientation_tolerance", "residual",
-                     "max_joint_step"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"KinematicsConfig.{name} must be > 0, got {getattr(self, name)}")
-        if not self.yaw_candidates:
-            raise ValueError("yaw_candidates must not be empty")
-
-
-@dataclass(frozen=True)
-class PushPlanConfig:
-    """Shape and timing of a push (see :func:`plan_push`).
-
-    Attributes:
-        standoff: the pusher starts this far (m) before the contact point, along the direction.
-        push_height: height of the pusher tip above the table (m); None = box mid-height.
-        clearance: transit height of the tip above the box top (m).
-        cartesian_step: largest spacing (m) of waypoints on the descend, push, retract and lift.
-        transit_step: largest spacing (m) of waypoints on the transit above the table.
-        push_speed: tip speed (m/s) on the stroke (quasi-static pushing).
-        vertical_speed: tip speed (m/s) going down and up.
-        transit_speed: tip speed (m/s) on the transit.
-        velocity_scale: safety factor; joints move at most this fraction of their URDF limit.
-        min_segment_time: shortest time between two waypoints (s).
-    """
-
-    standoff: float = 0.02
-    push_height: Optional[float] = None
-    clearance: float = 0.05
-    cartesian_step: float = 0.01
-    transit_step: float = 0.03
-    push_speed: float = 0.05
-    vertical_speed: float = 0.10
-    transit_speed: float = 0.20
-    velocity_scale: float = 0.5
-    min_segment_time: float = 0.02
-
-    def __post_init__(self):
-        for name in ("clearance", "cartesian_step", "transit_step", "push_speed",
-                     "vertical_speed", "transit_speed", "min_segment_time"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"PushPlanConfig.{name} must be finite and > 0, got {value!r}")
-        if not (math.isfinite(self.standoff) and self.standoff >= 0.0):
-            raise ValueError(f"standoff must be >= 0, got {self.standoff!r}")
-        if not 0.0 < self.velocity_scale <= 1.0:
-            raise ValueError(f"velocity_scale must be in (0, 1], got {self.velocity_scale!r}")
-        if self.push_height is not None and not self.push_height > 0.0:
-            raise ValueError(f"push_height must be > 0 or None, got {self.push_height!r}")
+        check_config(self)
 
 
 @dataclass
@@ -265,11 +241,7 @@ class BaxterKinematics:
                                 restPoses=rest)
 
     def close(self) -> None:
-        try:
-            self.client.disconnect()
-        except pybullet.error:
-            pass
-        self._tmp.cleanup()
+        close_bullet(self.client, self._tmp)
 
     # --- forward kinematics -------------------------------------------------------------------
     def _set(self, q) -> None:
@@ -299,13 +271,7 @@ class BaxterKinematics:
         """
         q = np.asarray(q, dtype=float)
         target = np.asarray(position, dtype=float)
-        below, above = q < self.lower - 1e-9, q > self.upper + 1e-9
-        if np.any(below | above):
-            k = int(np.argmax(below | above))
-            err = float(max(self.lower[k] - q[k], q[k] - self.upper[k]))
-            raise PlanningError(f"{self.joint_names[k]} = {q[k]:.3f} rad is outside "
-                                f"[{self.lower[k]:.3f}, {self.upper[k]:.3f}] by {err:.3f} rad",
-                                STATUS_IK_FAILED, error=err)
+        check_limits(q, self.lower, self.upper, self.joint_names, "rad", STATUS_IK_FAILED)
         pos, rot = self.fk(q)
         err = float(np.linalg.norm(pos - target))
         tilt = self.tilt(rot)
@@ -388,7 +354,7 @@ def push_waypoints(pose_before: Sequence[float], action: Sequence[float], push_l
     workspace, ``tip_start_reachable=False``, goes there in one joint-space move: label
     'approach'), descends to the push height, pushes along the direction (standoff + push_length)
     and retracts vertically to the transit height. The rod's axis runs ``pusher_radius`` off
-    the face, so that its surface touches the face at the contact point of push_sim.geometry.
+    the face, so that its surface touches the face at the contact point of push_common.geometry.
 
     Args:
         pose_before: [3] box pose. action: [3] (direction_x, direction_y, contact), box frame.

@@ -15,9 +15,14 @@ from typing import Optional, Sequence
 import numpy as np
 import pybullet
 
-from push_sim.config import WorldConfig
-from push_sim.kinematics import (BaxterKinematics, KinematicsConfig, PlanningError,
-                                 PushPlanConfig, plan_push)
+from push_common.world_config import WorldConfig
+from push_sim.kinematics import (
+    BaxterKinematics,
+    KinematicsConfig,
+    PlanningError,
+    PushPlanConfig,
+    plan_push,
+)
 from push_sim.world import PushWorld
 
 LOG = logging.getLogger(__name__)
@@ -59,7 +64,7 @@ def render_pushes(start: Sequence[float], commands: Sequence[Sequence[float]],
             every = max(1, total // frames_per_push)
             count = [0]
 
-            def on_step():
+            def on_step(count=count, every=every):
                 count[0] += 1
                 if count[0] % every == 0 and len(frames) < 1 + frames_per_push * len(commands):
                     frames.append(grab(world, *size))

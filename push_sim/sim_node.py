@@ -44,21 +44,35 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from push_planner.node_main import construct, spin
+from push_common.qos import LATCHED
+from push_common.ros_params import changes, declare, read
+from push_common.runtime import run_node
+from push_common.settings import Meta, setting
+from push_common.world_config import (
+    FrictionPatch,
+    Rectangle,
+    SurfaceConfig,
+    UnpredictableZone,
+    WorldChoice,
+    world_config,
+)
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
-from push_sim.config import (WORLD_NAMES, FrictionPatch, Rectangle, SurfaceConfig,
-                             UnpredictableZone, world_config)
+from push_sim.node_params import (
+    declare_list,
+    declare_parts,
+    read_list,
+    refuse,
+    refuse_fixed,
+    startup_only,
+)
 from push_sim.world import PushWorld
 
 WORLD_FRAME = "world"
@@ -74,9 +88,6 @@ QOS_CLOCK = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 QOS_STREAM = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
-QOS_LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def time_msg(nanoseconds: int) -> TimeMsg:
@@ -93,76 +104,69 @@ class _Job:
     error: Optional[BaseException] = None
 
 
+@dataclass(frozen=True)
+class SimSettings:
+    """sim_node's own parameters; the world's are WorldConfig's (and its parts')."""
+
+    real_time_factor: float = setting(0.0, "Speed of simulated time relative to the wall clock "
+                                           "while a trajectory runs: 1 = real time, 0 = as fast "
+                                           "as possible.", lo=0.0, hi=100.0)
+    idle_real_time_factor: float = setting(1.0, "The same while no trajectory runs (the box "
+                                                "rests, the clock flows); 0 = paused between "
+                                                "calls (the clock stops).", lo=0.0, hi=100.0)
+    seed: int = setting(0, "Seed of the world's random generator (the only randomness).", lo=0,
+                        hi=2**31 - 1)
+    noise: bool = setting(True, "Per-push randomness on (NoiseConfig.enabled: unpredictable zones "
+                                "redrawn, friction jitter, contact noise); false = deterministic "
+                                "world.")
+    gui: bool = setting(False, "Open pybullet's GUI instead of running headless (DIRECT).")
+    pose_rate: float = setting(50.0, "Rate of /box/pose and /joint_states in simulated time (Hz).",
+                               lo=1.0, hi=240.0)
+    clock_rate: float = setting(100.0, "Rate of /clock in simulated time (Hz).", lo=1.0, hi=240.0)
+
+
+# What may change while the node runs; every other parameter is read once, at start-up.
+RUN_TIME = ("real_time_factor", "idle_real_time_factor", "pose_rate", "clock_rate")
+# The table's zones and patches as flat lists (4 and 5 numbers per item).
+ZONES = Meta(doc="Unpredictable zones, 4 numbers each [x_min, x_max, y_min, y_max, ...] (m, "
+                 "world, on the table, not overlapping): their tiles' friction is redrawn for "
+                 "every push; [] for none.", kind="floats")
+PATCHES = Meta(doc="Deterministic friction patches, 5 numbers each [x_min, x_max, y_min, y_max, "
+                   "friction, ...] (m, world; friction > 0); [] for none.", kind="floats")
+
+
+def _flat_surface(surface: SurfaceConfig) -> tuple[list, list]:
+    return ([v for z in surface.zones for v in (*z.region.x, *z.region.y)],
+            [v for p in surface.patches for v in (*p.region.x, *p.region.y, p.friction)])
+
+
 class SimNode(Node):
     """The simulator node (module docstring)."""
 
     def __init__(self):
         super().__init__("sim_node")
         self._lock = threading.Lock()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.declare_parameter("world", "baxter", ParameterDescriptor(
-            description=f"Which world to simulate: one of {list(WORLD_NAMES)} ('baxter': Baxter "
-                        "and a table; 'planar': a free pusher on a gantry over a 1.2 x 1.0 m "
-                        "table).", read_only=True))
-        name = self._param("world")
-        if name not in WORLD_NAMES:
-            raise ValueError(f"unknown world {name!r}; the worlds are {list(WORLD_NAMES)}")
+        name = declare(self, WorldChoice).world
         defaults = world_config(name)
-        self.declare_parameter("real_time_factor", 0.0, ParameterDescriptor(
-            description="Speed of simulated time relative to the wall clock while a trajectory "
-                        "runs: 1 = real time, 0 = as fast as possible.",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0)]))
-        self.declare_parameter("idle_real_time_factor", 1.0, ParameterDescriptor(
-            description="The same while no trajectory runs (the box rests, the clock flows); "
-                        "0 = paused between calls (the clock stops).",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=100.0)]))
-        self.declare_parameter("seed", 0, ParameterDescriptor(
-            description="Seed of the world's random generator (the only randomness).",
-            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)], read_only=True))
-        self.declare_parameter("noise", defaults.noise.enabled, ParameterDescriptor(
-            description="Per-push randomness on (unpredictable zones redrawn, friction jitter, "
-                        "contact noise); false = deterministic world.", read_only=True))
-        self.declare_parameter("gui", False, ParameterDescriptor(
-            description="Open pybullet's GUI instead of running headless (DIRECT).",
-            read_only=True))
-        self.declare_parameter("pose_rate", 50.0, ParameterDescriptor(
-            description="Rate of /box/pose and /joint_states in simulated time, Hz.",
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=240.0)]))
-        self.declare_parameter("clock_rate", 100.0, ParameterDescriptor(
-            description="Rate of /clock in simulated time, Hz.",
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=240.0)]))
-        self.declare_parameter("initial_box_pose", list(defaults.initial_box_pose),
-                               ParameterDescriptor(
-            description="Where the box starts: [x (m), y (m), theta (rad)] in the world frame; "
-                        "it must lie fully on the table.",
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
-        self.declare_parameter("table_center", list(defaults.table_center), ParameterDescriptor(
-            description="Centre [x, y] of the table top in the world frame, m (the table top is "
-                        f"at z = {defaults.table_height:.2f}).", type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-            read_only=True))
-        self.declare_parameter("table_size", list(defaults.table_size), ParameterDescriptor(
-            description="Extent [x, y] of the table top, m.",
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True))
-
-        self._declare_surface(defaults.surface)
-        noise = replace(defaults.noise, enabled=bool(self._param("noise")))
+        self.settings = declare(self, SimSettings)
         # ValueError (the node does not start, main says why) for a zone off the table,
-        # overlapping zones, a friction range that is not positive, ...
-        config = replace(defaults, noise=noise, surface=self._surface_from_parameters(),
-                         initial_box_pose=tuple(float(v) for v in self._param("initial_box_pose")),
-                         table_center=tuple(float(v) for v in self._param("table_center")),
-                         table_size=tuple(float(v) for v in self._param("table_size")))
-        # Raises ValueError (the node does not start) if the initial pose is off the table.
-        self.world = PushWorld(config, seed=int(self._param("seed")), gui=bool(self._param("gui")))
-        self._rtf = float(self._param("real_time_factor"))
-        self._idle_rtf = float(self._param("idle_real_time_factor"))
-        self._pose_period = 1.0 / float(self._param("pose_rate"))
-        self._clock_period = 1.0 / float(self._param("clock_rate"))
+        # overlapping zones, a friction range that is not positive, an initial pose off the
+        # table, ...
+        noise = replace(declare(self, defaults.noise, skip=("enabled",)),
+                        enabled=self.settings.noise)
+        pusher = declare(self, defaults.pusher, prefix="pusher_")
+        surface = self._declare_surface(defaults.surface)
+        # The table's settings first (on a bare table), then the surface checked on that table.
+        bare = replace(defaults, noise=noise, pusher=pusher, surface=SurfaceConfig())
+        config = replace(declare_parts(self, bare, skip=("name",)), surface=surface)
+        self._fixed = startup_only(self, RUN_TIME)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.world = PushWorld(config, seed=self.settings.seed, gui=self.settings.gui)
 
         self._clock_pub = self.create_publisher(Clock, "/clock", QOS_CLOCK)
         self._pose_pub = self.create_publisher(PoseStamped, "/box/pose", QOS_STREAM)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", QOS_STREAM)
-        self._on_table_pub = self.create_publisher(Bool, "/sim/box_on_table", QOS_LATCHED)
+        self._on_table_pub = self.create_publisher(Bool, "/sim/box_on_table", LATCHED)
         group = ReentrantCallbackGroup()
         self.create_service(ExecuteTrajectory, "/sim/execute_trajectory", self._on_execute,
                             callback_group=group)
@@ -187,105 +191,51 @@ class SimNode(Node):
         self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
         self._thread.start()
         what = "Baxter, table and box" if name == "baxter" else "gantry pusher, table and box"
+        s = self.settings
         self.get_logger().info(
             f"simulating {what} (seed {self.world.seed}, noise "
-            f"{'on' if noise.enabled else 'off'}, real_time_factor {self._rtf:g}, idle "
-            f"{self._idle_rtf:g}); box at {np.round(self.world.box_pose(), 3).tolist()}")
+            f"{'on' if s.noise else 'off'}, real_time_factor {s.real_time_factor:g}, idle "
+            f"{s.idle_real_time_factor:g}); box at {np.round(self.world.box_pose(), 3).tolist()}")
 
-    def _param(self, name: str):
-        """A parameter's value; None for an array given as [] (its type cannot be told)."""
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
-
-    def _declare_surface(self, surface: SurfaceConfig) -> None:
-        """The table's friction layout as read-only parameters (push_sim.config.SurfaceConfig)."""
-        ro = dict(read_only=True)
-        array = dict(type=ParameterType.PARAMETER_DOUBLE_ARRAY, **ro)
-        self.declare_parameter("tile_size", surface.tile_size, ParameterDescriptor(
-            description="Edge of a friction tile of the table top, m (tiles are aligned with "
-                        "the world origin).",
-            floating_point_range=[FloatingPointRange(from_value=0.005, to_value=0.5)], **ro))
-        self.declare_parameter("tile_friction", list(surface.tile_friction), ParameterDescriptor(
-            description="[low, high] (> 0) of the tiles' box-table friction outside zones and "
-                        "patches, drawn log-uniformly once from layout_seed.", **array))
-        self.declare_parameter("layout_seed", surface.layout_seed, ParameterDescriptor(
-            description="Seed of the tile layout (the same table for every world seed).",
-            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)], **ro))
-        zones = [v for z in surface.zones for v in (*z.region.x, *z.region.y)]
-        self.declare_parameter("zones", zones or Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            description="Unpredictable zones, 4 numbers each [x_min, x_max, y_min, y_max, ...] "
-                        "(m, world, on the table, not overlapping): their tiles' friction is "
-                        "redrawn for every push.", **array))
-        friction = list(surface.zones[0].friction) if surface.zones else [0.02, 1.5]
-        self.declare_parameter("zone_friction", friction, ParameterDescriptor(
-            description="[low, high] (> 0) of the zones' per-push log-uniform friction.",
-            **array))
-        patches = [v for p in surface.patches
-                   for v in (*p.region.x, *p.region.y, p.friction)]
-        self.declare_parameter("patches", patches or Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            description="Deterministic friction patches, 5 numbers each [x_min, x_max, y_min, "
-                        "y_max, friction, ...] (m, world; friction > 0).", **array))
-
-    def _surface_from_parameters(self) -> SurfaceConfig:
-        """SurfaceConfig from the parameters; ValueError naming the bad one."""
-        # [] (no zones, no patches) reaches us as an uninitialised parameter: None.
-        zones = [float(v) for v in (self._param("zones") or [])]
-        patches = [float(v) for v in (self._param("patches") or [])]
+    def _declare_surface(self, surface: SurfaceConfig) -> SurfaceConfig:
+        """The table's friction layout (SurfaceConfig) from its parameters: its settings, the
+        zones and patches as flat lists, and the zones' settings as zone_friction and
+        zone_cell_size. ValueError naming the bad one."""
+        tiles = declare(self, surface, skip=("zones", "patches"))
+        zones, patches = _flat_surface(surface)
+        declare_list(self, "zones", zones, ZONES)
+        declare_list(self, "patches", patches, PATCHES)
+        # The zones' shared settings (zone_friction, zone_cell_size), on a stand-in region.
+        template = surface.zones[0] if surface.zones else UnpredictableZone(Rectangle((0, 1),
+                                                                                      (0, 1)))
+        template = declare_parts(self, template, prefix="zone_")
+        zones, patches = read_list(self, "zones", ZONES), read_list(self, "patches", PATCHES)
         if len(zones) % 4:
             raise ValueError(f"zones needs 4 numbers per zone, got {len(zones)}")
         if len(patches) % 5:
             raise ValueError(f"patches needs 5 numbers per patch, got {len(patches)}")
-        friction = tuple(float(v) for v in self._param("zone_friction"))
-        return SurfaceConfig(
-            tile_size=float(self._param("tile_size")),
-            tile_friction=tuple(float(v) for v in self._param("tile_friction")),
-            layout_seed=int(self._param("layout_seed")),
-            zones=tuple(UnpredictableZone(Rectangle(tuple(zones[k:k + 2]),
-                                                    tuple(zones[k + 2:k + 4])), friction)
+        return replace(
+            tiles,
+            zones=tuple(replace(template, region=Rectangle(zones[k:k + 2], zones[k + 2:k + 4]))
                         for k in range(0, len(zones), 4)),
-            patches=tuple(FrictionPatch(Rectangle(tuple(patches[k:k + 2]),
-                                                  tuple(patches[k + 2:k + 4])), patches[k + 4])
-                          for k in range(0, len(patches), 5)))
+            patches=tuple(FrictionPatch(Rectangle(patches[k:k + 2], patches[k + 2:k + 4]),
+                                        patches[k + 4]) for k in range(0, len(patches), 5)))
 
     # --- parameters -----------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name in ("real_time_factor", "idle_real_time_factor"):
-                if not (isinstance(p.value, float) and math.isfinite(p.value)
-                        and 0.0 <= p.value <= 100.0):
-                    return SetParametersResult(
-                        successful=False, reason=f"{p.name} must be in [0, 100], got {p.value!r}")
-            elif p.name in ("pose_rate", "clock_rate"):
-                if not (isinstance(p.value, float) and 1.0 <= p.value <= 240.0):
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f"{p.name} must be in [1, 240] Hz, got {p.value!r}")
-            elif p.name == "initial_box_pose":
-                value = list(p.value) if p.value is not None else []
-                if len(value) != 3 or not all(math.isfinite(v) for v in value):
-                    return SetParametersResult(successful=False, reason=(
-                        f"initial_box_pose must be 3 finite numbers [x, y, theta], got {value}"))
-            elif p.name in ("table_center", "table_size"):
-                value = list(p.value) if p.value is not None else []
-                if len(value) != 2 or not all(math.isfinite(v) for v in value) or (
-                        p.name == "table_size" and not all(v > 0.0 for v in value)):
-                    return SetParametersResult(successful=False, reason=(
-                        f"{p.name} must be 2 finite numbers [x, y] (sizes > 0), got {value}"))
-        # Accepted: apply the ones that can change at run time.
+        """Only RUN_TIME parameters change while the node runs; the change is checked whole
+        before any of it is applied."""
+        changed = changes(params)
+        refusal = refuse_fixed(changed, self._fixed)
+        if refusal is not None:
+            return refusal
+        try:
+            settings = read(self, SimSettings, changed)
+        except (TypeError, ValueError) as exc:
+            return refuse(str(exc))
         with self._lock:
-            for p in params:
-                if p.name == "real_time_factor" and hasattr(self, "_rtf"):
-                    self._rtf = float(p.value)
-                    self._pace_reset()
-                elif p.name == "idle_real_time_factor" and hasattr(self, "_idle_rtf"):
-                    self._idle_rtf = float(p.value)
-                    self._pace_reset()
-                elif p.name == "pose_rate" and hasattr(self, "_pose_period"):
-                    self._pose_period = 1.0 / float(p.value)
-                elif p.name == "clock_rate" and hasattr(self, "_clock_period"):
-                    self._clock_period = 1.0 / float(p.value)
+            self.settings = settings
+            self._pace_reset()
         return SetParametersResult(successful=True)
 
     # --- publishing -----------------------------------------------------------------------------
@@ -304,18 +254,20 @@ class SimNode(Node):
         t = self._now()
         stamp = None
         eps = 1e-9
+        clock_period = 1.0 / self.settings.clock_rate
+        pose_period = 1.0 / self.settings.pose_rate
         if force or t + eps >= self._next_clock:
             stamp = time_msg(self._stamp_ns())
             self._clock_pub.publish(Clock(clock=stamp))
-            self._next_clock = max(self._next_clock + self._clock_period, t) if not force \
-                else t + self._clock_period
+            self._next_clock = max(self._next_clock + clock_period, t) if not force \
+                else t + clock_period
         sent = None
         if force or t + eps >= self._next_pose:
             stamp = stamp or time_msg(self._stamp_ns())
             self._publish_pose(stamp)
             self._publish_joints(stamp)
-            self._next_pose = max(self._next_pose + self._pose_period, t) if not force \
-                else t + self._pose_period
+            self._next_pose = max(self._next_pose + pose_period, t) if not force \
+                else t + pose_period
             sent = stamp
         on_table = self.world.box_on_table()
         if on_table != self._box_on_table:
@@ -366,7 +318,7 @@ class SimNode(Node):
     def _after_step(self) -> bool:
         self._publish()
         with self._lock:
-            factor = self._rtf
+            factor = self.settings.real_time_factor
         self._pace(factor)
         return self._running
 
@@ -385,7 +337,7 @@ class SimNode(Node):
                 self._asleep = False
                 try:
                     job.result = job.run()
-                except Exception as exc:  # reported to the caller, never kills the thread
+                except Exception as exc:  # noqa: BLE001 - reported to the caller, never kills the thread
                     job.error = exc
                 finally:
                     job.done.set()
@@ -394,12 +346,12 @@ class SimNode(Node):
                 self._pace_reset()
                 mode_busy = False
             with self._lock:
-                idle = self._idle_rtf
+                idle = self.settings.idle_real_time_factor
             if idle <= 0.0:
                 # Paused: no steps; the current state is re-sent at pose_rate (wall clock) with
                 # its unchanged stamp, so that late subscribers still get a pose.
                 try:
-                    job = self._jobs.get(timeout=self._pose_period)
+                    job = self._jobs.get(timeout=1.0 / self.settings.pose_rate)
                     self._jobs.put(job)
                 except queue.Empty:
                     self._publish(force=True)
@@ -416,7 +368,7 @@ class SimNode(Node):
                 else:
                     self.world.step()
                 self._publish()
-            except Exception as exc:  # keep serving; a broken world shows in the log
+            except Exception as exc:  # noqa: BLE001 - keep serving; a broken world shows in the log
                 if not self.context.ok():  # SIGINT shut the context down: we are stopping
                     break
                 self.get_logger().error(f"physics step failed: {exc!r}")
@@ -524,7 +476,7 @@ class SimNode(Node):
             response.message = "; ".join(notes)
             self.get_logger().info(f"trajectory done: {response.message}")
             return response
-        except Exception as exc:  # never let a bad request kill the node
+        except Exception as exc:  # noqa: BLE001 - never let a bad request kill the node
             self.get_logger().error(f"execute_trajectory failed: {exc!r}")
             response.success = False
             response.message = f"failed: {exc}"
@@ -564,7 +516,7 @@ class SimNode(Node):
                 self.get_logger().warning(f"reset_box {np.round(pose, 4).tolist()}: "
                                           f"{response.message}")
             return response
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - never let a bad request kill the node
             self.get_logger().error(f"reset_box failed: {exc!r}")
             response.message = f"failed: {exc}"
             response.pose = [float("nan")] * 3
@@ -581,11 +533,7 @@ class SimNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = construct(SimNode, "sim_node", (ValueError, TypeError))
-    if node is None:
-        return 2
-    spin(node, num_threads=4)
+    return run_node(SimNode, "sim_node", num_threads=4, args=args)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """The table's friction, tile by tile (pure: no pybullet, no rclpy).
 
 A :class:`TableSurface` holds the box-table friction coefficient of every tile of the table top
-(push_sim.config.SurfaceConfig): a seeded layout, deterministic patches, and unpredictable zones
-whose tiles are redrawn for every push. The simulated worlds (push_sim.world) read it under each
-foot pad of the box at every physics step; figures and benchmarks read it to draw and classify
-the zones.
+(push_common.world_config.SurfaceConfig): a seeded layout, deterministic patches, and
+unpredictable zones whose tiles are redrawn for every push. The simulated worlds
+(push_sim.world) read it under each foot pad of the box at every physics step; figures and
+benchmarks read it to draw and classify the zones.
 
 Tile (i, j) covers x in [i, i + 1) * tile_size and y in [j, j + 1) * tile_size (world frame,
 metres): the grid is aligned with the world origin, so zones and patches given in multiples of
@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from push_sim.config import Rectangle, SurfaceConfig
+from push_common.world_config import Rectangle, SurfaceConfig
 
 
 class TableSurface:

@@ -40,9 +40,10 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
+from push_common.geometry import yaw_from_quaternion
+from push_common.world_config import WorldConfig
 from push_sim import baxter_model, gantry
-from push_sim.config import NoiseConfig, Rectangle, WorldConfig  # noqa: F401 (re-exported)
-from push_sim.geometry import wrap_angle
+from push_sim.kinematics import close_bullet
 from push_sim.surface import TableSurface
 
 _LOG = logging.getLogger(__name__)
@@ -81,12 +82,6 @@ class TrajectoryOutcome:
     settled: bool               # the box came to rest before the settle time ran out
     box_on_table: bool
     aborted: bool = False
-
-
-def yaw_from_quaternion(q: Sequence[float]) -> float:
-    """Yaw (rad, about +z) of an (x, y, z, w) quaternion, wrapped to (-pi, pi]."""
-    x, y, z, w = q
-    return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
 
 
 class PushWorld:
@@ -232,11 +227,7 @@ class PushWorld:
 
     def close(self) -> None:
         """Disconnect the client and delete the temporary URDF copy."""
-        try:
-            self.client.disconnect()
-        except pybullet.error:
-            pass
-        self._tmp.cleanup()
+        close_bullet(self.client, self._tmp)
 
     def __enter__(self):
         return self
@@ -416,14 +407,6 @@ class PushWorld:
                 targetVelocity=float(np.clip(self._target_velocities[n], -vmax, vmax)),
                 positionGain=POSITION_GAIN, velocityGain=VELOCITY_GAIN, force=effort * scale,
                 maxVelocity=vmax)
-
-    def link_position(self, link: str) -> np.ndarray:
-        """World position [3] of a robot link's frame (forward kinematics of the current state)."""
-        if link not in self.link_index:
-            raise ValueError(f"unknown link {link!r}")
-        state = self.client.getLinkState(self.robot_id, self.link_index[link],
-                                         computeForwardKinematics=True)
-        return np.array(state[4])
 
     # --- per-push randomness --------------------------------------------------------------------
     def begin_push(self) -> PushNoise:

@@ -11,17 +11,9 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
-for arg in "$@"; do
-  case "$arg" in
-    -h|--help) usage; exit 0 ;;
-    --out|--data|--pushes|--workers|--epochs|--budget|--seed|--treatments|--world|--aversion-pushes|--aversion-budget) ;;
-    -*) echo "demo.sh: unknown option '$arg'" >&2; usage >&2; exit 2 ;;
-  esac
-done
-bash "$ROOT/scripts/setup.sh"
-# shellcheck disable=SC1091
-. "$ROOT/scripts/env.sh"
+# shellcheck source=scripts/python_job.sh
+. "$ROOT/scripts/python_job.sh"
+check_options demo.sh "--out --data --pushes --workers --epochs --budget --seed --treatments \
+  --world --aversion-pushes --aversion-budget" "$@"
 # The demo's graph gets a domain id of its own unless the caller chose one.
-export ROS_DOMAIN_ID="${PUSH_DEMO_DOMAIN_ID:-77}"
-export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
-exec python -m push_planner.demo "$@"
+exec_python_job 77 push_planner.runs.demo "$@"

@@ -17,16 +17,8 @@ case "$1" in
   -h|--help) usage; exit 0 ;;
   *) echo "experiments.sh: unknown experiment '$1'" >&2; usage >&2; exit 2 ;;
 esac
-for arg in "${@:2}"; do
-  case "$arg" in
-    --out|--data|--pushes|--workers|--epochs|--budget|--study-budget|--pairs|--planners|--seed|--seeds|--exp2-pushes|--exp2-budget|--resolution|--actions) ;;
-    -h|--help) usage; exit 0 ;;
-    -*) echo "experiments.sh: unknown option '$arg'" >&2; usage >&2; exit 2 ;;
-  esac
-done
-bash "$ROOT/scripts/setup.sh"
-# shellcheck disable=SC1091
-. "$ROOT/scripts/env.sh"
-export ROS_DOMAIN_ID="${PUSH_DEMO_DOMAIN_ID:-78}"
-export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
-exec python -m push_planner.experiments "$@"
+# shellcheck source=scripts/python_job.sh
+. "$ROOT/scripts/python_job.sh"
+check_options experiments.sh "--out --data --pushes --workers --epochs --budget --study-budget \
+  --pairs --planners --seed --seeds --exp2-pushes --exp2-budget --resolution --actions" "${@:2}"
+exec_python_job 78 push_planner.runs.experiments "$@"

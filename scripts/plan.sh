@@ -55,6 +55,6 @@ if [ "$optimise" = 1 ]; then
   echo "plan.sh: path_optimizer_node pid $!"
 fi
 set +e
-python -m push_planner.send_goal "${goal[@]}" --timeout "$timeout_s"
+python -m push_planner.runs.send_goal "${goal[@]}" --timeout "$timeout_s"
 rc=$?
 exit "$rc"

@@ -60,7 +60,7 @@ touch .venv/COLCON_IGNORE
 # Rebuild only when an interface, the package manifest or the entry points changed; the Python
 # sources are symlinked into install/ (--symlink-install), so edits need no rebuild.
 src_hash=$(cat push_interfaces/CMakeLists.txt push_interfaces/package.xml push_interfaces/msg/* \
-  push_interfaces/srv/* package.xml setup.py setup.cfg 2>/dev/null | sha256sum | cut -d' ' -f1)
+  push_interfaces/srv/* package.xml setup.py setup.cfg pyproject.toml 2>/dev/null | sha256sum | cut -d' ' -f1)
 build_stamp=install/.push_build.sha256
 if [ "$force" = 1 ] || [ "$(cat "$build_stamp" 2>/dev/null)" != "$src_hash" ] \
    || [ ! -f install/setup.bash ]; then

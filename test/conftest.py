@@ -20,10 +20,28 @@ else:
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
 
 
+def pytest_addoption(parser):
+    parser.addoption("--slow", action="store_true", default=os.environ.get("PUSH_TEST_SLOW") == "1",
+                     help="also run the tests marked slow (long load and soak runs); "
+                          "PUSH_TEST_SLOW=1 does the same")
+
+
+def pytest_collection_modifyitems(config, items):
+    """test/unit/ items get the marker ``unit``, test/graph/ items ``graph`` (``-m unit`` runs
+    the fast in-process tests alone); ``slow`` items are skipped unless --slow is given."""
+    skip_slow = pytest.mark.skip(reason="slow: run with --slow or PUSH_TEST_SLOW=1")
+    for item in items:
+        layer = Path(str(item.fspath)).parent.name
+        if layer in ("unit", "graph"):
+            item.add_marker(getattr(pytest.mark, layer))
+        if "slow" in item.keywords and not config.getoption("--slow"):
+            item.add_marker(skip_slow)
+
+
 def pytest_configure(config):
     # A suite started in the background (CI) begins with SIGINT ignored, and every process a
     # test starts would inherit that: scripts could not be stopped with SIGINT.
-    from push_planner.launching import restore_sigint
+    from push_planner.runs.launching import restore_sigint
     restore_sigint()
 
 

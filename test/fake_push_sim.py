@@ -14,11 +14,12 @@ import math
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from push_interfaces.msg import PushCommand, PushResult
-from push_interfaces.srv import ResetBox
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from push_interfaces.msg import PushCommand, PushResult
+from push_interfaces.srv import ResetBox
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 TABLE = (0.35, 1.15, -0.80, 0.40)

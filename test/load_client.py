@@ -13,9 +13,9 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from push_common.qos import PREDICT_QOS
 from push_interfaces.srv import PredictPush
 from push_models.predict_request import to_field
-from push_models.service_qos import PREDICT_QOS
 
 
 def main(index: int, n_requests: int) -> dict:

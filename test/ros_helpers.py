@@ -9,14 +9,21 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable, Optional
+from typing import Callable
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from push_planner.node_main import BackgroundNode
-from push_planner.launching import (LIB_DIR, ROOT, Launcher, NodeProcess,  # noqa: F401
-                                    executable)
+from push_common.runtime import BackgroundNode
+
+# Re-exported for the tests, which import them from here.
+from push_planner.runs.launching import (  # noqa: F401 - re-exported
+    LIB_DIR,
+    ROOT,
+    Launcher,
+    NodeProcess,
+    executable,
+)
 
 
 class GraphClient(BackgroundNode):

@@ -11,10 +11,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from push_planner.launching import ROOT
-from push_planner import experiments as E
 from push_models.dataset import read_transitions
-from push_models.heatmap_cli import region_ratio
+from push_planner.runs import experiments as E
+from push_planner.runs.heatmap_cli import region_ratio
+from push_planner.runs.launching import ROOT
+
 lesions = json.loads(sys.argv[1])
 epochs = int(sys.argv[2]) if len(sys.argv) > 2 else 1000
 args = argparse.Namespace(seed=0, epochs=epochs, resolution=30, actions=32)
@@ -30,5 +31,6 @@ for name, region in lesions.items():
         for comp in ("total", "epistemic"):
             grid, xs, ys = E.heatmap(model, args, comp)
             r = region_ratio(grid, xs, ys, [tuple(region)])
-            out.append(f"{comp} {r['mean_inside']*1e3:.1f}/{r['mean_outside']*1e3:.1f}={r['ratio']:.2f}")
+            out.append(f"{comp} {r['mean_inside'] * 1e3:.1f}/{r['mean_outside'] * 1e3:.1f}"
+                       f"={r['ratio']:.2f}")
         print(name, region, removed, kind, *out, f"{time.time()-t:.0f}s", flush=True)

@@ -9,26 +9,35 @@ import sys
 
 import numpy as np
 import torch
+
 from push_models.dataset import read_transitions
 from push_models.emdn import EMDNConfig, EnsembleMDN
-from push_models.gp import GPConfig, GaussianProcessModel as GPModel
-from push_models.heatmap_cli import region_ratio
-from push_planner.experiments import TABLE_X, TABLE_Y
-from push_planner.launching import ROOT
+from push_models.gp import GaussianProcessModel as GPModel
+from push_models.gp import GPConfig
+from push_planner.runs.experiments import TABLE_X, TABLE_Y
+from push_planner.runs.heatmap_cli import region_ratio
+from push_planner.runs.launching import ROOT
+
 torch.manual_seed(0)
-lesions = json.loads(sys.argv[1]); epochs = int(sys.argv[2])
+lesions = json.loads(sys.argv[1])
+epochs = int(sys.argv[2])
 data, _ = read_transitions([ROOT / 'data' / 'exp1'])
 rng = np.random.default_rng(0)
 R, A = 30, 32
-xs = np.linspace(*TABLE_X, R); ys = np.linspace(*TABLE_Y, R)
-acts = rng.normal(size=(A, 2)); acts /= np.linalg.norm(acts, axis=1, keepdims=True)
-acts = np.column_stack([acts, rng.uniform(0, 1, A)]); yaws = rng.uniform(-np.pi, np.pi, A)
+xs = np.linspace(*TABLE_X, R)
+ys = np.linspace(*TABLE_Y, R)
+acts = rng.normal(size=(A, 2))
+acts /= np.linalg.norm(acts, axis=1, keepdims=True)
+acts = np.column_stack([acts, rng.uniform(0, 1, A)])
+yaws = rng.uniform(-np.pi, np.pi, A)
 gx, gy = np.meshgrid(xs, ys, indexing="xy")
 S = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), A, 0)
-S = np.column_stack([S, np.tile(yaws, R * R)]); U = np.tile(acts, (R * R, 1))
+S = np.column_stack([S, np.tile(yaws, R * R)])
+U = np.tile(acts, (R * R, 1))
 for name, reg in lesions.items():
     kept, removed = data.lesion([tuple(reg)])
-    X = kept.inputs(); Y = kept.next_states.copy()
+    X = kept.inputs()
+    Y = kept.next_states.copy()
     for kind in ("emdn", "gp"):
         m = EnsembleMDN(EMDNConfig(epochs=epochs)) if kind == "emdn" else GPModel(GPConfig())
         m.fit(X, Y)

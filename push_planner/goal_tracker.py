@@ -1,0 +1,217 @@
+"""mppi_node's goal state machine (pure: no rclpy, no messages).
+
+One goal at a time, with the waypoints to pass on the way (a path from path_optimizer_node that
+ends at the goal). Before every push the node asks :meth:`GoalTracker.decide` what to do from
+the box's pose: the goal is reached, the push budget is used up, it should wait for waypoints,
+or it should push towards a target (the next waypoint not yet passed, else the goal). After a
+push it tells the tracker how the push ended (:meth:`GoalTracker.push_finished`), which says
+whether the failed action is to be excluded or the planner should back off.
+
+The rules' numbers (tolerances, push budget, waypoint wait, workspace, replan thresholds) are
+those of :class:`push_planner.config.MPPINodeSettings`; the goal cost uses the planner's Q.
+Times are the caller's monotonic clock, so the class is tested without waiting.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from push_common.geometry import wrap_angle
+from push_planner.config import MPPINodeSettings, in_workspace
+
+# What decide() says the planner does next.
+REACHED = "reached"
+BUDGET_EXHAUSTED = "budget_exhausted"
+WAIT_FOR_WAYPOINTS = "wait_for_waypoints"
+PUSH = "push"
+
+# How a finished push changes what the planner may send next.
+CLEAR_EXCLUSIONS = "clear_exclusions"   # it moved the box: excluded actions may work again
+EXCLUDE_ACTION = "exclude_action"       # it failed: do not send that action again
+BACK_OFF = "back_off"                   # another push was running: wait, then replan
+
+# A waypoint path belongs to a goal when it ends within this distance of it (m).
+PATH_END_TOLERANCE = 1e-3
+
+
+@dataclass
+class GoalTask:
+    """One goal and the waypoints to pass on the way."""
+
+    goal: np.ndarray
+    received: float                                # caller's clock when the goal arrived
+    waypoints: list = field(default_factory=list)  # [3] arrays, the goal not included
+    index: int = 0                                 # next waypoint
+    pushes: int = 0                                # pushes that succeeded
+    attempts: int = 0                              # pushes sent
+    done: bool = False
+    started: bool = False                          # the planner was reset for it
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to do from one pose: ``kind`` (REACHED, BUDGET_EXHAUSTED, WAIT_FOR_WAYPOINTS or
+    PUSH), why (``message``, for REACHED and BUDGET_EXHAUSTED), the target to push towards and
+    its waypoint index (-1: the goal), and the goal cost of the pose."""
+
+    kind: str
+    target: np.ndarray
+    index: int
+    cost: float
+    pushes: int
+    goal: np.ndarray
+    message: str = ""
+
+    def status_fields(self) -> dict:
+        """The PlannerStatus fields every status of this decision carries."""
+        return dict(goal=self.goal.tolist(), target=self.target.tolist(),
+                    waypoint_index=self.index, pushes=self.pushes, cost=self.cost)
+
+
+def pose_gap(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Distance (m) and absolute wrapped angle (rad) between two poses (x, y, theta)."""
+    return float(np.hypot(*(a[:2] - b[:2]))), abs(float(wrap_angle(a[2] - b[2])))
+
+
+def goal_cost(state: np.ndarray, goal: np.ndarray, q_diag: Sequence[float]) -> float:
+    """(x - x_goal)^T Q (x - x_goal) with Q = diag(q_diag), the angle error wrapped."""
+    e = np.asarray(state, float) - goal
+    e[2] = wrap_angle(e[2])
+    return float(np.sum(np.asarray(q_diag, float) * e * e))
+
+
+def waypoints_for(goal: np.ndarray, points: list) -> list:
+    """The waypoints of a path that ends at ``goal`` (within 1 mm), the goal left out; a path
+    that ends elsewhere belongs to another goal and is not followed."""
+    if not points or float(np.hypot(*(points[-1][:2] - goal[:2]))) > PATH_END_TOLERANCE:
+        return []
+    return list(points[:-1])
+
+
+class GoalTracker:
+    """The goals, waypoints and pushes of one mppi_node (see the module docstring).
+
+    Not thread-safe: the node calls it under its own lock.
+    """
+
+    def __init__(self, settings: Optional[MPPINodeSettings] = None,
+                 q_diag: Sequence[float] = (1.5, 1.5, 0.01)):
+        self.settings = settings or MPPINodeSettings()
+        self.q_diag = tuple(q_diag)
+        self.task: Optional[GoalTask] = None
+        self.goals_received = 0        # numbers the goals in the status messages
+        self._waypoints: list = []     # the last accepted path, goal included
+
+    @property
+    def active(self) -> bool:
+        """A goal is being pursued."""
+        return self.task is not None and not self.task.done
+
+    # --- inputs -----------------------------------------------------------------------------
+    def offer_goal(self, goal: Optional[np.ndarray], now: float) -> tuple[bool, str]:
+        """A goal arrived (None: it had non-finite values or a zero quaternion). Returns
+        (accepted, the status message, which starts with "goal #k ")."""
+        self.goals_received += 1
+        k = self.goals_received
+        if goal is None:
+            return False, f"goal #{k} refused: non-finite values or a zero quaternion"
+        if not in_workspace(self.settings.workspace, goal[0], goal[1]):
+            return False, (f"goal #{k} refused: ({goal[0]:.3f}, {goal[1]:.3f}) lies outside "
+                           f"the workspace {self._workspace_text()}")
+        goal = np.asarray(goal, float)
+        self.task = GoalTask(goal=goal, received=now,
+                             waypoints=waypoints_for(goal, self._waypoints))
+        return True, (f"goal #{k} accepted: x={goal[0]:.3f} y={goal[1]:.3f} "
+                      f"theta={goal[2]:.3f}")
+
+    def offer_waypoints(self, points: list) -> Optional[str]:
+        """A waypoint path arrived (its last pose is the goal it belongs to). Returns None when
+        it is taken (the current goal follows it from its first waypoint, if it ends there), or
+        why it is refused."""
+        w = self.settings.workspace
+        outside = [i for i, q in enumerate(points) if not in_workspace(w, q[0], q[1])]
+        if outside:
+            q = points[outside[0]]
+            return (f"waypoints refused: waypoint {outside[0]} of {len(points)} "
+                    f"({q[0]:.3f}, {q[1]:.3f}) lies outside the workspace "
+                    f"{self._workspace_text()}; not followed")
+        self._waypoints = list(points)
+        task = self.task
+        if task is not None and not task.done:
+            task.waypoints = waypoints_for(task.goal, self._waypoints)
+            task.index = 0
+        return None
+
+    def _workspace_text(self) -> str:
+        x_min, x_max, y_min, y_max = self.settings.workspace
+        return f"x [{x_min}, {x_max}], y [{y_min}, {y_max}]"
+
+    # --- decisions --------------------------------------------------------------------------
+    @staticmethod
+    def start(task: GoalTask) -> bool:
+        """True once per goal: the first time the planner works on it (reset the planner)."""
+        if task.started:
+            return False
+        task.started = True
+        return True
+
+    def decide(self, task: GoalTask, pose: np.ndarray, now: float) -> Decision:
+        """What the planner does from ``pose`` for ``task`` (the goal it took from
+        :attr:`task`). A REACHED or BUDGET_EXHAUSTED decision ends the goal."""
+        s = self.settings
+        target, index = self._current_target(task, pose)
+        pos_err, ang_err = pose_gap(pose, task.goal)
+        gaps = f"position error {pos_err:.4f} m, angle error {ang_err:.3f} rad"
+
+        def decision(kind: str, message: str = "") -> Decision:
+            return Decision(kind, target, index, goal_cost(pose, task.goal, self.q_diag),
+                            task.pushes, task.goal, message)
+
+        if index < 0 and pos_err <= s.position_tolerance and ang_err <= s.angle_tolerance:
+            task.done = True
+            return decision(REACHED, f"goal reached in {task.pushes} pushes: {gaps}")
+        if task.attempts >= s.push_budget:
+            task.done = True
+            return decision(BUDGET_EXHAUSTED, f"push budget of {task.attempts} used up; {gaps}")
+        if (not task.waypoints and task.attempts == 0 and s.wait_for_waypoints > 0
+                and now - task.received < s.wait_for_waypoints):
+            return decision(WAIT_FOR_WAYPOINTS)
+        return decision(PUSH)
+
+    def _current_target(self, task: GoalTask, pose: np.ndarray) -> tuple[np.ndarray, int]:
+        """The next waypoint farther than waypoint_tolerance (passed ones are skipped for
+        good), else the goal with index -1."""
+        while task.index < len(task.waypoints):
+            wp = task.waypoints[task.index]
+            if float(np.hypot(*(pose[:2] - wp[:2]))) > self.settings.waypoint_tolerance:
+                return wp, task.index
+            task.index += 1
+        return task.goal, -1
+
+    def moved_while_planning(self, planned_from: np.ndarray,
+                             now: np.ndarray) -> Optional[tuple[float, float]]:
+        """(distance, turn) when the box left the pose a push was planned from by more than the
+        replan thresholds (the push is then dropped and planned again), else None."""
+        moved, turned = pose_gap(now, planned_from)
+        if moved > self.settings.replan_distance or turned > self.settings.replan_angle:
+            return moved, turned
+        return None
+
+    # --- pushes -----------------------------------------------------------------------------
+    @staticmethod
+    def push_sent(task: GoalTask) -> int:
+        """Count a push sent for ``task``; returns its number (1-based)."""
+        task.attempts += 1
+        return task.attempts
+
+    @staticmethod
+    def push_finished(task: GoalTask, success: bool, busy: bool = False) -> str:
+        """Count how a push of ``task`` ended; returns CLEAR_EXCLUSIONS (it succeeded),
+        BACK_OFF (refused as busy: another push was running) or EXCLUDE_ACTION (any other
+        failure: do not send that action again)."""
+        if success:
+            task.pushes += 1
+            return CLEAR_EXCLUSIONS
+        return BACK_OFF if busy else EXCLUDE_ACTION

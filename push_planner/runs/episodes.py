@@ -1,0 +1,258 @@
+"""Run planning episodes on a live graph (ROS glue for the demo, the experiments and the tests).
+
+An :class:`EpisodeClient` resets the box with ``/sim/reset_box``, sets parameters of the model
+server and the planner, sends a goal on ``/goal_pose`` and records what happens until the planner
+reports a final phase: every push result, the planner's sampled rollouts before every push and its
+status messages. Every wait has a timeout.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Optional, Sequence
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from visualization_msgs.msg import MarkerArray
+
+from push_common.qos import LATCHED
+from push_common.runtime import BackgroundNode
+from push_interfaces.msg import PlannerStatus, PushResult
+from push_interfaces.srv import ResetBox
+from push_planner.config import mppi_preset
+from push_planner.goal_tracker import goal_cost
+from push_planner.ros_conversions import pose_to_state, state_to_pose_stamped
+
+FINAL_PHASES = (PlannerStatus.PHASE_REACHED, PlannerStatus.PHASE_BUDGET_EXHAUSTED,
+                PlannerStatus.PHASE_FAILED, PlannerStatus.PHASE_REFUSED_GOAL)
+
+
+@lru_cache(maxsize=None)
+def table_q() -> tuple:
+    """Q of the paper's Table I cost: the Experiment 2 planner's (config/table1.yaml)."""
+    return mppi_preset("table1").q_diag
+
+
+def weighted_cost(state, goal, q: Optional[Sequence[float]] = None) -> float:
+    """The paper's Table I cost: (x - g)^T Q (x - g), orientation error wrapped; Q defaults to
+    :func:`table_q`."""
+    return goal_cost(state, np.asarray(goal, float), table_q() if q is None else q)
+
+
+@dataclass
+class Episode:
+    """What one goal run produced."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    poses: np.ndarray                  # [K + 1, 3] start and after each successful push
+    results: list = field(default_factory=list)    # PushResult per push (all, failed too)
+    rollouts: list = field(default_factory=list)   # [N, T + 1, 3] before each push
+    uncertainty: list = field(default_factory=list)  # predicted sigma-hat per push sent
+    final_phase: str = ""
+    message: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def pushes(self) -> int:
+        """Pushes executed (successful results)."""
+        return sum(1 for r in self.results if r.success)
+
+    @property
+    def attempts(self) -> int:
+        """Push commands answered, refused ones included."""
+        return len(self.results)
+
+    def cost(self, q: Optional[Sequence[float]] = None) -> tuple[float, float]:
+        return weighted_cost(self.poses[0], self.goal, q), weighted_cost(self.poses[-1],
+                                                                         self.goal, q)
+
+    @property
+    def reached(self) -> bool:
+        return self.final_phase == PlannerStatus.PHASE_REACHED
+
+
+def _param(name: str, value) -> Parameter:
+    if isinstance(value, bool):
+        v = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    elif isinstance(value, int):
+        v = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    elif isinstance(value, float):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    elif isinstance(value, str):
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    elif all(isinstance(x, (int, float)) for x in value):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                           double_array_value=[float(x) for x in value])
+    else:
+        raise TypeError(f"unsupported parameter value for {name}: {value!r}")
+    return Parameter(name=name, value=v)
+
+
+class EpisodeClient(BackgroundNode):
+    """A client node in its own context, spun in a background thread. Use as a context manager."""
+
+    def __init__(self, name: str = "episode_client"):
+        super().__init__(name)
+        self._lock = threading.Condition()
+        self._pose: Optional[np.ndarray] = None
+        self._status: list[PlannerStatus] = []
+        self._results: list[PushResult] = []
+        self._rollouts: list = []
+        self._waypoints: Optional[np.ndarray] = None
+        n = self.node
+        n.create_subscription(PoseStamped, "/box/pose", self._on_pose, 10)
+        n.create_subscription(PlannerStatus, "/planner/status", self._on_status, LATCHED)
+        n.create_subscription(PushResult, "/push_result", self._on_result, 10)
+        n.create_subscription(MarkerArray, "/planner/rollouts", self._on_rollouts, 10)
+        n.create_subscription(PathMsg, "/planner/waypoints", self._on_waypoints, LATCHED)
+        self.goal_pub = n.create_publisher(PoseStamped, "/goal_pose", 10)
+        self.reset_client = n.create_client(ResetBox, "/sim/reset_box")
+        self._param_clients: dict = {}
+
+    # --- callbacks ------------------------------------------------------------------------
+    def _on_pose(self, msg):
+        s = pose_to_state(msg.pose)
+        if s is not None:
+            with self._lock:
+                self._pose = s
+                self._lock.notify_all()
+
+    def _on_status(self, msg):
+        with self._lock:
+            self._status.append(msg)
+            self._lock.notify_all()
+
+    def _on_result(self, msg):
+        with self._lock:
+            self._results.append(msg)
+            self._lock.notify_all()
+
+    def _on_rollouts(self, msg: MarkerArray):
+        lines = [m for m in msg.markers if m.ns == "rollouts"]
+        if not lines:
+            return
+        arr = np.array([[[p.x, p.y, 0.0] for p in m.points] for m in lines])
+        with self._lock:
+            self._rollouts.append(arr)
+
+    def _on_waypoints(self, msg):
+        pts = [pose_to_state(p.pose) for p in msg.poses]
+        with self._lock:
+            self._waypoints = np.array([p for p in pts if p is not None])
+            self._lock.notify_all()
+
+    # --- waiting --------------------------------------------------------------------------
+    def wait(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while not predicate():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._lock.wait(min(remaining, 0.1))
+            return True
+
+    def pose(self, timeout: float = 10.0) -> np.ndarray:
+        if not self.wait(lambda: self._pose is not None, timeout):
+            raise TimeoutError(f"no /box/pose within {timeout} s")
+        with self._lock:
+            return self._pose.copy()
+
+    def waypoints(self, count_after: Optional[np.ndarray] = None, timeout: float = 60.0):
+        """The latest /planner/waypoints (waits for one different from ``count_after``)."""
+        def fresh():
+            return self._waypoints is not None and (
+                count_after is None or self._waypoints.shape != count_after.shape
+                or not np.allclose(self._waypoints, count_after))
+        if not self.wait(fresh, timeout):
+            raise TimeoutError(f"no new /planner/waypoints within {timeout} s")
+        with self._lock:
+            return self._waypoints.copy()
+
+    # --- services -------------------------------------------------------------------------
+    def _call(self, client, request, timeout: float):
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {client.srv_name} not available within {timeout} s")
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            raise TimeoutError(f"no answer from {client.srv_name} within {timeout} s")
+        return future.result()
+
+    def reset_box(self, pose: Sequence[float], timeout: float = 30.0) -> np.ndarray:
+        r = self._call(self.reset_client, ResetBox.Request(pose=[float(v) for v in pose]),
+                       timeout)
+        if not r.success:
+            raise RuntimeError(f"reset_box refused: {r.message}")
+        # Wait until /box/pose shows the new pose.
+        target = np.asarray(pose, float)
+        self.wait(lambda: self._pose is not None and np.hypot(*(self._pose[:2] - target[:2]))
+                  < 0.01, 10.0)
+        return np.array(r.pose)
+
+    def set_parameters(self, node_name: str, timeout: float = 60.0, **params) -> None:
+        """Set parameters of ``node_name``; raises RuntimeError with the node's reason."""
+        client = self._param_clients.get(node_name)
+        if client is None:
+            client = self._param_clients[node_name] = self.node.create_client(
+                SetParameters, f"/{node_name.strip('/')}/set_parameters")
+        req = SetParameters.Request(parameters=[_param(k, v) for k, v in params.items()])
+        result = self._call(client, req, timeout)
+        for (k, _), r in zip(params.items(), result.results):
+            if not r.successful:
+                raise RuntimeError(f"{node_name} refused {k}: {r.reason}")
+
+    # --- an episode -----------------------------------------------------------------------
+    def planner_listening(self, planner: str = "mppi_node") -> bool:
+        """Whether node ``planner`` subscribes to /goal_pose and our publisher has matched every
+        subscriber (another subscriber, such as path_optimizer_node, is not enough)."""
+        infos = self.node.get_subscriptions_info_by_topic("/goal_pose")
+        return (any(i.node_name == planner for i in infos)
+                and self.goal_pub.get_subscription_count() >= len(infos))
+
+    def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
+            reset: bool = True, planner: str = "mppi_node",
+            also_listening: Sequence[str] = ()) -> Episode:
+        """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
+        ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens,
+        record until the planner reports a final phase for this goal."""
+        goal = np.asarray(goal, float)
+        if reset:
+            self.reset_box(start)
+        start_pose = self.pose()
+        for name in (planner, *also_listening):
+            if not self.wait(lambda node=name: self.planner_listening(node), 60.0):
+                raise TimeoutError(f"{name} does not subscribe to /goal_pose (is it running?)")
+        with self._lock:
+            n_status, n_results, n_roll = len(self._status), len(self._results), len(
+                self._rollouts)
+        t0 = time.monotonic()
+        self.goal_pub.publish(state_to_pose_stamped(goal, self.node.get_clock().now().to_msg()))
+
+        def for_this_goal(m):
+            return all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip(m.goal, goal))
+
+        def finished():
+            return any(m.phase in FINAL_PHASES and (for_this_goal(m) or m.phase ==
+                                                    PlannerStatus.PHASE_REFUSED_GOAL)
+                       for m in self._status[n_status:])
+        if not self.wait(finished, timeout):
+            raise TimeoutError(f"episode to {goal.tolist()} did not finish within {timeout} s")
+        with self._lock:
+            final = [m for m in self._status[n_status:] if m.phase in FINAL_PHASES][-1]
+            results = list(self._results[n_results:])
+            rollouts = list(self._rollouts[n_roll:])
+            statuses = list(self._status[n_status:])
+        poses = [start_pose] + [np.array(r.pose_after) for r in results if r.success]
+        unc = [m.last_uncertainty for m in statuses if m.phase == PlannerStatus.PHASE_PUSHING]
+        return Episode(start=start_pose, goal=goal, poses=np.array(poses), results=results,
+                       rollouts=rollouts, uncertainty=unc, final_phase=final.phase,
+                       message=final.message, wall_time=time.monotonic() - t0)

@@ -1,0 +1,524 @@
+"""The paper's four experiments in simulation, and a study of what aversion buys
+(scripts/experiments.sh).
+
+* exp1: random pushes through the box centre (the paper's simulation) over the planar world's
+  table, lesioned three ways; an E-MDN (M = 10, 3 x 20, K = 1, 3000 epochs) and a GP per lesion;
+  the data next to each uncertainty heat map (the paper's Figure 3) and the ratio of the mean
+  uncertainty (total and epistemic) inside the lesioned region to the rest.
+* exp2: the demo's Table I (Baxter world) over several seeds, with mean and spread.
+* exp3: Algorithm 1 with the paper's Experiment 3 settings (config/experiment3.yaml: gamma = 115
+  for 150 pushes, then 0; an E-MDN of one hidden layer of 25 on 261 pushes) against gamma = 0,
+  from a start to a goal whose straight line crosses the unpredictable zone, and the study's
+  unit-consistent pair beside it; both paths over the heat map with the sampled rollouts and the
+  uncertainty circles (the paper's Figure 4).
+* exp4: Algorithm 2 (config/experiment4.yaml) over the heat map that exp1 builds, followed by
+  MPPI with gamma = 0 (the paper's Figure 5).
+* study: at least 20 start/goal pairs across the zone, the planners of push_planner.runs.aversion:
+  success, pushes, final error and its 90th percentile, outcomes outside the model's 2-sigma
+  prediction and pushes in the zone, with confidence intervals.
+
+Experiments 1, 3, 4 and the study run in the planar world (the paper ran them in a planar
+simulation; its gantry reaches around the zone, which the Baxter arm cannot with the box clear
+of it). Every experiment writes its numbers as JSON and Markdown and its figures as PNG into
+its folder under ``--out``, with its seed and parameters.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from push_planner.runs import aversion, demo, planar_runs
+from push_planner.runs.demo import StepFailed, run_logged, say
+from push_planner.runs.episodes import weighted_cost
+from push_planner.runs.launching import ROOT, exit_on_sigterm, restore_sigint
+
+WORLD, WS, ZONES = planar_runs.WORLD, planar_runs.WS, planar_runs.ZONES
+# Three lesions away from the zone, two of them at the data's edge (x0, x1, y0, y1; m).
+LESIONS = {
+    "corner": (0.25, 0.45, 0.15, 0.35),
+    "edge strip": (-0.45, 0.45, -0.35, -0.25),
+    "hole": (-0.40, -0.24, 0.18, 0.34),
+}
+START3, GOAL3 = aversion.DEMO_START, aversion.DEMO_GOAL   # the straight line crosses the zone
+EXP3_PUSHES = 261                                     # the paper's Experiment 3 data
+EXP3_HIDDEN = (25,)                                   # ... and its E-MDN's one hidden layer
+# Exp 3 and 4 count a run as reaching the goal by position alone: through-centre pushes (the
+# paper's "pushed at its CoR, so it will not rotate") cannot steer the box's yaw.
+REACH = {"position_tolerance": 0.03, "angle_tolerance": 3.14}
+PLANAR_MPPI, PLANAR_OPTIMISER = planar_runs.PLANAR_MPPI, planar_runs.PLANAR_OPTIMISER
+
+def write_results(folder: Path, name: str, data: dict, markdown: str) -> None:
+    (folder / f"{name}.json").write_text(json.dumps(data, indent=2, default=float))
+    (folder / f"{name}.md").write_text(markdown)
+    print(markdown)
+
+
+def read_data(args, folder: Path):
+    """The planar pushes of exp1, exp3, exp4 and the study (collected once, then reused)."""
+    from push_models.dataset import read_transitions
+    data_dir = planar_runs.collect(Path(args.data) / "planar_even_centre", args.pushes,
+                                   args.workers, args.seed, folder / "logs" / "collect.log",
+                                   run_logged, say)
+    data, _ = read_transitions([data_dir])
+    return data_dir, data
+
+
+def train_on(kind, transitions, args, path: Path, hidden=None):
+    """Train as push_train does (training part; sigma calibrated on the validation part); an
+    E-MDN with ``args.prior_scale`` (0: the paper's network)."""
+    return planar_runs.train_model_file(kind, transitions, path, args.epochs, args.seed, hidden,
+                                        args.prior_scale)
+
+
+def heatmap(model, args, component: str = "total"):
+    return planar_runs.heatmap(model, args.resolution, args.actions, args.seed, component)
+
+
+def _clear_of(xs, ys, regions, margin: float) -> np.ndarray:
+    """[H, W] cells farther than ``margin`` from every region (x0, x1, y0, y1)."""
+    X, Y = np.meshgrid(xs, ys)
+    keep = np.ones(X.shape, bool)
+    for x0, x1, y0, y1 in regions:
+        keep &= ~((X > x0 - margin) & (X < x1 + margin) & (Y > y0 - margin) & (Y < y1 + margin))
+    return keep
+
+
+def lesion_ratio(grid, xs, ys, region) -> dict:
+    """Mean uncertainty inside ``region`` against the rest, and against the rest whose box
+    cannot touch a zone (cells 0.08 m or more from it: the zone's own, aleatoric, uncertainty
+    left out)."""
+    from push_models.heatmap import region_ratio
+    out = region_ratio(grid, xs, ys, [region])
+    X, Y = np.meshgrid(xs, ys)
+    inside = ((X >= region[0]) & (X <= region[1]) & (Y >= region[2]) & (Y <= region[3]))
+    rest = ~inside & _clear_of(xs, ys, ZONES, 0.08)
+    out["mean_outside_clear"] = float(grid[rest].mean())
+    out["ratio_clear"] = out["mean_inside"] / out["mean_outside_clear"]
+    return out
+
+
+def zone_ratio(heat) -> dict:
+    """The heat map's mean uncertainty inside the zone against the cells whose box cannot touch
+    it (0.08 m or more away): whether the model sees the zone at all."""
+    grid, xs, ys = heat
+    X, Y = np.meshgrid(xs, ys)
+    x0, x1, y0, y1 = ZONES[0]
+    inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+    clear = _clear_of(xs, ys, ZONES, 0.08)
+    mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
+    return {"inside": mi, "clear": mo, "ratio": mi / mo}
+
+
+def _zone_line(heat) -> str:
+    z = zone_ratio(heat)
+    return (f"The model's heat map: mean sigma-hat {z['inside'] * 1e3:.1f} mm inside the zone "
+            f"against {z['clear'] * 1e3:.1f} mm where the box cannot touch it ({z['ratio']:.2f}x).")
+
+
+# --- Experiment 1 ---------------------------------------------------------------------------
+def exp1(args) -> dict:
+    from push_planner.runs.figures import lesion_figure, surface_regions
+    # the paper's E-MDN in exp1/, one with a randomized prior (the remedy) beside it
+    folder = Path(args.out) / ("exp1" if args.prior_scale == 0 else
+                               f"exp1_prior{args.prior_scale:g}")
+    folder.mkdir(parents=True, exist_ok=True)
+    data_dir, data = read_data(args, folder)
+    results, rows, rows_epi = {}, [], []
+    for name, region in LESIONS.items():
+        kept, removed = data.lesion([region])
+        results[name] = {"region": region, "removed": removed, "kept": len(kept)}
+        for kind in ("emdn", "gp"):
+            say(f"exp1: {kind} on the data lesioned at {name} {region} ({removed} removed)")
+            model = train_on(kind, kept, args, folder / "models" / f"{kind}_{name}.pt")
+            for component in ("total", "epistemic"):
+                grid, xs, ys = heatmap(model, args, component)
+                tag = "" if component == "total" else "_epistemic"
+                np.save(folder / f"heatmap_{kind}_{name.replace(' ', '_')}{tag}.npy", grid)
+                results[name][kind + tag] = lesion_ratio(grid, xs, ys, region)
+                if kind == "emdn":
+                    (rows if component == "total" else rows_epi).append(
+                        {"states": kept.states, "next_states": kept.next_states,
+                         "regions": [region], "grid": grid, "xs": xs, "ys": ys,
+                         "title": f"lesion '{name}'"})
+    lesion_figure(folder / "lesions_emdn.png", rows, surface=surface_regions(WORLD))
+    lesion_figure(folder / "lesions_emdn_epistemic.png", rows_epi,
+                  surface=surface_regions(WORLD))
+    md = ["# Experiment 1: uncertainty where data are missing", "",
+          f"{len(data)} pushes through the box centre over the planar world's workspace "
+          f"({data_dir}; protocol 'even': resets anywhere in the workspace); seed {args.seed}; "
+          f"E-MDN M = 10, 3 x 20, K = 1, {args.epochs} epochs, randomized prior scale "
+          f"{args.prior_scale:g} (0: the paper's network); GP as push_train trains it; both "
+          "calibrated on their validation part; heat "
+          f"map: mean sigma-hat over {args.actions} random (push through the centre, yaw) "
+          f"samples, the same samples in every cell; {args.resolution} x {args.resolution} "
+          "cells. 'rest' = every cell outside the lesion; 'rest clear of the zone' leaves out "
+          "the cells whose box can touch the unpredictable zone (its uncertainty is aleatoric, "
+          "not lack of data).", "",
+          "| lesion | region (x0, x1, y0, y1) | removed | uncertainty | E-MDN inside / rest / "
+          "rest clear (mm) | ratio (clear) | GP inside / rest / rest clear (mm) | ratio (clear) |",
+          "|---|---|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        for tag, label in (("", "total (paper)"), ("_epistemic", "epistemic only")):
+            cells = []
+            for kind in ("emdn", "gp"):
+                e = r[kind + tag]
+                cells += [f"{e['mean_inside'] * 1e3:.2f} / {e['mean_outside'] * 1e3:.2f} / "
+                          f"{e['mean_outside_clear'] * 1e3:.2f}",
+                          f"{e['ratio']:.2f} ({e['ratio_clear']:.2f})"]
+            md.append(f"| {name} | {r['region']} | {r['removed']} | {label} | "
+                      + " | ".join(cells) + " |")
+    met = {f"{kind}{tag}": sum(r[kind + tag]["ratio"] >= 2.0 for r in results.values())
+           for kind in ("emdn", "gp") for tag in ("", "_epistemic")}
+    md += ["", "Target: ratio >= 2 for at least 2 of 3 lesions, total and epistemic. Lesions "
+           "at >= 2x the rest: " + ", ".join(f"{k.replace('_', ' ')} {v}/3"
+                                             for k, v in met.items()) + ".",
+           "", "Figures: lesions_emdn.png (total sigma-hat, as the paper), "
+           "lesions_emdn_epistemic.png (the ensemble's disagreement alone)."]
+    out = {"experiment": 1, "seed": args.seed, "epochs": args.epochs, "pushes": len(data),
+           "prior_scale": args.prior_scale,
+           "world": WORLD, "protocol": "even", "through_centre": True, "lesions": results,
+           "lesions_at_2x": met}
+    write_results(folder, "exp1", out, "\n".join(md) + "\n")
+    return out
+
+
+# --- Experiment 2 ---------------------------------------------------------------------------
+def exp2(args) -> dict:
+    folder = Path(args.out) / "exp2"
+    folder.mkdir(parents=True, exist_ok=True)
+    all_rows = []
+    for seed in args.seeds:
+        say(f"exp2: seed {seed}")
+        run_args = argparse.Namespace(**vars(args))
+        run_args.seed, run_args.data = seed, str(Path(args.data) / "demo")
+        run_args.budget, run_args.treatments = args.exp2_budget, list(demo.DEFAULT_TREATMENTS)
+        run_args.pushes, run_args.world = args.exp2_pushes, "baxter"
+        sub = folder / f"seed{seed}"
+        sub.mkdir(parents=True, exist_ok=True)
+        demo.collect(run_args, sub)
+        models = demo.train(run_args, sub)
+        launcher = demo.start_graph(run_args, sub)
+        try:
+            rows = demo.run_episodes(run_args, sub, models, launcher)
+        finally:
+            launcher.stop_all()
+        for r in rows:
+            r["seed"] = seed
+        all_rows += rows
+    md = exp2_markdown(list(args.seeds), all_rows)
+    out = {"experiment": 2, "seeds": list(args.seeds), "world": "baxter",
+           "protocol": "start_region", "runs": all_rows}
+    write_results(folder, "exp2", out, md)
+    return out
+
+
+PAPER_BEST = 0.057   # Table I's best final cost (MPPI-E-MDN, Pose 1, on the real Baxter)
+
+
+def exp2_markdown(seeds, rows) -> str:
+    """Experiment 2's table over seeds (also: ``exp2_markdown(**json.load(exp2.json))``-style
+    regeneration from saved runs)."""
+    md = ["# Experiment 2: Table I over seeds", "", f"seeds {list(seeds)}; "
+          f"{demo.table1_text()} (reached) or after the push budget.", "",
+          "| Treatment | Pose | initial cost | final cost mean +- sd | final / initial | pushes "
+          f"mean +- sd | reached | pushes until cost <= {PAPER_BEST} | paper initial / final / "
+          "steps |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, _ in demo.TREATMENTS:
+        for pose in demo.POSES["baxter"]:
+            rs = [r for r in rows if r["treatment"] == name and r["pose"] == pose]
+            if not rs:
+                continue
+            goal = demo.POSES["baxter"][pose][1]
+            fc = np.array([r["final_cost"] for r in rs])
+            ic = np.array([r["initial_cost"] for r in rs])
+            pu = np.array([r["pushes"] for r in rs])
+            first = []
+            for r in rs:
+                costs = [weighted_cost(p, goal, demo.Q_TABLE) for p in r["poses"]]
+                first.append(next((i for i, c in enumerate(costs) if c <= PAPER_BEST), None))
+            hit = [k for k in first if k is not None]
+            p = demo.PAPER[(name, pose)]
+            md.append(f"| {name} | {pose} | {ic.mean():.3f} | {fc.mean():.3f} +- {fc.std():.3f}"
+                      f" | {(fc / ic).mean():.3f} | {pu.mean():.1f} +- {pu.std():.1f} | "
+                      f"{sum(r['reached'] for r in rs)}/{len(rs)} | "
+                      f"{', '.join(str(k) for k in hit) or '-'}"
+                      f"{'' if len(hit) == len(rs) else f' ({len(rs) - len(hit)} never)'} | "
+                      f"{p[0]:.3f} / {p[1]:.3f} / {p[2]} |")
+    md += ["", f"The paper's final / initial cost ratio is {0.057 / 0.795:.3f} at best "
+           f"(E-MDN, Pose 1) and {0.255 / 0.764:.3f} at worst (GP, Pose 1)."]
+    return "\n".join(md) + "\n"
+
+
+# --- Experiments 3 and 4 ----------------------------------------------------------------------
+def _exp3_model(args, folder: Path):
+    """The paper's Experiment 3 model: an E-MDN (M = 10, one hidden layer of 25, K = 1) on 261
+    pushes (a seeded draw from the planar data), and its heat map."""
+    from push_models.io import load_model
+    path = folder / "models" / "emdn_261_1x25.pt"
+    _, data = read_data(args, folder)
+    if not path.exists():
+        pick = np.random.default_rng(args.seed).choice(len(data), min(EXP3_PUSHES, len(data)),
+                                                       replace=False)
+        say(f"exp3: training the E-MDN (M = 10, 1 x 25) on {len(pick)} pushes")
+        train_on("emdn", data.select(np.sort(pick)), args, path, hidden=EXP3_HIDDEN)
+    model = load_model(path)
+    return path, model, heatmap(model, args)
+
+
+def _study_model(args, folder: Path):
+    """The study's model: an E-MDN (M = 10, 3 x 20, K = 1) on all the planar data."""
+    from push_models.io import load_model
+    path = folder / "models" / "emdn_all_3x20.pt"
+    _, data = read_data(args, folder)
+    if not path.exists():
+        say(f"study: training the E-MDN (M = 10, 3 x 20) on {len(data)} pushes")
+        train_on("emdn", data, args, path)
+    model = load_model(path)
+    return path, model, heatmap(model, args)
+
+
+def _drop_rollouts(runs: dict) -> dict:
+    return {k: {f: v for f, v in r.items() if f != "rollouts"} for k, r in runs.items()}
+
+
+def exp3(args, shared=None) -> dict:
+    from push_planner.runs.figures import paths_over_heatmap, surface_regions
+    folder = Path(args.out) / "exp3"
+    folder.mkdir(parents=True, exist_ok=True)
+    model_path, model, heat = shared or _exp3_model(args, folder)
+    common = dict(PLANAR_MPPI, **REACH, push_budget=args.budget, seed=args.seed)
+    paper, paper0 = "paper: gamma 115 for 150 pushes", "paper: gamma 0"
+    averse = yaml.safe_load((ROOT / "config" / "planar_averse.yaml").read_text())
+    g = averse["mppi_node"]["ros__parameters"]
+    unit, unit0 = (f"unit-consistent: gamma {g['gamma']:g} for {g['gamma_pushes']} pushes",
+                   "unit-consistent: gamma 0")
+    # (label, parameter file, overrides)
+    variants = [(paper, "experiment3.yaml", {}), (paper0, "experiment3.yaml", {"gamma": 0.0}),
+                (unit, "planar_averse.yaml", {}), (unit0, "planar_gamma0.yaml", {})]
+    runs = {}
+    for label, file, extra in variants:
+        say(f"exp3: {label} ({file})")
+        runs[label] = planar_runs.run_pairs(
+            folder / "logs" / label.split(":")[0], model_path, model, heat, file,
+            dict(common, **extra), [(START3, GOAL3)], args.seed, label=f"exp3 {label}", say=say,
+            keep_rollouts=True)[0]
+    for name, pair in (("paper", (paper, paper0)), ("unit_consistent", (unit, unit0))):
+        paths_over_heatmap(folder / f"exp3_{name}.png", *heat,
+                           {k: runs[k]["poses"] for k in pair}, start=START3, goal=GOAL3,
+                           rollouts={k: runs[k]["rollouts"] for k in pair},
+                           uncertainty={k: runs[k]["uncertainty"] for k in pair},
+                           title=f"Experiment 3 ({name.replace('_', '-')} settings): "
+                                 "uncertainty-averse MPPI", surface=surface_regions(WORLD))
+    out = {"experiment": 3, "seed": args.seed, "world": WORLD, "protocol": "even",
+           "through_centre": True, "pushes": EXP3_PUSHES, "hidden": list(EXP3_HIDDEN),
+           "start": START3, "goal": GOAL3, "model": str(model_path),
+           "gamma_mapping": gamma_mapping(g), "zone_ratio": zone_ratio(heat),
+           "runs": _drop_rollouts(runs)}
+    write_results(folder, "exp3", out, _paths_md("Experiment 3", runs, {paper: paper0,
+                                                                       unit: unit0},
+                                                 dict(out, heat=heat)))
+    return out
+
+
+def gamma_mapping(averse_params: dict) -> dict:
+    """How the paper's gamma = 115 (with Q = 0.5 I) maps to metres, and what the study's gamma
+    is in the paper's terms.
+
+    MPPI's weights depend on the costs only through their differences scaled by their spread,
+    so multiplying every cost by a constant changes nothing. In a length unit of u metres the
+    paper's running cost is 115 sigma / u + 0.5 e^2 / u^2; times u^2 it is (115 u) sigma +
+    0.5 e^2 with sigma and e in metres. The paper's setting is therefore gamma = 115 u per metre
+    at Q = 0.5, i.e. gamma / q = 230 u: with u = 1 m (Box2D's unit) gamma = 115 per metre. The
+    study's planner (Q = 1.5, gamma = G) has gamma / q = G / 1.5, the paper's with
+    u = G / (1.5 * 230) m.
+    """
+    q = float(averse_params["q_diag"][0])
+    g = float(averse_params["gamma"])
+    return {"paper_gamma_over_q_per_metre_unit": 115.0 / 0.5, "study_gamma": g, "study_q": q,
+            "study_gamma_over_q": g / q, "paper_unit_equivalent_m": (g / q) / (115.0 / 0.5)}
+
+
+def exp4(args, shared=None) -> dict:
+    from push_planner.runs.figures import paths_over_heatmap, surface_regions
+    folder = Path(args.out) / "exp4"
+    folder.mkdir(parents=True, exist_ok=True)
+    model_path, model, heat = shared or _exp3_model(args, folder)
+    common = dict(PLANAR_MPPI, **REACH, push_budget=args.budget, seed=args.seed)
+    runs = {}
+    alg2, straight = "Algorithm 2 waypoints, then MPPI (gamma 0)", "straight (no waypoints)"
+    for label, optimiser in ((alg2, True), (straight, False)):
+        say(f"exp4: {label}")
+        params = dict(common) if optimiser else dict(common, wait_for_waypoints=0.0)
+        runs[label] = planar_runs.run_pairs(
+            folder / "logs" / ("alg2" if optimiser else "straight"), model_path, model, heat,
+            "experiment4.yaml", params, [(START3, GOAL3)], args.seed, optimiser=optimiser,
+            label=f"exp4 {label}", say=say)[0]
+    waypoints = runs[alg2].get("waypoints")
+    paths_over_heatmap(folder / "exp4_paths.png", *heat,
+                       {k: v["poses"] for k, v in runs.items()}, waypoints=waypoints,
+                       start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI",
+                       surface=surface_regions(WORLD))
+    out = {"experiment": 4, "seed": args.seed, "world": WORLD, "protocol": "even",
+           "through_centre": True, "start": START3, "goal": GOAL3, "model": str(model_path),
+           "parameters": "config/experiment4.yaml", "overrides": {"mppi_node": PLANAR_MPPI,
+                                                                  "path_optimizer_node":
+                                                                  PLANAR_OPTIMISER},
+           "waypoints": waypoints, "zone_ratio": zone_ratio(heat), "runs": _drop_rollouts(runs)}
+    write_results(folder, "exp4", out, _paths_md("Experiment 4", runs, {alg2: straight},
+                                                 dict(out, heat=heat)))
+    return out
+
+
+def _paths_md(title, runs, baselines: dict, out: dict) -> str:
+    """The table of executed paths; ``baselines``: run label -> the label it is compared with."""
+    md = [f"# {title}", "", f"Planar world; start {START3}, goal {GOAL3} (the straight line "
+          f"crosses the unpredictable zone {ZONES[0]}); push budget "
+          f"{runs[next(iter(runs))]['budget']};"
+          " reached = within 3 cm (yaw free: through-centre pushes cannot turn the box). "
+          "Uncertainty = Experiment 1's heat map (mean sigma-hat over random pushes and yaws) at "
+          "every pose of the executed path. " + _zone_line(out["heat"]), "",
+          "| run | mean uncertainty (mm) | summed (m) | length (m) | pushes (attempts) | pushes in "
+          "the zone | outcomes outside 2 sigma | final error (m) | reached |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for k, v in runs.items():
+        md.append(f"| {k} | {v['mean_uncertainty'] * 1e3:.2f} | {v['summed_uncertainty']:.4f} |"
+                  f" {v['length']:.3f} | {v['pushes']} ({v['attempts']}) | "
+                  f"{v['pushes_in_zone']} | {v.get('outside_2sigma', 0)}/"
+                  f"{v.get('n_predicted', 0)} | {v['final_position_error']:.3f} | "
+                  f"{'yes' if v['reached'] else 'no'} |")
+    md.append("")
+    for k, baseline in baselines.items():
+        base = runs[baseline]["mean_uncertainty"]
+        v = runs[k]
+        below = 100 * (1 - v["mean_uncertainty"] / base)
+        ok = below >= 30 and v["reached"]
+        md.append(f"- {k}: mean uncertainty {below:.0f}% below {baseline}'s; "
+                  f"{'reached' if v['reached'] else 'did not reach'} the goal (target: >= 30% "
+                  f"below while reaching the goal: {'met' if ok else 'not met'}).")
+    if "gamma_mapping" in out:
+        m = out["gamma_mapping"]
+        md += ["", f"Units: the weights depend on the costs only up to a common factor, so in a "
+               f"length unit of u metres the paper's gamma = 115 at Q = 0.5 is gamma / q = "
+               f"{m['paper_gamma_over_q_per_metre_unit']:.0f} u per metre. The unit-consistent "
+               f"pair (the study's planners: Experiment 2's Q = {m['study_q']:g}, N = 150, L = 20"
+               f", h = 1, rho = 1, gamma = {m['study_gamma']:g}) has gamma / q = "
+               f"{m['study_gamma_over_q']:.1f}: the paper's setting if its unit was "
+               f"{100 * m['paper_unit_equivalent_m']:.1f} cm; with Box2D's metre the paper's "
+               f"uncertainty weight is {1 / m['paper_unit_equivalent_m']:.0f}x the study's."]
+    return "\n".join(md) + "\n"
+
+
+# --- What aversion buys ---------------------------------------------------------------------
+def study(args, shared=None) -> dict:
+    from push_planner.runs.figures import study_figure, surface_regions
+    folder = Path(args.out) / "study"
+    folder.mkdir(parents=True, exist_ok=True)
+    model_path, model, heat = shared or _study_model(args, folder)
+    pairs = aversion.crossing_pairs(args.pairs, args.seed)
+    common = {"push_budget": args.study_budget, "seed": args.seed,
+              "position_tolerance": aversion.POSITION_TOLERANCE,
+              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    runs, labels = {}, {}
+    earlier = folder / "study.json"
+    if earlier.exists():   # keep the runs of planners not run again, if on the same pairs
+        old = json.loads(earlier.read_text())
+        if (old.get("pairs") == [[list(map(float, s)), list(map(float, g))] for s, g in pairs]
+                and old.get("budget") == args.study_budget and old.get("model") == str(model_path)):
+            runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
+            labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
+    for planner in aversion.PLANNERS:
+        if planner.key not in args.planners:
+            continue
+        say(f"study: {planner.label} ({planner.params_file}) on {len(pairs)} pairs")
+        labels[planner.key] = planner.label
+        runs[planner.key] = planar_runs.run_pairs(
+            folder / "logs" / planner.key, model_path, model, heat, planner.params_file, common,
+            pairs, args.seed, optimiser=planner.path_optimiser, label=f"study {planner.key}",
+            say=say)
+    order = [p.key for p in aversion.PLANNERS if p.key in runs]
+    runs, labels = {k: runs[k] for k in order}, {k: labels[k] for k in order}
+    summaries = {k: aversion.summarise(v) for k, v in runs.items()}
+    for k, v in runs.items():
+        summaries[k]["mean_uncertainty_along_path"] = float(np.mean(
+            [r["mean_uncertainty"] for r in v]))
+    setup = (f"Planar world; {len(pairs)} start/goal pairs (push_planner.runs.aversion."
+             f"crossing_pairs, seed {args.seed}) whose straight line crosses the unpredictable "
+             f"zone {ZONES[0]}; push budget {args.study_budget}; model: E-MDN (M = 10, 3 x 20, "
+             f"{args.epochs} epochs) on {model_path.name}; every planner pushes through the box "
+             "centre (contact_mode centre) as the data were collected. " + _zone_line(heat)
+             + " Parameter files "
+             + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS
+                         if p.key in runs) + ".")
+    md = aversion.study_markdown(summaries, labels, setup)
+    md += "\n| planner | mean sigma-hat along the path (mm) |\n|---|---|\n" + "".join(
+        f"| {labels[k]} | {1e3 * s['mean_uncertainty_along_path']:.2f} |\n"
+        for k, s in summaries.items())
+    study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(WORLD))
+    out = {"study": "aversion", "seed": args.seed, "world": WORLD, "pairs": [
+        [list(map(float, s)), list(map(float, g))] for s, g in pairs],
+        "budget": args.study_budget, "model": str(model_path), "zone_ratio": zone_ratio(heat),
+        "summaries": summaries,
+        "runs": runs}
+    write_results(folder, "study", out, md)
+    return out
+
+
+def main(argv=None) -> int:
+    restore_sigint()
+    exit_on_sigterm()  # a terminated run still stops the nodes it started
+    p = argparse.ArgumentParser(prog="experiments.sh", description=__doc__.split("\n\n")[0])
+    p.add_argument("which", choices=("exp1", "exp2", "exp3", "exp4", "study", "all"))
+    p.add_argument("--out", default=str(ROOT / "results" / "experiments"))
+    p.add_argument("--data", default=str(ROOT / "data"))
+    p.add_argument("--pushes", type=int, default=800,
+                   help="planar pushes to collect for exp1, exp3, exp4 and the study")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
+    p.add_argument("--budget", type=int, default=200,
+                   help="exp3/exp4 push budget (past the paper's gamma switch at 150)")
+    p.add_argument("--study-budget", type=int, default=40, help="the study's push budget")
+    p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs")
+    p.add_argument("--planners", nargs="+", default=[q.key for q in aversion.PLANNERS],
+                   choices=[q.key for q in aversion.PLANNERS], help="the study's planners")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="exp2's seeds")
+    p.add_argument("--exp2-pushes", type=int, default=160, help="exp2: Baxter pushes (the demo's)")
+    p.add_argument("--exp2-budget", type=int, default=30, help="exp2: push budget (the demo's)")
+    p.add_argument("--prior-scale", type=float, default=0.0,
+                   help="E-MDN randomized prior (push_models.emdn); 0, the default here, is the "
+                        "paper's network")
+    p.add_argument("--resolution", type=int, default=30, help="heat-map cells per axis")
+    p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
+    args = p.parse_args(argv)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    try:
+        if args.which in ("exp1", "all"):
+            exp1(args)
+        if args.which in ("exp2", "all"):
+            exp2(args)
+        if args.which in ("exp3", "exp4", "all"):
+            folder = Path(args.out) / "exp3"
+            folder.mkdir(parents=True, exist_ok=True)
+            shared = _exp3_model(args, folder)
+            if args.which in ("exp3", "all"):
+                exp3(args, shared)
+            if args.which in ("exp4", "all"):
+                exp4(args, shared)
+        if args.which in ("study", "all"):
+            study(args)
+        say(f"results in {args.out}")
+        return 0
+    except StepFailed as exc:
+        return exc.report("experiments")
+    except (TimeoutError, RuntimeError) as exc:
+        print(f"experiments: failed: {exc}; logs under {args.out}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Planning runs in the planar world on a live graph: the part the experiments and the demo share.
+
+:func:`collect` gathers the planar world's random pushes through the box centre into bags,
+:func:`train_emdn` trains an E-MDN on them, :func:`heatmap` builds Experiment 1's heat map
+(the one path_optimizer_node builds too), and :func:`run_pairs` starts sim_node, executor_node,
+mppi_node (and path_optimizer_node) with a parameter file from ``config/``, pushes the box from
+each start to its goal through :class:`push_planner.runs.episodes.EpisodeClient`, stops the graph
+and returns one record per run with the measures of :mod:`push_planner.runs.aversion`.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from push_planner.runs import aversion
+from push_planner.runs.launching import ROOT, Launcher
+
+WORLD = aversion.WORLD
+WS = aversion.workspace(WORLD)              # heat-map extent: the collector's box workspace
+ZONES = aversion.zone_rectangles(WORLD)
+#: Goals outside this [x_min, x_max, y_min, y_max] (m) are refused by mppi_node.
+PLANNER_WORKSPACE = [-0.55, 0.55, -0.45, 0.45]
+# What the planar world needs beside a paper parameter file: its goals' workspace and pushes
+# through the centre (as its data were collected); the heat map's extent and pushes.
+PLANAR_MPPI = {"contact_mode": "centre", "workspace": PLANNER_WORKSPACE}
+PLANAR_OPTIMISER = {"workspace": list(WS), "through_centre": True}
+
+
+def collect(data: Path, pushes: int, workers: int, seed: int, log: Path,
+            run_logged: Callable, say: Callable = print) -> Path:
+    """Random pushes through the box centre in the planar world, protocol 'even' (resets
+    anywhere in the workspace), into bags under ``data``; reused when it holds enough."""
+    from push_planner.runs.demo import count_transitions
+    have = count_transitions(data)
+    if have >= pushes:
+        say(f"reusing {have} planar pushes in {data}")
+        return data
+    if data.exists():
+        data.rename(data.with_name(data.name + f".incomplete-{int(time.time())}"))
+    cmd = ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes", str(pushes), "--out",
+           str(data), "--workers", str(workers), "--seed", str(seed), "--world", WORLD,
+           "--protocol", "even", "--through-centre"]
+    say(f"collecting {pushes} planar pushes through the box centre into {data}")
+    t0 = time.monotonic()
+    run_logged(f"collect {data.name}", cmd, log, timeout=pushes * 12 + 120)
+    say(f"{count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
+    return data
+
+
+def train_emdn(transitions, path: Path, epochs: int, seed: int,
+               hidden: Optional[Sequence[int]] = None, prior_scale: Optional[float] = None):
+    """An E-MDN (M = 10, ``hidden`` or 3 x 20, K = 1) on the seeded training part of
+    ``transitions``, its sigma calibrated on the validation part (push_models.calibration, as
+    push_train does), saved to ``path``; returns the model."""
+    return train_model_file("emdn", transitions, path, epochs, seed, hidden, prior_scale)
+
+
+def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], seed: int,
+                     hidden: Optional[Sequence[int]] = None,
+                     prior_scale: Optional[float] = None):
+    """``kind`` ("emdn" or "gp") trained as push_train trains it: on the seeded training part
+    (push_models.train_cli.SPLIT), calibrated on the validation part, saved to ``path``.
+    ``prior_scale``: an emdn's randomized prior (0 = the paper's network, None = the default)."""
+    from push_models.io import save_model
+    from push_models.train_cli import SPLIT, train_model
+    train, val, _test = transitions.split(SPLIT, seed=seed)
+    model, history = train_model(kind, train, epochs if kind == "emdn" else None, seed,
+                                 hidden=hidden if kind == "emdn" else None, progress=False,
+                                 validation=val,
+                                 prior_scale=prior_scale if kind == "emdn" else None)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_model(model, path, metadata={"transitions": len(transitions), "seed": seed,
+                                      "calibration": history.get("calibration")})
+    return model
+
+
+def heatmap(model, resolution: int, actions: int, seed: int, component: str = "total"):
+    """Experiment 1's heat map over the workspace: mean over ``actions`` (push, yaw) samples
+    through the box centre, the same in every cell (path_optimizer_node builds the same map)."""
+    from push_models.heatmap import uncertainty_heatmap
+    return uncertainty_heatmap(model, WS[:2], WS[2:], resolution, theta=None,
+                               n_actions=actions, rng=np.random.default_rng(seed),
+                               component=component, through_centre=True)
+
+
+def path_numbers(poses, heat, goal) -> dict:
+    """The heat map's uncertainty along an executed path [K + 1, 3], its length and final
+    position error."""
+    from push_planner.path_optimizer import Heatmap
+    h = Heatmap(*heat)
+    p = np.asarray(poses, float)
+    sig = h(p[:, :2])
+    return {"summed_uncertainty": float(sig.sum()), "mean_uncertainty": float(sig.mean()),
+            "length": float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))),
+            "final_position_error": float(np.hypot(*(p[-1, :2] - np.asarray(goal)[:2])))}
+
+
+def record(ep, heat, model, params: dict, budget: int) -> dict:
+    """One executed run: the study's measures, the path's heat-map numbers, poses, planner
+    parameters and the predicted sigma-hat of every push."""
+    actions = [[r.command.direction_x, r.command.direction_y, r.command.contact]
+               for r in ep.results if r.success]
+    rec = aversion.run_measures(ep.poses, actions, ep.goal, model, budget)
+    rec.update(path_numbers(ep.poses, heat, ep.goal), reached=ep.reached,
+               attempts=ep.attempts, poses=ep.poses.tolist(), start=ep.start.tolist(),
+               goal=ep.goal.tolist(), message=ep.message, seconds=ep.wall_time,
+               uncertainty=[float(u) for u in ep.uncertainty], parameters=dict(params))
+    return rec
+
+
+def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, seed: int,
+                optimiser: bool = False, optimiser_params: Optional[dict] = None) -> Launcher:
+    """sim_node and executor_node in the planar world; mppi_node with ``config/mppi_file`` and
+    ``mppi_params`` over it, planning with the model file in-process; with ``optimiser``,
+    path_optimizer_node with the same file's section, PLANAR_OPTIMISER and
+    ``optimiser_params``, on the same model file."""
+    launcher = Launcher(log_dir)
+    launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0, "world": WORLD})
+    launcher.start("executor_node", params={"world": WORLD})
+    params_file = ["--ros-args", "--params-file", str(ROOT / "config" / mppi_file)]
+    launcher.start("mppi_node", args=params_file,
+                   params=dict(mppi_params, model_path=str(model_path)))
+    if optimiser:
+        launcher.start("path_optimizer_node", args=params_file,
+                       params=dict(PLANAR_OPTIMISER, **(optimiser_params or {}),
+                                   model_path=str(model_path), seed=seed))
+    return launcher
+
+
+def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_params: dict,
+              pairs, seed: int, optimiser: bool = False, label: str = "",
+              say: Callable = print, keep_rollouts: bool = False) -> list:
+    """Start the graph, push from every (start, goal) of ``pairs`` in turn, stop the graph.
+
+    Raises RuntimeError when a node dies and TimeoutError when a run does not finish.
+    """
+    from push_planner.runs.episodes import EpisodeClient
+    budget = int(mppi_params["push_budget"])
+    launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser)
+    records = []
+    try:
+        with EpisodeClient("planar_runs_client") as client:
+            client.pose(timeout=120.0)
+            for i, (start, goal) in enumerate(pairs):
+                for proc in launcher.processes:
+                    if not proc.alive():
+                        raise RuntimeError(f"{proc.name} died; its log is {proc.log_path}")
+                # Algorithm 2's node must have the goal too, or it plans no path for it
+                ep = client.run(start, goal, timeout=budget * 30.0 + 300.0,
+                                also_listening=("path_optimizer_node",) if optimiser else ())
+                rec = record(ep, heat, model, dict(mppi_params, file=mppi_file), budget)
+                if keep_rollouts:
+                    rec["rollouts"] = ep.rollouts
+                if optimiser:
+                    try:
+                        rec["waypoints"] = client.waypoints(timeout=10.0).tolist()
+                    except TimeoutError:  # recorded, not fatal: the run went without a path
+                        rec["waypoints"] = None
+                        say(f"{label} {i + 1}/{len(pairs)}: Algorithm 2 published no path")
+                records.append(rec)
+                say(f"{label} {i + 1}/{len(pairs)}: {'reached' if rec['reached'] else 'missed'}"
+                    f" in {rec['pushes']} pushes, final error {rec['final_error'] * 1e3:.0f} mm,"
+                    f" {rec['pushes_in_zone']} pushes in the zone, mean sigma-hat along the path"
+                    f" {rec['mean_uncertainty'] * 1e3:.1f} mm ({ep.wall_time:.0f} s)")
+    finally:
+        launcher.stop_all()
+    return records

@@ -1,0 +1,152 @@
+"""Faults on the running graph (real executables): the model server or the executor dies while
+the planner is pushing, and comes back; the box is reset under a running planner; a second
+planner shares the graph."""
+import math
+import signal
+
+from geometry_msgs.msg import PoseStamped
+
+from push_common.qos import LATCHED
+from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
+from push_planner.ros_conversions import state_to_pose_stamped
+
+from ros_helpers import wait_until
+
+GOAL = (0.68, -0.05, 0.0)
+PLANNER = {"num_samples": 48, "decay_steps": 4, "push_budget": 40, "result_timeout": 15.0,
+           "position_tolerance": 0.01}
+
+
+def start_graph(launch, **planner_params):
+    launch.start("sim_node", params={"seed": 3, "noise": False})
+    launch.start("executor_node", params={"use_sim_time": True})
+    server = launch.start("model_server", params={"model_path": "physics"})
+    planner = launch.start("mppi_node", params=dict(PLANNER, **planner_params))
+    return server, planner
+
+
+def executor_listening(graph) -> bool:
+    """executor_node's /push_command subscription is in the graph. The planner sends its first
+    push as soon as it has a goal; one sent before the executor subscribed is lost (a start-order
+    race of its own, not the fault under test), so the goal waits for it."""
+    infos = graph.node.get_subscriptions_info_by_topic("/push_command")
+    return any(i.node_name == "executor_node" for i in infos)
+
+
+def send_goal(graph, planners: int = 1):
+    assert wait_until(lambda: executor_listening(graph), 30.0), "executor_node never subscribed"
+    pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(pub, planners, 30.0)
+    pub.publish(state_to_pose_stamped(GOAL, graph.node.get_clock().now().to_msg()))
+
+
+def test_model_server_dies_and_comes_back(launch, graph):
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    commands = graph.collect(PushCommand, "/push_command")
+    results = graph.collect(PushResult, "/push_result")
+    server, planner = start_graph(launch)
+    send_goal(graph)
+    assert results.wait_count(1, 120.0), planner.log()[-2000:]
+    server.stop(sig=signal.SIGKILL)
+    assert status.wait_for(lambda m: m[-1].phase == PlannerStatus.PHASE_WAITING_FOR_MODEL,
+                           60.0), planner.log()[-2000:]
+    # While waiting, whatever was in flight is answered, and then no new push is sent.
+    assert results.wait_for(lambda r: len(r) >= len(commands), 30.0)
+    sent = len(commands)
+    assert not commands.wait_for(lambda c: len(c) > sent, 3.0)
+    assert status.last.phase == PlannerStatus.PHASE_WAITING_FOR_MODEL
+    launch.start("model_server", params={"model_path": "physics"})
+    assert commands.wait_for(lambda c: len(c) > sent, 60.0), planner.log()[-2000:]
+    assert results.wait_for(lambda r: len(r) > sent, 60.0)
+    assert planner.alive()
+    ids = [c.id for c in commands.messages]
+    assert len(ids) == len(set(ids))
+
+
+def test_executor_dies_mid_push_and_comes_back(launch, graph):
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    commands = graph.collect(PushCommand, "/push_command")
+    results = graph.collect(PushResult, "/push_result")
+    start_graph(launch)
+    executor = launch.processes[1]
+    send_goal(graph)
+    assert commands.wait_count(1, 120.0), launch.processes[3].log()[-2000:]
+    executor.stop(sig=signal.SIGKILL)  # the first push never gets its result
+    assert status.wait_for(lambda m: "no /push_result" in m[-1].message, 60.0)
+    before = len(commands)
+    launch.start("executor_node", params={"use_sim_time": True})
+    assert results.wait_for(lambda r: any(x.success for x in r), 120.0)
+    assert len(commands) > before  # it went on with a new push, not the same one again
+    ids = [c.id for c in commands.messages]
+    assert len(ids) == len(set(ids))
+    assert all(r.command.id != commands.messages[0].id for r in results.messages)
+
+
+def _first_points(markers) -> list:
+    """The first point (the planning pose) of every rollout line in a MarkerArray."""
+    return [(m.points[0].x, m.points[0].y) for m in markers.markers
+            if m.ns == "rollouts" and m.points]
+
+
+def test_sim_reset_while_planning_replans_from_the_new_pose(launch, graph):
+    from visualization_msgs.msg import MarkerArray
+
+    from push_interfaces.srv import ResetBox
+    rollouts = graph.collect(MarkerArray, "/planner/rollouts")
+    results = graph.collect(PushResult, "/push_result")
+    _, planner = start_graph(launch)
+    reset = graph.client(ResetBox, "/sim/reset_box")
+    send_goal(graph)
+    assert results.wait_count(1, 120.0), planner.log()[-2000:]
+    new_pose = (0.58, -0.42, 0.3)
+    after = len(rollouts)
+    # The sim refuses a reset while the arm moves: then try again once that push has ended.
+    for _attempt in range(10):
+        done = len(results)
+        response = graph.call(reset, ResetBox.Request(pose=list(new_pose)), timeout=60.0)
+        assert response is not None, "no answer from /sim/reset_box"
+        if response.success or "running" not in response.message:
+            break
+        assert results.wait_count(done + 1, 60.0), planner.log()[-2000:]
+    assert response.success, response
+
+    def planned_from_new_pose(msgs):
+        return any(math.hypot(x - new_pose[0], y - new_pose[1]) < 0.01
+                   for m in msgs[after:] for x, y in _first_points(m))
+    assert rollouts.wait_for(planned_from_new_pose, 120.0), planner.log()[-2000:]
+    # and the pushes that follow start where the box was put, not where the planner left it
+    n = len(results)
+    assert results.wait_for(lambda r: any(
+        x.success and math.hypot(x.pose_before[0] - new_pose[0], x.pose_before[1] -
+                                 new_pose[1]) < 0.02 for x in r[n - 1:]), 120.0)
+    assert planner.alive()
+
+
+def test_second_planner_on_the_graph_gets_busy_refusals_and_no_push_runs_twice(launch, graph):
+    """Documented in msg_docs/graph.md: the executor runs one push at a time; a command that
+    arrives while one runs is refused with STATUS_BUSY, and that planner backs off and replans."""
+    commands = graph.collect(PushCommand, "/push_command")
+    results = graph.collect(PushResult, "/push_result")
+    # A tolerance no 5 cm push can meet: both planners keep pushing until the budget, so a
+    # command of one arrives while the other's runs however fast or slow either plans.
+    _, planner_a = start_graph(launch, position_tolerance=0.001)
+    planner_b = launch.start("mppi_node", name="planner_b",
+                             params=dict(PLANNER, seed=7, position_tolerance=0.001))
+    send_goal(graph, planners=2)  # both must have the goal
+
+    def enough(r):
+        return (sum(x.success for x in r) >= 4
+                and any(x.status == PushResult.STATUS_BUSY for x in r))
+    assert results.wait_for(enough, 240.0), (planner_a.log()[-1500:], planner_b.log()[-1500:])
+    busy = {x.command.id for x in results.messages if x.status == PushResult.STATUS_BUSY}
+    done = [x.command.id for x in results.messages if x.success]
+    assert len(done) == len(set(done))                # no push executed twice
+    assert not busy & set(done)                       # a refused command never ran later
+    ids = [c.id for c in commands.messages]
+    assert len(ids) == len(set(ids))                  # the two planners' ids never collide
+    # every executed push started where the previous one ended: they never overlapped
+    ok = [x for x in results.messages if x.success]
+    for prev, nxt in zip(ok, ok[1:]):
+        assert math.hypot(nxt.pose_before[0] - prev.pose_after[0],
+                          nxt.pose_before[1] - prev.pose_after[1]) < 0.01
+    assert planner_a.alive() and planner_b.alive()

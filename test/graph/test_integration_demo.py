@@ -1,0 +1,91 @@
+"""The full graph end to end through the README's main command, at a tiny size: collection into
+a bag, training, and sim + executor + model server + planner pushing the box to a goal."""
+import csv
+import json
+import os
+
+from ros_helpers import ROOT, wait_until
+
+
+def run_demo(launch, tmp_path, name, *options):
+    """scripts/demo.sh with ``options`` at a tiny size, in this test's domain; it must end with
+    status 0 within the timeout. Returns (process, results folder)."""
+    out, data = tmp_path / "results", tmp_path / "data"
+    env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
+    cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
+           "--workers", "1", "--epochs", "100", *options]
+    demo = launch.start_command(cmd, name, env=env)
+    assert wait_until(lambda: not demo.alive(), 280.0), demo.log()[-3000:]
+    assert demo.popen.returncode == 0, demo.log()[-3000:]
+    return demo, out
+
+
+def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
+    demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "5",
+                         "--treatments", "emdn", "--aversion-pushes", "0")
+    rows = list(csv.DictReader(open(out / "table.csv")))
+    assert {r["start_pose"] for r in rows} == {"Pose 1", "Pose 2"}
+    for r in rows:
+        assert r["treatment"] == "MPPI-E-MDN"
+        assert float(r["final_cost"]) < float(r["initial_cost"]), r
+        assert 1 <= int(r["pushes"]) <= 5
+    assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
+    assert "b3Warning" not in demo.log() and "pybullet build time" not in demo.log()
+    assert "b3Warning" in (out / "logs" / "render.log").read_text()
+    assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
+    log = demo.log()
+    assert "collecting 20 random pushes" in log and "done in" in log
+
+
+def test_demo_in_the_planar_world(launch, tmp_path):
+    """The whole graph on the planar world (sim, executor, collector, recorder, trainer, model
+    server, planner): the box is pushed towards the goal with the Box2D baseline and the
+    E-MDN."""
+    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "4",
+                         "--treatments", "box2d", "emdn", "--world", "planar",
+                         "--aversion-pushes", "20", "--aversion-budget", "3")
+    rows = list(csv.DictReader(open(out / "table.csv")))
+    assert {r["treatment"] for r in rows} == {"MPPI-Box2D", "MPPI-E-MDN"}
+    for r in rows:
+        assert float(r["final_cost"]) < float(r["initial_cost"]), r
+    assert "planar world" in demo.log()
+    assert not (out / "baxter_pushing.png").exists()
+    # step 5: the three planners across the zone, the figure and the one-line summary
+    runs = json.loads((out / "aversion.json").read_text())
+    assert set(runs) == {"gamma0", "averse", "alg2"}
+    for r in runs.values():
+        assert 1 <= r["pushes"] <= 3 and len(r["poses"]) == r["pushes"] + 1, r
+    assert len(runs["alg2"]["waypoints"]) >= 3
+    assert (out / "aversion.png").stat().st_size > 0
+    assert "aversion changed: mean sigma-hat along the path" in demo.log()
+    # the wall time of every step, printed and written
+    timings = json.loads((out / "timings.json").read_text())
+    assert {"collection", "training", "Table I runs", "total"} <= set(timings)
+    assert 0 < timings["Table I runs"] < timings["total"]
+    assert "wall time by step:" in demo.log()
+
+
+def test_demo_unknown_option_prints_usage(tmp_path):
+    import subprocess
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "demo.sh"), "--frobnicate"],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2
+    assert "unknown option '--frobnicate'" in r.stderr and "Usage" in r.stderr
+
+
+def test_demo_failing_step_is_named_with_its_log(launch, tmp_path):
+    # The data folder cannot be created (a file stands where its parent should be): the
+    # collection step fails; the demo names it, points at its log and exits 1.
+    (tmp_path / "not_a_dir").write_text("")
+    out = tmp_path / "results"
+    env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
+    demo = launch.start_command(
+        ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data",
+         str(tmp_path / "not_a_dir" / "data"), "--pushes", "5", "--workers", "1"], "demo_fail",
+        env=env)
+    assert wait_until(lambda: not demo.alive(), 120.0), demo.log()[-3000:]
+    log = demo.log()
+    assert demo.popen.returncode == 1, log[-3000:]
+    assert "demo: step 'collect' failed: exit code" in log, log[-3000:]
+    collect_log = out / "logs" / "collect.log"
+    assert f"demo: its log is {collect_log}" in log and collect_log.stat().st_size > 0

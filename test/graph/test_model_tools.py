@@ -1,0 +1,241 @@
+"""The model tool chain end to end on a generated bag: push_train, push_eval, push_heatmap,
+model_server over DDS (started from scripts/serve_model.sh), and trainer_node fed by bag_player."""
+import json
+import math
+import subprocess
+
+import numpy as np
+import pytest
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from push_common.qos import LATCHED
+from push_interfaces.srv import PredictPush
+from push_models.analytic import AnalyticPushModel
+from push_models.io import load_model
+from push_models.predict_request import from_field, to_field
+
+from data_bags import Push, write_bag
+from ros_helpers import ROOT, executable, wait_until
+
+NOISE = 0.003  # m: standard deviation added to the analytic model's next positions
+
+
+def synthetic_pushes(n, seed=0):
+    """Pushes whose outcome is the analytic model's plus Gaussian noise of known size."""
+    rng = np.random.default_rng(seed)
+    model = AnalyticPushModel(push_length=0.05, rotation_gain=0.2)
+    states = np.column_stack([rng.uniform(0.55, 0.75, n), rng.uniform(-0.45, -0.05, n),
+                              rng.uniform(-math.pi, math.pi, n)])
+    ang = rng.uniform(-math.pi, math.pi, n)
+    actions = np.column_stack([np.cos(ang), np.sin(ang), rng.uniform(0, 1, n)])
+    nxt = model.predict_numpy(states, actions).mean
+    nxt[:, :2] += rng.normal(0.0, NOISE, (n, 2))
+    return [Push(i + 1, tuple(states[i]), tuple(nxt[i]), tuple(actions[i, :2]),
+                 float(actions[i, 2]), 0.05, True, 0, 10**18 + i * 10**9) for i in range(n)]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    d = tmp_path_factory.mktemp("models")
+    bag = write_bag(d / "bag", synthetic_pushes(160), poses=5)
+    out = {}
+    for kind, extra in (("emdn", ["--epochs", "60", "--members", "4", "--hidden", "20,20"]),
+                        ("gp", ["--epochs", "40"])):
+        path = d / f"{kind}.pt"
+        r = subprocess.run([str(executable("push_train")), "--bags", str(bag), "--model", kind,
+                            "--out", str(path), "--quiet", *extra], capture_output=True,
+                           text=True, timeout=240)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "held-out evaluation" in r.stdout
+        out[kind], out[kind + "_stdout"] = path, r.stdout
+    out["bag"], out["dir"] = bag, d
+    return out
+
+
+def test_push_train_writes_self_describing_models(trained):
+    for kind in ("emdn", "gp"):
+        model = load_model(trained[kind])
+        meta = model.describe()["metadata"]
+        assert meta["transitions"] == 160
+        assert meta["bags"][0]["sha256"] and len(meta["bags"][0]["sha256"]) == 64
+        assert meta["split"]["train"] + meta["split"]["validation"] + meta["split"]["test"] == 160
+        rmse = meta["held_out"]["world"]["rmse"]
+        assert rmse[0] < 0.02 and rmse[1] < 0.02  # learned, not noise-free: noise is 3 mm
+
+
+def test_push_eval_compares_models_side_by_side(trained, tmp_path):
+    out = tmp_path / "eval.json"
+    r = subprocess.run([str(executable("push_eval")), "--model", str(trained["emdn"]),
+                        str(trained["gp"]), "--bags", str(trained["bag"]), "--json", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "emdn.pt" in r.stdout and "gp.pt" in r.stdout
+    data = json.loads(out.read_text())
+    assert set(data["models"]) == {str(trained["emdn"]), str(trained["gp"])}
+    for m in data["models"].values():
+        assert 0.0 <= m["world"]["within_2sigma_all"] <= 1.0
+
+
+def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained, tmp_path):
+    for kind in ("emdn", "gp"):
+        model = load_model(trained[kind])
+        meta = model.metadata
+        assert model.calibration is not None and meta["calibration"]["method"] == "coverage"
+        assert meta["calibration"]["n"] == meta["split"]["validation"]
+        assert "within_1sigma_all" in meta["held_out_uncalibrated"]["world"]
+        stdout = trained[kind + "_stdout"]
+        assert "calibrated sigma on" in stdout and "validation within 1 / 2 sigma raw" in stdout
+        assert f"{kind}.pt (raw)" in stdout and f"{kind}.pt (calibrated)" in stdout
+    out = tmp_path / "eval.json"
+    r = subprocess.run([str(executable("push_eval")), "--model", str(trained["emdn"]),
+                        str(trained["gp"]), "--bags", str(trained["bag"]), "--json", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for kind in ("emdn", "gp"):
+        assert f"{kind}.pt (raw)" in r.stdout and f"{kind}.pt (calibrated)" in r.stdout
+    for m in json.loads(out.read_text())["models"].values():
+        assert 0.0 <= m["uncalibrated"]["world"]["within_1sigma_all"] <= 1.0
+        assert len(m["calibration"]["var_scale"]) == 3
+    raw = tmp_path / "gp_raw.pt"
+    r = subprocess.run([str(executable("push_train")), "--bags", str(trained["bag"]), "--model",
+                        "gp", "--out", str(raw), "--quiet", "--epochs", "10", "--no-calibrate"],
+                       capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "calibrated" not in r.stdout and load_model(raw).calibration is None
+    r = subprocess.run([str(executable("push_eval")), "--model", str(raw), "--bags",
+                        str(trained["bag"])], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "gp_raw.pt" in r.stdout and "(calibrated)" not in r.stdout
+
+
+def test_push_heatmap_writes_map_and_figure(trained, tmp_path):
+    r = subprocess.run([str(executable("push_heatmap")), "--model", str(trained["emdn"]),
+                        "--out", str(tmp_path), "--bags", str(trained["bag"]), "--resolution",
+                        "12", "--actions", "8", "--lesion", "0.55,0.65,-0.45,-0.25"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    grid = np.load(tmp_path / "heatmap.npy")
+    assert grid.shape == (12, 12) and np.all(grid > 0)
+    assert (tmp_path / "heatmap.png").stat().st_size > 1000
+    assert "ratio" in json.loads((tmp_path / "heatmap.json").read_text())
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--bags", "/nonexistent/bag", "--model", "emdn", "--out", "x.pt"], "does not exist"),
+    (["--bags", "BAG", "--model", "emdn", "--out", "/nonexistent/dir/x.pt"], "does not exist"),
+    (["--bags", "BAG", "--model", "emdn", "--out", "x.pt", "--lesion", "1,2,3"], "expected four"),
+])
+def test_push_train_bad_input_is_one_clear_line(trained, tmp_path, args, words):
+    args = [str(trained["bag"]) if a == "BAG" else a for a in args]
+    r = subprocess.run([str(executable("push_train")), *args], capture_output=True, text=True,
+                       timeout=60, cwd=tmp_path)
+    assert r.returncode == 2
+    assert words in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def predict(graph, client, states, actions, timeout=20.0):
+    req = PredictPush.Request(states=to_field(states), actions=to_field(actions))
+    return graph.call(client, req, timeout)
+
+
+def test_model_server_smoke_from_shell_script(launch, graph, trained):
+    """The toolchain end to end: a script starts the installed executable in its own process
+    group; it answers PredictPush over DDS with push_interfaces types; SIGINT ends it with 0."""
+    proc = launch.start_command(["bash", str(ROOT / "scripts" / "serve_model.sh"),
+                                 str(trained["emdn"])], "serve_model")
+    client = graph.client(PredictPush, "/forward_model/predict")
+    model = load_model(trained["emdn"])
+    rng = np.random.default_rng(1)
+    for n in (1, 1000):
+        s = np.column_stack([rng.uniform(0.55, 0.75, n), rng.uniform(-0.45, -0.05, n),
+                             rng.uniform(-3, 3, n)])
+        a = np.column_stack([np.ones(n), np.zeros(n), rng.uniform(0, 1, n)])
+        r = predict(graph, client, s, a, timeout=30.0)
+        assert r.success, r.message
+        expect = model.predict_numpy(s, a)
+        np.testing.assert_allclose(from_field(r.mean), expect.mean, atol=1e-5)
+        np.testing.assert_allclose(from_field(r.sigma), expect.sigma, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(from_field(r.uncertainty, 1).ravel(), expect.uncertainty,
+                                   rtol=1e-4)
+        assert np.all(from_field(r.sigma_epistemic) <= from_field(r.sigma) + 1e-9)
+    assert proc.stop() == 0
+
+
+def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained, tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    info = graph.collect(String, "/forward_model/info", LATCHED)
+    server = launch.start("model_server", params={"model_path": str(trained["emdn"]),
+                                                  "max_rows": 5000})
+    client = graph.client(PredictPush, "/forward_model/predict")
+    bad = [([0.0] * 4, [0.0] * 3, "multiple of 3"), ([0.0] * 3, [0.0] * 6, "rows"),
+           ([], [], "N = 0"), ([0.0] * 15003, [0.0] * 15003, "maximum"),
+           ([0.7, -0.2, math.nan], [1.0, 0.0, 0.5], "non-finite")]
+    for states, actions, words in bad:
+        r = graph.call(client, PredictPush.Request(states=states, actions=actions), 20.0)
+        assert not r.success and words in r.message, r.message
+        assert len(r.mean) == 0
+    far = predict(graph, client, np.array([[5.0, 5.0, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    near = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    assert far.success and near.success
+    assert far.uncertainty[0] > near.uncertainty[0]  # outside the data: less sure, no crash
+    assert server.alive()
+
+    param_client = graph.client(SetParameters, "/model_server/set_parameters")
+
+    def set_model(path):
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(path))
+        req = SetParameters.Request(parameters=[Parameter(name="model_path", value=value)])
+        return graph.call(param_client, req, 60.0).results[0]
+
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a model")
+    for path in (junk, tmp_path / "missing.pt"):
+        res = set_model(path)
+        assert not res.successful and "kept" in res.reason
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    assert r.success and "emdn" in r.model_name
+    # A good file beside a bad setting, at once: refused whole, the old model keeps serving.
+    from rcl_interfaces.srv import SetParametersAtomically
+    atomic = graph.client(SetParametersAtomically, "/model_server/set_parameters_atomically")
+    req = SetParametersAtomically.Request(parameters=[
+        Parameter(name="model_path", value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value=str(trained["gp"]))),
+        Parameter(name="stats_period", value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))])
+    res = graph.call(atomic, req, 60.0).result
+    assert not res.successful and "stats_period" in res.reason, res.reason
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    assert r.success and "emdn" in r.model_name
+    assert set_model(trained["gp"]).successful
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    assert r.success and "gp" in r.model_name
+    assert info.wait_for(lambda m: any(str(trained["gp"]) in x.data for x in m), 10.0)
+    assert server.stop() == 0
+
+
+def test_trainer_node_learns_from_a_replayed_bag(launch, graph, trained, tmp_path):
+    out = tmp_path / "streamed.pt"
+    server = launch.start("model_server")
+    trainer = launch.start("trainer_node", params={
+        "output": str(out), "epochs": 20, "members": 3, "hidden": [16], "min_transitions": 50})
+    assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
+    player = launch.start("bag_player", params={"bag": str(trained["bag"]), "rate": 50.0,
+                                                "topics": ["/push_result"],
+                                                "wait_for_subscribers": 1})
+    assert wait_until(lambda: not player.alive(), 120.0), player.log()
+    assert player.popen.returncode == 0, player.log()
+    client = graph.client(Trigger, "/trainer/train")
+    result = graph.call(client, Trigger.Request(), 240.0)
+    assert result.success, result.message
+    assert "160 " in trainer.log() or "model_server loaded it" in result.message
+    assert "model_server loaded it" in result.message, result.message
+    assert out.exists()
+    predict_client = graph.client(PredictPush, "/forward_model/predict")
+    r = predict(graph, predict_client, np.array([[0.65, -0.25, 0.0]]),
+                np.array([[1.0, 0.0, 0.5]]))
+    assert r.success and str(out) in r.model_name
+    assert load_model(out).describe()["metadata"]["transitions"] == 160
+    assert trainer.stop() == 0 and server.stop() == 0

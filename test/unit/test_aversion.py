@@ -1,0 +1,74 @@
+"""The aversion study's scenario and measures (push_planner.runs.aversion), without a graph."""
+import math
+
+import numpy as np
+import pytest
+
+from push_models.analytic import AnalyticPushModel
+from push_planner.runs import aversion
+
+ZONE = aversion.zone_rectangles()[0]
+
+
+def test_pairs_cross_the_zone_inside_the_workspace_and_alternate_direction():
+    pairs = aversion.crossing_pairs(20, seed=3)
+    assert len(pairs) == 20
+    x0, x1, y0, y1 = aversion.workspace()
+    for k, (start, goal) in enumerate(pairs):
+        for p in (start, goal):
+            assert x0 + 0.08 <= p[0] <= x1 - 0.08 and y0 <= p[1] <= y1
+            assert not aversion.pads_in_zone([p])[0]        # both ends clear of the zone
+        line = np.linspace(start[:2], goal[:2], 100)
+        assert aversion.pads_in_zone(np.column_stack([line, np.zeros(100)])).any()
+        assert (start[0] < goal[0]) == (k % 2 == 0)
+    again = aversion.crossing_pairs(20, seed=3)
+    np.testing.assert_array_equal(np.array(pairs), np.array(again))
+    with pytest.raises(ValueError):
+        aversion.crossing_pairs(0)
+
+
+def test_pads_in_zone_follows_the_box_outline():
+    # the box is 16 cm long: its centre 0.05 m left of the zone puts its pads inside at yaw 0,
+    # not at yaw pi/2 (then only 5 cm half-width)
+    x = ZONE[0] - 0.06
+    assert aversion.pads_in_zone([[x, 0.0, 0.0]])[0]
+    assert not aversion.pads_in_zone([[x, 0.0, math.pi / 2]])[0]
+    assert not aversion.pads_in_zone([[ZONE[0] - 0.2, 0.0, 0.0]])[0]
+
+
+def test_run_measures_success_error_zone_and_surprises():
+    model = AnalyticPushModel(base_sigma=0.002)
+    start, goal = np.array([-0.35, 0.0, 0.0]), np.array([-0.25, 0.0, 0.0])
+    actions = np.array([[1.0, 0.0, 0.5], [1.0, 0.0, 0.5]])
+    p1 = model.predict_numpy(start[None], actions[:1]).mean[0]
+    # the second push lands 1.5 cm (7.5 sigma) off and turned 0.5 rad
+    p2 = model.predict_numpy(p1[None], actions[1:]).mean[0] + [0.0, 0.015, 0.5]
+    m = aversion.run_measures(np.array([start, p1, p2]), actions, goal, model, budget=40)
+    assert m["pushes"] == 2 and m["budget"] == 40
+    assert m["final_error"] == pytest.approx(0.015, abs=1e-6)
+    assert m["final_angle_error"] == pytest.approx(0.5, abs=1e-6)
+    assert not m["success"] and m["success_position"] and m["pushes_to_success"] is None
+    assert m["outside_2sigma"] == 1 and m["n_predicted"] == 2
+    assert m["mahalanobis"][0] < 1e-3 and m["mahalanobis"][1] > 5
+    assert m["pushes_in_zone"] == 0
+    reached = aversion.run_measures(np.array([start, p1, p1 + [0.05, 0.0, 0.0]]), actions,
+                                    goal, None)
+    assert reached["success"] and reached["pushes_to_success"] == 2
+    assert "outside_2sigma" not in reached
+
+
+def test_summary_counts_and_intervals():
+    runs = [{"success": s, "success_position": s, "pushes_to_success": 10 if s else None,
+             "pushes": 10 if s else 40, "final_error": e, "pushes_in_zone": z,
+             "outside_2sigma": o, "n_predicted": 10}
+            for s, e, z, o in [(True, 0.01, 0, 1), (False, 0.05, 4, 3), (True, 0.015, 2, 0)]]
+    s = aversion.summarise(runs)
+    assert s["successes"] == 2 and s["runs"] == 3
+    lo, hi = s["success_ci"]
+    assert lo < 2 / 3 < hi
+    assert s["outside_2sigma"] == 4 and s["predicted"] == 30
+    assert s["pushes_in_zone"] == 6 and s["zone_fraction"] == pytest.approx(6 / 60)
+    assert s["final_error_p90"] == pytest.approx(np.percentile([0.01, 0.05, 0.015], 90))
+    md = aversion.study_markdown({"x": s}, {"x": "planner x"}, "setup")
+    assert "| planner x | 2/3 (67 %" in md
+    assert aversion.wilson_interval(0, 0) == (0.0, 1.0)

@@ -1,0 +1,170 @@
+"""mppi_node's goal state machine (push_planner.goal_tracker) without a ROS graph: goals and
+waypoints taken or refused, the decision before each push, and how pushes are counted."""
+import numpy as np
+import pytest
+
+from push_planner import goal_tracker as gt
+from push_planner.config import MPPINodeSettings
+
+GOAL = np.array([0.85, -0.10, 0.0])
+
+
+def tracker(**settings) -> gt.GoalTracker:
+    return gt.GoalTracker(MPPINodeSettings(**settings), q_diag=(1.5, 1.5, 0.01))
+
+
+def with_goal(goal=GOAL, now=0.0, **settings):
+    t = tracker(**settings)
+    accepted, _ = t.offer_goal(np.array(goal, float), now)
+    assert accepted
+    return t, t.task
+
+
+def test_goals_are_numbered_and_refused_with_the_reason():
+    t = tracker()
+    ok, msg = t.offer_goal(None, 0.0)
+    assert not ok and msg == "goal #1 refused: non-finite values or a zero quaternion"
+    assert t.task is None and not t.active
+    ok, msg = t.offer_goal(np.array([5.0, 0.0, 0.0]), 0.0)
+    assert not ok and msg.startswith("goal #2 refused: (5.000, 0.000) lies outside the "
+                                     "workspace x [0.4, 1.1], y [-0.8, 0.4]")
+    ok, msg = t.offer_goal(GOAL, 1.0)
+    assert ok and msg == "goal #3 accepted: x=0.850 y=-0.100 theta=0.000" and t.active
+
+
+def test_a_goal_on_the_workspace_edge_is_taken_a_changed_workspace_applies():
+    t = tracker(workspace=(0.0, 1.0, 0.0, 1.0))
+    assert t.offer_goal(np.array([1.0, 0.0, 0.0]), 0.0)[0]
+    t.settings = MPPINodeSettings(workspace=(0.0, 0.5, 0.0, 1.0))
+    assert not t.offer_goal(np.array([1.0, 0.0, 0.0]), 0.0)[0]
+
+
+def test_reached_only_within_both_tolerances_and_ends_the_goal():
+    t, task = with_goal(position_tolerance=0.02, angle_tolerance=0.2)
+    d = t.decide(task, GOAL + [0.03, 0.0, 0.0], 0.0)
+    assert d.kind == gt.PUSH and d.index == -1 and np.array_equal(d.target, GOAL)
+    assert d.cost == pytest.approx(1.5 * 0.03 ** 2)
+    assert t.decide(task, GOAL + [0.0, 0.0, 0.3], 0.0).kind == gt.PUSH   # turned too far
+    d = t.decide(task, GOAL + [0.01, 0.0, 0.1], 0.0)
+    assert d.kind == gt.REACHED and task.done and not t.active
+    assert d.message == ("goal reached in 0 pushes: position error 0.0100 m, angle error "
+                         "0.100 rad")
+    assert d.status_fields()["waypoint_index"] == -1
+
+
+def test_the_angle_error_is_wrapped():
+    t, task = with_goal(goal=(0.85, -0.10, np.pi - 0.05))
+    assert t.decide(task, np.array([0.85, -0.10, -np.pi + 0.05]), 0.0).kind == gt.REACHED
+
+
+def test_the_budget_counts_pushes_sent_not_pushes_that_worked():
+    t, task = with_goal(push_budget=2)
+    far = np.array([0.60, -0.20, 0.0])
+    assert t.push_sent(task) == 1
+    assert t.push_finished(task, success=False) == gt.EXCLUDE_ACTION
+    assert t.decide(task, far, 0.0).kind == gt.PUSH
+    assert t.push_sent(task) == 2
+    assert t.push_finished(task, success=True) == gt.CLEAR_EXCLUSIONS
+    d = t.decide(task, far, 0.0)
+    assert d.kind == gt.BUDGET_EXHAUSTED and task.done and d.pushes == 1
+    assert d.message.startswith("push budget of 2 used up; position error 0.2693 m")
+
+
+def test_reaching_the_goal_wins_over_an_exhausted_budget():
+    t, task = with_goal(push_budget=1)
+    t.push_sent(task)
+    assert t.decide(task, GOAL, 0.0).kind == gt.REACHED
+
+
+def test_a_busy_refusal_backs_off_and_counts_no_push():
+    t, task = with_goal()
+    t.push_sent(task)
+    assert t.push_finished(task, success=False, busy=True) == gt.BACK_OFF
+    assert task.pushes == 0 and task.attempts == 1
+
+
+def test_waits_for_waypoints_until_they_come_or_the_wait_is_over():
+    t, task = with_goal(now=100.0, wait_for_waypoints=5.0)
+    start = np.array([0.60, -0.10, 0.0])
+    assert t.decide(task, start, 102.0).kind == gt.WAIT_FOR_WAYPOINTS
+    assert t.decide(task, start, 105.0).kind == gt.PUSH         # waited long enough
+    t2, task2 = with_goal(now=100.0, wait_for_waypoints=5.0)
+    assert t2.offer_waypoints([np.array([0.7, -0.1, 0.0]), GOAL.copy()]) is None
+    assert t2.decide(task2, start, 101.0).kind == gt.PUSH        # the path came
+    t3, task3 = with_goal(now=100.0)                              # wait_for_waypoints = 0
+    assert t3.decide(task3, start, 100.0).kind == gt.PUSH
+
+
+def test_waypoints_are_followed_in_order_and_passed_ones_skipped():
+    t, task = with_goal(waypoint_tolerance=0.04)
+    w0, w1 = np.array([0.70, -0.20, 0.0]), np.array([0.80, -0.20, 0.0])
+    assert t.offer_waypoints([w0, w1, GOAL.copy()]) is None
+    assert len(task.waypoints) == 2
+    d = t.decide(task, np.array([0.60, -0.20, 0.0]), 0.0)
+    assert d.index == 0 and np.array_equal(d.target, w0)
+    d = t.decide(task, np.array([0.69, -0.20, 0.0]), 0.0)            # w0 passed
+    assert d.index == 1 and np.array_equal(d.target, w1)
+    d = t.decide(task, np.array([0.60, -0.20, 0.0]), 0.0)            # back: w0 stays passed
+    assert d.index == 1
+    assert t.decide(task, GOAL.copy(), 0.0).kind == gt.PUSH           # w1 not passed yet
+
+
+def test_a_goal_reached_past_its_last_waypoint_needs_no_detour():
+    t, task = with_goal(waypoint_tolerance=0.04)
+    t.offer_waypoints([np.array([0.84, -0.10, 0.0]), GOAL.copy()])
+    assert t.decide(task, GOAL.copy(), 0.0).kind == gt.REACHED
+
+
+def test_a_path_for_another_goal_is_kept_but_not_followed():
+    t, task = with_goal()
+    other = [np.array([0.7, -0.2, 0.0]), np.array([0.9, 0.1, 0.0])]
+    assert t.offer_waypoints(other) is None
+    assert task.waypoints == []
+    accepted, _ = t.offer_goal(np.array([0.9, 0.1, 0.0]), 1.0)      # its goal arrives later
+    assert accepted and len(t.task.waypoints) == 1
+
+
+def test_waypoints_outside_the_workspace_are_refused_and_not_followed():
+    t, task = with_goal()
+    reason = t.offer_waypoints([np.array([0.75, -0.2, 0.0]), np.array([5.0, -0.2, 0.0]),
+                                GOAL.copy()])
+    assert reason.startswith("waypoints refused: waypoint 1 of 3 (5.000, -0.200) lies outside")
+    assert reason.endswith("; not followed") and task.waypoints == []
+
+
+def test_new_waypoints_restart_from_the_first():
+    t, task = with_goal()
+    path = [np.array([0.70, -0.20, 0.0]), GOAL.copy()]
+    t.offer_waypoints(path)
+    t.decide(task, np.array([0.70, -0.20, 0.0]), 0.0)
+    assert task.index == 1
+    t.offer_waypoints(path)
+    assert task.index == 0
+
+
+def test_a_finished_goal_keeps_its_waypoints():
+    t, task = with_goal()
+    t.decide(task, GOAL.copy(), 0.0)
+    t.offer_waypoints([np.array([0.70, -0.20, 0.0]), GOAL.copy()])
+    assert task.done and task.waypoints == []
+
+
+def test_start_is_true_once_per_goal():
+    t, task = with_goal()
+    assert t.start(task) and not t.start(task)
+    t.offer_goal(GOAL, 1.0)
+    assert t.start(t.task)
+
+
+def test_moved_while_planning_uses_both_thresholds():
+    t = tracker(replan_distance=0.005, replan_angle=0.05)
+    a = np.array([0.7, -0.2, 0.0])
+    assert t.moved_while_planning(a, a + [0.004, 0.0, 0.04]) is None
+    moved = t.moved_while_planning(a, a + [0.006, 0.0, 0.0])
+    assert moved == pytest.approx((0.006, 0.0))
+    assert t.moved_while_planning(a, a + [0.0, 0.0, 0.06]) == pytest.approx((0.0, 0.06))
+
+
+def test_goal_cost_is_q_weighted_with_the_angle_wrapped():
+    cost = gt.goal_cost([0.1, 0.2, np.pi + 0.1], np.zeros(3), (1.0, 2.0, 3.0))
+    assert cost == pytest.approx(0.01 + 2 * 0.04 + 3 * (-np.pi + 0.1) ** 2)

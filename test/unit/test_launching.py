@@ -1,0 +1,59 @@
+"""push_planner.runs.launching: a script that starts nodes and is then terminated leaves none
+behind."""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+from ros_helpers import wait_until
+
+SCRIPT = textwrap.dedent("""
+    import sys, time
+    from push_planner.runs.launching import Launcher, exit_on_sigterm
+    exit_on_sigterm()
+    launcher = Launcher(sys.argv[1])
+    node = launcher.start("model_server", params={"model_path": "physics"})
+    print(node.pid, flush=True)
+    try:
+        time.sleep(600)
+    finally:
+        print("finally ran", flush=True)
+""")
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.killpg(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_sigterm_on_a_launching_script_stops_its_nodes(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path / "logs")],
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    node_pid = None
+    try:
+        node_pid = int(proc.stdout.readline())
+        assert wait_until(lambda: any("ready" in p.read_text() or "serving" in p.read_text()
+                                      for p in (tmp_path / "logs").glob("*.log")), 60.0)
+        assert not _gone(node_pid)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert "finally ran" in proc.stdout.read()
+        assert wait_until(lambda: _gone(node_pid), 10.0), "model_server outlived the script"
+    finally:
+        for pid in (node_pid, proc.pid):
+            if pid and not _gone(pid):
+                os.killpg(pid, signal.SIGKILL)
+
+
+def test_restore_sigint_undoes_an_inherited_ignore():
+    code = ("import signal; from push_planner.runs.launching import restore_sigint; "
+            "print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN); restore_sigint(); "
+            "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)")
+    out = subprocess.run(["bash", "-c", "trap '' INT; exec \"$@\"", "x", sys.executable, "-c",
+                          code],
+                         capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["True", "True"], out.stdout + out.stderr

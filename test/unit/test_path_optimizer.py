@@ -1,0 +1,291 @@
+"""Algorithm 2 (low-uncertainty path) and the bilinear heat map."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from push_models.analytic import AnalyticPushModel, UncertaintyBlob
+from push_planner.config import PathOptimizerConfig
+from push_planner.path_optimizer import (
+    Heatmap,
+    heatmap_from_model,
+    optimise_path,
+    path_costs,
+    weights,
+)
+
+LO, HI = (-0.5, -0.6), (1.0, 0.6)
+START, GOAL = (0.0, 0.0), (0.6, 0.0)
+BASE, PEAK, CENTER, WIDTH = 0.002, 0.05, (0.3, 0.0), 0.1
+
+
+def blob(xy):
+    xy = np.asarray(xy, float)
+    d2 = (xy[..., 0] - CENTER[0]) ** 2 + (xy[..., 1] - CENTER[1]) ** 2
+    return BASE + PEAK * np.exp(-d2 / (2 * WIDTH ** 2))
+
+
+def blob_map(outside="edge"):
+    return Heatmap.from_function(blob, np.linspace(LO[0], HI[0], 61),
+                                 np.linspace(LO[1], HI[1], 49), outside=outside)
+
+
+def mean_sigma_along(waypoints, sigma, per_segment=50):
+    """The mean of sigma along the polyline, sampled finely (an independent check)."""
+    a, b = waypoints[:-1], waypoints[1:]
+    f = np.linspace(0.0, 1.0, per_segment, endpoint=False)
+    pts = a[:, None] + f[None, :, None] * (b - a)[:, None]
+    lengths = np.linalg.norm(b - a, axis=1)
+    return float((sigma(pts).mean(1) * lengths).sum() / lengths.sum())
+
+
+# --- heat map ---------------------------------------------------------------------------------
+def test_bilinear_lookup_hand_computed():
+    grid = np.array([[0.0, 1.0], [2.0, 4.0]])           # rows y = 0, 1; columns x = 0, 2
+    hm = Heatmap(grid, xs=[0.0, 2.0], ys=[0.0, 1.0])
+    assert hm([0.0, 0.0]) == 0.0 and hm([2.0, 1.0]) == 4.0
+    assert hm([1.0, 0.0]) == pytest.approx(0.5)          # half-way along x at y = 0
+    assert hm([1.0, 0.5]) == pytest.approx((0 + 1 + 2 + 4) / 4)
+    assert hm([0.5, 0.25]) == pytest.approx(0.75 * 0.75 * 0 + 0.25 * 0.75 * 1
+                                            + 0.75 * 0.25 * 2 + 0.25 * 0.25 * 4)
+    # outside: the border value (edge) or +inf
+    assert hm([5.0, 0.5]) == pytest.approx(hm([2.0, 0.5]))
+    assert hm([-1.0, -1.0]) == 0.0
+    inf_map = Heatmap(grid, [0.0, 2.0], [0.0, 1.0], outside="inf")
+    assert np.isinf(inf_map([5.0, 0.5])) and inf_map([1.0, 0.5]) == pytest.approx(1.75)
+    assert hm(np.zeros((4, 5, 2))).shape == (4, 5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-2, 2), st.floats(-2, 2), st.floats(-1, 1),
+       st.lists(st.tuples(st.floats(-1, 3), st.floats(-2, 1)), min_size=1, max_size=8))
+def test_bilinear_is_exact_for_linear_functions(a, b, c, points):
+    xs, ys = np.array([-1.0, 0.2, 0.5, 3.0]), np.array([-2.0, -0.5, 1.0])
+    hm = Heatmap.from_function(lambda p: a * p[..., 0] + b * p[..., 1] + c, xs, ys)
+    p = np.array(points)
+    np.testing.assert_allclose(hm(p), a * p[:, 0] + b * p[:, 1] + c, atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(grid=np.zeros((2, 3)), xs=[0, 1], ys=[0, 1]), "grid"),
+    (dict(grid=np.zeros((2, 2)), xs=[0, 0], ys=[0, 1]), "increasing"),
+    (dict(grid=np.zeros((1, 2)), xs=[0, 1], ys=[0]), "at least 2"),
+    (dict(grid=np.full((2, 2), np.nan), xs=[0, 1], ys=[0, 1]), "finite"),
+    (dict(grid=np.zeros((2, 2)), xs=[0, 1], ys=[0, 1], outside="wrap"), "outside")])
+def test_heatmap_refuses_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Heatmap(**kwargs)
+
+
+def test_heatmap_from_model_finds_the_blob():
+    model = AnalyticPushModel(base_sigma=BASE, blobs=[UncertaintyBlob(CENTER, WIDTH, PEAK)])
+    hm = heatmap_from_model(model, (-0.05, 0.65, -0.35, 0.35), cell_size=0.1, num_actions=16)
+    assert hm.grid.shape == (7, 7)
+    np.testing.assert_allclose(hm.xs, np.linspace(0.0, 0.6, 7))
+    j, i = np.unravel_index(np.argmax(hm.grid), hm.grid.shape)
+    assert (hm.xs[i], hm.ys[j]) == pytest.approx(CENTER)
+    # the model's field is sqrt(3) * (base + blob) at the push midpoint, 2.5 cm from the state
+    assert hm.grid.min() == pytest.approx(np.sqrt(3) * BASE, rel=0.5)
+    assert hm.grid.max() < np.sqrt(3) * (BASE + PEAK)
+
+
+class _NaNModel(AnalyticPushModel):
+    """The analytic model with its uncertainty NaN at x > ``cut`` (or everywhere)."""
+
+    def __init__(self, cut=-np.inf, **kw):
+        super().__init__(**kw)
+        self.cut = cut
+
+    def predict(self, states, actions):
+        p = super().predict(states, actions)
+        bad = states[:, 0] > self.cut
+        p.uncertainty[bad] = float("nan")
+        return p
+
+
+def test_heatmap_from_model_fills_unknown_cells_and_refuses_an_empty_map():
+    hm = heatmap_from_model(_NaNModel(cut=0.3, base_sigma=BASE), (0.0, 0.6, 0.0, 0.2),
+                            cell_size=0.1, num_actions=4)
+    assert np.isfinite(hm.grid).all()
+    np.testing.assert_allclose(hm.grid[:, hm.xs > 0.3], hm.grid[:, hm.xs < 0.3].max())
+    with pytest.raises(ValueError, match="no finite cell"):
+        heatmap_from_model(_NaNModel(base_sigma=BASE), (0.0, 0.6, 0.0, 0.2), cell_size=0.1)
+
+
+# --- weights and costs -----------------------------------------------------------------------
+def test_weights_use_the_configs_temperature_and_drop_non_finite_costs():
+    S = np.array([1.0, np.inf, 2.0, np.nan])
+    e = np.array([1.0, 0.0, np.exp(-10.0), 0.0])                       # normalised, h = 10
+    np.testing.assert_allclose(weights(S, PathOptimizerConfig()), e / e.sum(), rtol=1e-12)
+    soft = PathOptimizerConfig(temperature=0.5, temperature_mode="softmax")
+    e = np.array([1.0, 0.0, np.exp(-2.0), 0.0])
+    np.testing.assert_allclose(weights(S, soft), e / e.sum(), rtol=1e-12)
+    # per waypoint (cost_to_go): one set of samples per column; a column with no finite cost
+    # gets no weight, so its waypoint does not move
+    cols = np.array([[0.0, np.inf], [1.0, np.inf]])
+    w = weights(cols[:, ::-1], PathOptimizerConfig())                    # a non-contiguous view
+    np.testing.assert_array_equal(w[:, 0], [0.0, 0.0])
+    np.testing.assert_allclose(w[:, 1], np.array([1.0, np.exp(-10.0)]) / (1 + np.exp(-10.0)))
+
+
+def test_path_costs_hand_computed():
+    """Three waypoints on a sigma field of x: (alpha / P) sum sigma + the second difference."""
+    path = np.array([[0.0, 0.0], [0.5, 0.2], [1.0, 0.0]])
+    cfg = PathOptimizerConfig(alpha=2.0, smoothness_weight=3.0)
+
+    def sigma(p):
+        return np.asarray(p)[..., 0]
+    dd2 = 0.0 ** 2 + (-0.4) ** 2                                        # x_2 - 2 x_1 + x_0
+    per_wp = [2.0 / 3 * 0.0, 2.0 / 3 * 0.5 + 3.0 * dd2, 2.0 / 3 * 1.0]
+    np.testing.assert_allclose(path_costs(path, sigma, cfg, per_waypoint=True), per_wp)
+    assert float(path_costs(path, sigma, cfg)) == pytest.approx(sum(per_wp))
+    # densify = 1 checks each segment's midpoint too: P = 5 points; "sum" drops the 1 / P
+    dense = PathOptimizerConfig(alpha=2.0, densify=1, cost_scaling="sum")
+    assert float(path_costs(path, sigma, dense)) == pytest.approx(2.0 * (0 + 0.25 + 0.5 + 0.75
+                                                                         + 1.0))
+    batch = np.stack([path, path * 2.0])                                 # [N = 2, T, 2]
+    np.testing.assert_allclose(path_costs(batch, sigma, cfg),
+                               [path_costs(p, sigma, cfg) for p in batch])
+
+
+# --- Algorithm 2 ------------------------------------------------------------------------------
+def check_path(result, cfg):
+    wp = result.waypoints
+    assert wp.shape == (cfg.num_waypoints, 2)
+    np.testing.assert_array_equal(wp[0], START)
+    np.testing.assert_array_equal(wp[-1], GOAL)
+    assert np.all(wp >= np.array(cfg.x_min)) and np.all(wp <= np.array(cfg.x_max))
+    assert len(result.cost_history) == result.iterations + 1
+
+
+def test_straight_line_cost_is_the_first_history_entry():
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, num_waypoints=11, max_iterations=0)
+    r = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(0))
+    line = np.linspace(START, GOAL, 11)
+    assert r.initial_cost == pytest.approx(blob_map()(line).sum() / 11)  # alpha / T sum
+    assert r.iterations == 0 and not r.converged
+    np.testing.assert_allclose(r.waypoints, line)
+    s = optimise_path(START, GOAL, blob_map(),
+                      PathOptimizerConfig(x_min=LO, x_max=HI, num_waypoints=11, alpha=3.0,
+                                          cost_scaling="sum", max_iterations=0))
+    assert s.initial_cost == pytest.approx(3.0 * blob_map()(line).sum())
+
+
+@pytest.mark.parametrize("weighting", ["path", "cost_to_go"])
+def test_lowers_uncertainty_keeps_ends_and_bounds(weighting):
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, weighting=weighting)
+    r = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(0))
+    check_path(r, cfg)
+    assert r.converged
+    # the waypoints' uncertainty: from about the blob's mean along the line down to the floor
+    assert r.cost < 0.25 * r.initial_cost
+    assert r.cost == pytest.approx(float(path_costs(r.waypoints, blob_map(), cfg)))
+    assert blob(r.waypoints).max() < BASE + 0.5 * PEAK
+
+
+def test_densified_check_lowers_the_uncertainty_along_the_segments():
+    """With densify the path, not just its waypoints, leaves the blob (checked independently,
+    50 points per segment); smoothness keeps the path from zig-zagging across it."""
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, densify=4, smoothness_weight=0.01,
+                              max_iterations=400)
+    r = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(1))
+    check_path(r, cfg)
+    line = np.linspace(START, GOAL, cfg.num_waypoints)
+    assert mean_sigma_along(r.best_waypoints, blob) < 0.5 * mean_sigma_along(line, blob)
+
+
+def test_smoothness_term_makes_the_path_smoother():
+    def roughness(wp):
+        return float((np.diff(wp, 2, axis=0) ** 2).sum())
+    plain = optimise_path(START, GOAL, blob_map(), PathOptimizerConfig(x_min=LO, x_max=HI),
+                          np.random.default_rng(0))
+    smooth = optimise_path(START, GOAL, blob_map(),
+                           PathOptimizerConfig(x_min=LO, x_max=HI, smoothness_weight=0.01,
+                                               weighting="cost_to_go"),
+                           np.random.default_rng(0))
+    assert roughness(smooth.waypoints) < 0.1 * roughness(plain.waypoints)
+    assert smooth.cost < smooth.initial_cost
+
+
+def test_tight_bounds_are_respected():
+    """A band of +-0.08 m around the straight line with noise of std 0.1 m: about 40 % of the
+    sampled y are clipped; neither the samples' mean nor the path leaves the band."""
+    lo, hi = (-0.05, -0.08), (0.65, 0.08)
+    cfg = PathOptimizerConfig(x_min=lo, x_max=hi, noise_std=0.1, epsilon=0.0, max_iterations=200)
+    r = optimise_path(START, GOAL, blob, cfg, np.random.default_rng(2))
+    check_path(r, cfg)
+    assert r.cost < 0.5 * r.initial_cost
+    # without smoothness the waypoints escape the blob by sliding along the band to its ends
+    assert not np.any(np.abs(r.waypoints[:, 0] - CENTER[0]) < WIDTH)
+
+
+def test_stops_on_cost_change_or_at_the_cap():
+    flat = Heatmap(np.full((3, 3), 0.01), [-1, 0, 1], [-1, 0, 1])
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, epsilon=1e-9)
+    r = optimise_path(START, GOAL, flat, cfg, np.random.default_rng(0))
+    assert r.converged and r.iterations == 1       # nothing to gain: |S_prev - S| = 0 < eps
+    r = optimise_path(START, GOAL, blob_map(),
+                      PathOptimizerConfig(x_min=LO, x_max=HI, epsilon=0.0, max_iterations=7),
+                      np.random.default_rng(0))
+    assert not r.converged and r.iterations == 7 and len(r.cost_history) == 8
+    r = optimise_path(START, GOAL, flat, PathOptimizerConfig(x_min=LO, x_max=HI, patience=3),
+                      np.random.default_rng(0))
+    assert r.converged and r.iterations == 3
+
+
+def test_same_rng_same_path():
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, max_iterations=20)
+    a = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(4))
+    b = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(4))
+    c = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(5))
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+    assert not np.allclose(a.waypoints, c.waypoints)
+
+
+def test_inf_outside_map_gets_no_weight():
+    small = Heatmap.from_function(blob, np.linspace(-0.1, 0.7, 17), np.linspace(-0.3, 0.3, 13),
+                                  outside="inf")
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, noise_std=0.1)
+    r = optimise_path(START, GOAL, small, cfg, np.random.default_rng(0))
+    assert np.isfinite(r.cost_history).all()
+    assert np.all(np.abs(r.waypoints[:, 1]) <= 0.3) and np.all(r.waypoints[:, 0] >= -0.1)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(num_waypoints=2), "num_waypoints"), (dict(num_samples=0), "num_samples"),
+    (dict(alpha=0.0), "alpha"), (dict(noise_std=-1.0), "noise_std"),
+    (dict(epsilon=-1.0), "epsilon"), (dict(x_min=(0, 0), x_max=(0, 1)), "x_min"),
+    (dict(weighting="local"), "weighting"), (dict(cost_scaling="max"), "cost_scaling"),
+    (dict(temperature_mode="x"), "temperature_mode"), (dict(densify=-1), "densify"),
+    (dict(smoothness_weight=float("inf")), "smoothness_weight")])
+def test_config_refuses_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PathOptimizerConfig(**kwargs)
+
+
+def test_refuses_ends_outside_bounds_and_bad_arguments():
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI)
+    with pytest.raises(ValueError, match="start_xy"):
+        optimise_path((2.0, 0.0), GOAL, blob, cfg)
+    with pytest.raises(ValueError, match="goal_xy"):
+        optimise_path(START, (0.1, np.nan), blob, cfg)
+    with pytest.raises(TypeError, match="rng"):
+        optimise_path(START, GOAL, blob, cfg, rng=0)
+    with pytest.raises(TypeError, match="sigma"):
+        optimise_path(START, GOAL, np.zeros((3, 3)), cfg)
+
+
+def test_on_a_flat_map_the_best_path_is_the_straight_line_the_last_may_have_wandered():
+    """No gradient to follow: the noisy updates random-walk the waypoints, and only the
+    smoothness term tells paths apart. The best path (what path_optimizer_node publishes)
+    stays the straight line; the last iterate is worse."""
+    flat = Heatmap(np.full((5, 5), 0.02), np.linspace(LO[0], HI[0], 5),
+                   np.linspace(LO[1], HI[1], 5))
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, num_waypoints=12, smoothness_weight=1.0,
+                              max_iterations=200, epsilon=0.0)
+    start, goal = (LO[0] + 0.1, LO[1] + 0.1), (HI[0] - 0.1, HI[1] - 0.1)
+    r = optimise_path(start, goal, flat, cfg, rng=np.random.default_rng(5))
+    straight = np.linspace(start, goal, 12)
+    assert r.cost > r.initial_cost                  # the last iterate wandered off
+    assert r.best_cost == r.initial_cost
+    np.testing.assert_allclose(r.best_waypoints, straight)
