@@ -30,6 +30,8 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
+from push_common.geometry import apply_delta_box, rotation
+
 DEFAULT_ANGLE_LENGTH_SCALE = 0.1  # m / rad
 
 
@@ -312,7 +314,6 @@ class EngineModel(ForwardModel):
 
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """Next states (ForwardModel). states, actions [N, 3] tensors; runs on the CPU."""
-        from push_common.geometry import apply_delta_box, rotation
         check_predict_rows(states, actions)
         s = states.detach().cpu().double().numpy()
         bad = ~np.all(np.isfinite(s), axis=1)
