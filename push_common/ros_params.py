@@ -115,10 +115,6 @@ def names(cls, prefix: str = "") -> list[str]:
     return [prefix + f.name for f, _ in settings_of(cls)]
 
 
-def touches(changed: Mapping[str, Any], cls, prefix: str = "") -> bool:
-    """Whether a change names any parameter of ``cls``."""
-    return any(n in changed for n in names(cls, prefix))
-
 
 def replace_from(config, changed: Mapping[str, Any], prefix: str = ""):
     """``config`` with the settings named in ``changed`` replaced (validated by the class)."""
