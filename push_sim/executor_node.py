@@ -64,7 +64,7 @@ from push_sim.kinematics import (
     Workspace,
     plan_push,
 )
-from push_sim.node_params import refuse, refuse_fixed
+from push_sim.node_params import declare_parts, refuse, refuse_fixed
 
 QOS_RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE,
@@ -144,7 +144,7 @@ class ExecutorNode(Node):
         # The table's surface is the simulator's business: the executor plans on a bare table.
         bare = replace(defaults, surface=SurfaceConfig(),
                        pusher=declare(self, defaults.pusher, prefix="pusher_"))
-        world = declare(self, bare, skip=skip)
+        world = declare_parts(self, bare, skip=skip)
         if self.world_name == "planar":
             table = world.table_rectangle
             limits = gantry.joint_limits(table.x, table.y, world.table_height)

@@ -4,6 +4,8 @@ are set at start-up only, and lists of any length.
 push_common.ros_params declares and reads the settings of config dataclasses. What it does not
 cover is needed here:
 
+* a config with parts that are not settings (WorldConfig's surface, pusher, noise) keeps its
+  own parts (:func:`declare_parts`, which ``ros_params.declare`` now does itself);
 * a setting the node reads once (the world it builds, the arm it loads) must refuse a change at
   run time, with the reason, instead of being accepted and ignored: :func:`refuse_fixed`;
 * a list whose length varies (zones, patches, avoided regions: 4 or 5 numbers per item, any
@@ -18,8 +20,15 @@ from typing import Iterable, Mapping, Optional
 
 from rcl_interfaces.msg import SetParametersResult
 
-from push_common.ros_params import descriptor, from_ros, to_ros
+from push_common.ros_params import declare, descriptor, from_ros, to_ros
 from push_common.settings import Meta
+
+
+def declare_parts(node, config, prefix: str = "", skip: Iterable[str] = ()):
+    """``ros_params.declare(node, config, prefix, skip)``: ``config`` with its settings as the
+    parameters give them and its parts (non-setting fields) kept; ValueError or TypeError when
+    the result is not valid."""
+    return declare(node, config, prefix, skip)
 
 
 def refuse(reason: str) -> SetParametersResult:

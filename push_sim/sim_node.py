@@ -67,6 +67,7 @@ from push_common.world_config import (
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
 from push_sim.node_params import (
     declare_list,
+    declare_parts,
     read_list,
     refuse,
     refuse_fixed,
@@ -157,7 +158,7 @@ class SimNode(Node):
         surface = self._declare_surface(defaults.surface)
         # The table's settings first (on a bare table), then the surface checked on that table.
         bare = replace(defaults, noise=noise, pusher=pusher, surface=SurfaceConfig())
-        config = replace(declare(self, bare, skip=("name",)), surface=surface)
+        config = replace(declare_parts(self, bare, skip=("name",)), surface=surface)
         self._fixed = startup_only(self, RUN_TIME)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.world = PushWorld(config, seed=self.settings.seed, gui=self.settings.gui)
@@ -207,7 +208,7 @@ class SimNode(Node):
         # The zones' shared settings (zone_friction, zone_cell_size), on a stand-in region.
         template = surface.zones[0] if surface.zones else UnpredictableZone(Rectangle((0, 1),
                                                                                       (0, 1)))
-        template = declare(self, template, prefix="zone_")
+        template = declare_parts(self, template, prefix="zone_")
         zones, patches = read_list(self, "zones", ZONES), read_list(self, "patches", PATCHES)
         if len(zones) % 4:
             raise ValueError(f"zones needs 4 numbers per zone, got {len(zones)}")
