@@ -209,6 +209,27 @@ def section_service(d) -> list[str]:
                   "reply."]
 
 
+def section_graph_planning(d) -> list[str]:
+    targets = {"paper N=150 T=2 L=20": 1.5, "N=1000 T=10 L=20": 1.2}
+    out = ["## The MPPI control step through the graph (`bench/bench_graph_planning.py`)", "",
+           f"mppi_node on the planar world's sim_node and executor_node, model_server serving "
+           f"{d['model']}; median PlannerStatus.plan_time over {d['pushes']} pushes (the first "
+           "left out), against MPPI.step on the same file in the bench process, same run.", "",
+           "| setting | planner | median step | ratio to in-process | target (issue 15) |",
+           "|---|---|---|---|---|"]
+    for label, row in d["rows"].items():
+        for name, r in row.items():
+            goal = ""
+            if name == "mppi_node, mirror" and label in targets:
+                goal = (f"<= {targets[label]}x: "
+                        f"{_verdict(r['ratio'] <= targets[label])}")
+            out.append(f"| {label} | {name} | {r['median_ms']:.1f} ms | {r['ratio']:.2f}x | "
+                       f"{goal} |")
+    return out + ["", "`mirror` (the default) loads model_server's announced file in-process; "
+                  "`service` sends each of the T (L + 1) calls over `/forward_model/predict`; "
+                  "`file` is the planner's own model_path."]
+
+
 def section_mppi(d) -> list[str]:
     out = [f"## MPPI against pytorch_mppi {d['pytorch_mppi']} (`bench/bench_mppi.py`)", "",
            f"One control step (L + 1 iterations of T model calls), E-MDN M=10 3x20, "
@@ -235,7 +256,7 @@ def section_mppi(d) -> list[str]:
 SECTIONS = (("sim", section_sim), ("collect", section_collect), ("zones", section_zones),
             ("models", section_models), ("box2d", section_box2d),
             ("world_models", section_world_models), ("service", section_service),
-            ("mppi", section_mppi))
+            ("graph_planning", section_graph_planning), ("mppi", section_mppi))
 
 
 def main(argv=None) -> int:

@@ -8,11 +8,13 @@
 # collection (bench_collect, both worlds, 1 and 2 workers), the zone spread (bench_zones),
 # models (bench_models: E-MDN training at the paper's setting, GP, predict latency, physics), the
 # Box2D baseline (bench_box2d), the models in the world with zones (bench_world_models), the
-# PredictPush service (bench_service) and MPPI against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
+# PredictPush service (bench_service), the control step through the graph (bench_graph_planning)
+# and MPPI against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
 # still run, RESULTS.md says which failed, and the exit status is 1.
+# e.g. bench/run_all.sh --quick     (a smoke run)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
 OUT="" QUICK=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -33,11 +35,11 @@ mkdir -p "$OUT"
 cd "$ROOT"
 if [ "$QUICK" = 1 ]; then
   SIM=(--pushes 3) COLLECT=(--pushes 10 --workers 1 2) MODELS=(--epochs 100)
-  SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3) ZONES=(--repeats 4)
+  SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3) ZONES=(--repeats 4) GRAPH=(--pushes 3)
   WORLD_MODELS=(--pushes 200 100 --epochs 100 --through-centre)
 else
   SIM=(--pushes 8) COLLECT=(--pushes 40 --workers 1 2) MODELS=()
-  SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12)
+  SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12) GRAPH=(--pushes 8)
   ZONES=(--repeats 20) WORLD_MODELS=(--pushes 800 800 --epochs 3000 --through-centre)
 fi
 python -c 'import json, os, sys; json.dump({"before": os.getloadavg()}, open(sys.argv[1], "w"))' \
@@ -62,6 +64,8 @@ run box2d python bench/bench_box2d.py --vs-physics --json "$OUT/box2d.json"
 run world_models python -m bench.bench_world_models "${WORLD_MODELS[@]}" \
   --json "$OUT/world_models.json"
 run service python bench/bench_service.py "${SERVICE[@]}" --json "$OUT/service.json"
+run graph_planning python bench/bench_graph_planning.py "${GRAPH[@]}" \
+  --json "$OUT/graph_planning.json"
 # bench_mppi exits 1 when a target is missed: the JSON says which, so that is no failure here
 run mppi bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ "${MPPI[@]}" \
   --json "$OUT/mppi.json"

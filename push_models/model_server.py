@@ -2,7 +2,9 @@
 
 Service ``/forward_model/predict`` (push_interfaces/PredictPush): N states and actions in, the
 model's mean next state, total and epistemic sigma and the scalar uncertainty out. Topic
-``/forward_model/info`` (std_msgs/String, JSON, latched): the loaded model's description.
+``/forward_model/info`` (std_msgs/String, JSON, latched): the loaded model's description, with
+what a planner needs to mirror it in-process (mppi_node's ``model_source: mirror``): the file's
+absolute path, its SHA-256 and a version that counts the models this server has loaded.
 
 Parameter ``model_path``: a model file written by push_train, ``box2d`` for the built-in Box2D
 baseline (nominal parameters), or ``physics`` for the pybullet physics model (the world's own
@@ -11,7 +13,9 @@ atomically when it loaded; a bad file is refused with the reason and the old mod
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import threading
 import time
 from collections import deque
@@ -43,6 +47,11 @@ class ServerSettings:
     max_rows: int = setting(MAX_ROWS, "Largest N accepted in one request.", lo=1, hi=MAX_ROWS)
     stats_period: float = setting(30.0, "Seconds between log lines with request rate and "
                                         "latency (0: off).", lo=0.0)
+    model_required: bool = setting(False, "Refuse to start (exit 2 with the reason) when the "
+                                   "model_path given at start does not load, instead of "
+                                   "serving refusals until a good one is set (the launch files "
+                                   "set it: a bad model argument stops the launch).",
+                                   read_only=True)
 
 
 class ModelServer(Node):
@@ -54,6 +63,8 @@ class ModelServer(Node):
         self._model = None
         self._model_name = ""
         self._model_path = ""
+        self._sha256 = ""
+        self._version = 0  # models loaded so far; the info and every answer carry it
         self._lock = threading.Lock()  # one prediction at a time; swaps happen between them
         self._latencies = deque(maxlen=2000)
         self._requests = 0
@@ -66,10 +77,14 @@ class ModelServer(Node):
         path = self.settings.model_path
         if path:
             try:
-                self._use(path, load_forward_model(path))
+                self._use(*self._load(path))
             except Exception as exc:  # noqa: BLE001 - a bad file must not kill the server
+                if self.settings.model_required:
+                    raise ValueError(f"model_path '{path}' does not load: {exc}") from exc
                 self.get_logger().error(f"could not load model_path '{path}': {exc}")
                 self._publish_info(error=str(exc))
+        elif self.settings.model_required:
+            raise ValueError("model_required is set but model_path is empty")
         else:
             self.get_logger().warning("no model_path set: requests are refused until one is set")
             self._publish_info(error="no model loaded")
@@ -81,12 +96,27 @@ class ModelServer(Node):
         self.get_logger().info("serving /forward_model/predict")
 
     # --- model management -----------------------------------------------------------------
-    def _use(self, path: str, model) -> None:
+    @staticmethod
+    def _load(path: str) -> tuple:
+        """(announced path, SHA-256, model) of ``path``: a file is announced by its absolute path
+        and hashed before it is loaded (a trainer replaces files atomically, so a mirror that
+        finds another digest knows a newer file is there); a built-in name as it is, no hash."""
+        if os.path.exists(path):
+            path = os.path.abspath(path)
+            with open(path, "rb") as f:
+                digest = hashlib.sha256(f.read()).hexdigest()
+        else:
+            digest = ""
+        return path, digest, load_forward_model(path)
+
+    def _use(self, path: str, digest: str, model) -> None:
         """Serve ``model`` (loaded from ``path``) from the next request on."""
         with self._lock:
             self._model = model
             self._model_path = path
-            self._model_name = f"{path} ({model.model_type})"
+            self._sha256 = digest
+            self._version += 1
+            self._model_name = f"{path} ({model.model_type}) v{self._version}"
         self.get_logger().info(f"loaded model {self._model_name}")
         self._publish_info()
 
@@ -98,8 +128,9 @@ class ModelServer(Node):
             self._stats_timer = self.create_timer(period, self._log_stats)
 
     def _publish_info(self, error: str = "") -> None:
-        info = {"model_path": self._model_path, "loaded": self._model
-                is not None, "name": self._model_name, "error": error}
+        info = {"model_path": self._model_path, "loaded": self._model is not None,
+                "name": self._model_name, "version": self._version, "sha256": self._sha256,
+                "error": error}
         if self._model is not None:
             try:
                 info["description"] = self._model.describe()
@@ -115,20 +146,20 @@ class ModelServer(Node):
             settings = read(self, ServerSettings, changed)
         except (TypeError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        model = None
+        loaded = None
         if "model_path" in changed:
             if not settings.model_path:
                 return SetParametersResult(successful=False,
                                            reason="model_path must be a non-empty string")
             try:
-                model = load_forward_model(settings.model_path)
+                loaded = self._load(settings.model_path)
             except Exception as exc:  # noqa: BLE001 - any failure to load refuses the file
                 reason = (f"kept {self._model_name or 'no model'}: cannot load "
                           f"'{settings.model_path}': {exc}")
                 self.get_logger().error(reason)
                 return SetParametersResult(successful=False, reason=reason)
-        if model is not None:
-            self._use(settings.model_path, model)
+        if loaded is not None:
+            self._use(*loaded)
         if settings.stats_period != self.settings.stats_period:
             self._start_stats(settings.stats_period)
         self.settings = settings

@@ -219,6 +219,13 @@ class MPPINodeSettings(ModelSettings):
                                         "for /planner/waypoints that end at the goal "
                                         "(path_optimizer_node) before the first push; 0: do not "
                                         "wait.", lo=0.0, hi=3600.0)
+    model_source: str = setting("mirror", "With model_path empty: 'mirror' loads the file that "
+                                "model_server announces on model_info_topic in-process (and "
+                                "swaps it when a new one is announced), planning through the "
+                                "service until the first has loaded; 'service' sends every "
+                                "prediction to predict_service.", choices=("mirror", "service"))
+    model_info_topic: str = setting("/forward_model/info", "model_server's latched model "
+                                    "announcement that the mirror follows.", read_only=True)
     publish_rollouts: bool = setting(True, "Publish /planner/rollouts markers.")
     max_rollout_markers: int = setting(60, "Most sampled rollouts drawn.", lo=1, hi=10000)
 

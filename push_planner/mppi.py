@@ -163,6 +163,11 @@ class MPPI:
     def config(self) -> MPPIConfig:
         return self._config
 
+    def set_model(self, model: Union[ForwardModel, DynamicsFn]) -> None:
+        """Plan with ``model`` from the next step on; the warm start, the generator, the push
+        count and the excluded actions are kept (a hot swap changes nothing else)."""
+        self._dynamics = as_dynamics(model)
+
     def set_config(self, config: MPPIConfig) -> None:
         """Adopt a new (validated) config; the action sequence (the warm start) is kept, cut or
         padded with ``u_init`` to the new horizon; buffers are reallocated; the generator, the

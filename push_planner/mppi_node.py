@@ -3,8 +3,13 @@ every push.
 
 Subscribes ``/box/pose`` (PoseStamped), ``/goal_pose`` (PoseStamped), ``/planner/waypoints``
 (nav_msgs/Path, latched) and ``/push_result``; publishes ``/push_command``, ``/planner/status``
-(latched) and ``/planner/rollouts`` (MarkerArray). Predictions come from ``/forward_model/predict``
-(model_server) unless ``model_path`` names a model file to load in-process.
+(latched) and ``/planner/rollouts`` (MarkerArray). Predictions come from model_server's model:
+by default mirrored in-process (``model_source: mirror``: the file announced on
+``/forward_model/info`` is loaded here and swapped before the next push when a new one is
+announced; ``/forward_model/predict`` answers until the first has loaded), or through
+``/forward_model/predict`` for every call (``model_source: service``), unless ``model_path`` names
+a model file to load in-process. No push is sent while no executor is matched
+(``waiting_for_executor``, push_common.graph), so the nodes may start in any order.
 
 The node converts messages; what to do with a goal is decided by
 :class:`push_planner.goal_tracker.GoalTracker`. Its parameters are every field of MPPIConfig,
@@ -29,6 +34,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
+from push_common.graph import executor_missing
 from push_common.qos import LATCHED
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node, stop_worker
@@ -39,6 +45,7 @@ from push_planner.config import GammaSchedule, MPPIConfig, MPPINodeSettings
 from push_planner.mppi import MPPI
 from push_planner.ros_conversions import pose_to_state, rollout_markers
 from push_planner.service_model import (
+    ModelMirror,
     ModelUnavailable,
     in_process_model,
     model_sources,
@@ -100,11 +107,13 @@ class MPPINode(Node):
                                  callback_group=self._cb)
         self.create_subscription(Path, "/planner/waypoints", self._on_waypoints, LATCHED,
                                  callback_group=self._cb)
-        self.create_subscription(PushResult, "/push_result", self._on_result, 10,
-                                 callback_group=self._cb)
+        self._result_sub = self.create_subscription(PushResult, "/push_result", self._on_result,
+                                                    10, callback_group=self._cb)
 
         self._service_model, self._model = model_sources(self, settings,
                                                           MutuallyExclusiveCallbackGroup())
+        self._mirror = ModelMirror(self, settings.model_info_topic, self._cb)
+        self._file_loads = 1 if self._model is not None else 0
         self._log_model()
         # What the loop applies before its next step: a new config (and schedule), a new model.
         self._config = config
@@ -113,6 +122,7 @@ class MPPINode(Node):
         self._mppi = MPPI(self._planning_model(), config, gamma_schedule=schedule)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._status.model = self._model_label()
         self._publish_status()
         self._thread = threading.Thread(target=self._loop, name="mppi_loop", daemon=True)
         self._thread.start()
@@ -139,8 +149,9 @@ class MPPINode(Node):
             self._tracker.q_diag = config.q_diag
             self._service_model.timeout = settings.model_timeout
             self._pending = (config, schedule)
-            if "model_path" in changed:
+            if "model_path" in changed or "model_source" in changed:
                 self._model, self._model_changed = model, True
+                self._file_loads += model is not None and "model_path" in changed
         if "model_path" in changed:
             self._log_model()
         return SetParametersResult(successful=True)
@@ -154,7 +165,35 @@ class MPPINode(Node):
             self.get_logger().info(f"planning with in-process model {self._settings.model_path}")
 
     def _planning_model(self):
-        return self._model if self._model is not None else self._service_model
+        """The file's model, else the mirrored one (model_source mirror), else the service."""
+        if self._model is not None:
+            return self._model
+        if self._settings.model_source == "mirror" and self._mirror.model is not None:
+            return self._mirror.model
+        return self._service_model
+
+    def _model_label(self) -> str:
+        """PlannerStatus.model: what plans the next push."""
+        model = self._planning_model()
+        if model is self._model:
+            return f"file {self._settings.model_path} v{self._file_loads}"
+        if model is self._mirror.model:
+            return f"mirror {self._mirror.describe()}"
+        return f"service {self._service_model.service_name}: {self._service_model.model_name}"
+
+    def _follow_mirror(self) -> None:
+        """Between steps: adopt a model that model_server announced since the last step."""
+        changed, message = self._mirror.poll()
+        if message and not changed:  # refused (the last good model stays) or nothing served
+            self.get_logger().error(message)
+            self._set_status(self._status.phase, message)
+        elif message:
+            self.get_logger().info(message)
+        if changed and self._model is None and self._settings.model_source == "mirror":
+            self._mppi.set_model(self._mirror.model)
+            with self._lock:
+                self._status.model = self._model_label()
+            self._publish_status()
 
     def _apply_parameters(self) -> None:
         """Between steps: adopt an accepted config with MPPI.set_config (the warm start and the
@@ -167,12 +206,11 @@ class MPPINode(Node):
         config, schedule = pending
         self._config = config
         if model_changed:
-            pushes = self._mppi.push_count
-            self._mppi = MPPI(self._planning_model(), config, gamma_schedule=schedule)
-            self._mppi.push_count = pushes
-        else:
-            self._mppi.set_config(config)
-            self._mppi.gamma_schedule = schedule
+            self._mppi.set_model(self._planning_model())
+            with self._lock:
+                self._status.model = self._model_label()
+        self._mppi.set_config(config)
+        self._mppi.gamma_schedule = schedule
 
     # --- subscriptions --------------------------------------------------------------------
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -271,10 +309,12 @@ class MPPINode(Node):
 
     def _loop_once(self) -> None:
         tracker = self._tracker
+        self._follow_mirror()  # while idle too: the first push does not wait for the load
         if not self._wait(lambda: tracker.active, 0.5):
             return
         self._wait(lambda: self._pose_count > self._fresh_after, 0.5)
         self._apply_parameters()
+        self._follow_mirror()
         with self._lock:
             task = tracker.task
             pose = None if self._pose is None else self._pose.copy()
@@ -299,10 +339,19 @@ class MPPINode(Node):
                              "waiting for /planner/waypoints for this goal", **common)
             self._wait(lambda: bool(task.waypoints) or tracker.task is not task, 0.5)
             return
-        if self._model is None and not self._service_model.available():
+        if (self._planning_model() is self._service_model
+                and not self._service_model.available()):
             self._set_status(PlannerStatus.PHASE_WAITING_FOR_MODEL,
                              f"waiting for {self._service_model.service_name}", **common)
             self._service_model.available(wait=1.0)
+            return
+        missing = executor_missing(self, self._cmd_pub, self._result_sub)
+        if missing:
+            if self._status.phase != PlannerStatus.PHASE_WAITING_FOR_EXECUTOR:
+                self.get_logger().info(f"waiting for {missing} before the first push")
+            self._set_status(PlannerStatus.PHASE_WAITING_FOR_EXECUTOR, f"waiting for {missing}",
+                             **common)
+            self._wait(lambda: tracker.task is not task, 0.2)
             return
         self._push(task, pose, decision.target, common, settings)
 
@@ -317,6 +366,7 @@ class MPPINode(Node):
         try:
             action = self._mppi.step(pose, target)
             sigma = self._mppi.chosen_uncertainty()
+            model_label = self._model_label()  # after the step: the service's answer names it
         except ModelUnavailable as exc:
             self._mppi.retract_push()
             self._set_status(PlannerStatus.PHASE_WAITING_FOR_MODEL, str(exc), **common)
@@ -350,7 +400,8 @@ class MPPINode(Node):
         self._set_status(PlannerStatus.PHASE_PUSHING,
                          f"push {number}: direction ({action[0]:.3f}, {action[1]:.3f}), "
                          f"contact {action[2]:.3f}, planned in {plan_time * 1e3:.1f} ms",
-                         last_uncertainty=float(sigma), **common)
+                         last_uncertainty=float(sigma), model=model_label,
+                         plan_time=float(plan_time), **common)
         self._cmd_pub.publish(cmd)
         self._wait(lambda: command_id in self._results or self._tracker.task is not task,
                    settings.result_timeout)

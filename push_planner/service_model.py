@@ -1,5 +1,5 @@
-"""A ForwardModel that asks ``model_server`` over DDS (ROS glue, not maths), and the planner
-nodes' choice between it and a model loaded in-process.
+"""A ForwardModel that asks ``model_server`` over DDS (ROS glue, not maths), the mirror of
+model_server's model in-process, and the planner nodes' choice between them and a model file.
 
 ``predict`` sends one batched PredictPush request and blocks until the answer arrives. The node
 that owns the client must be spun by an executor in another thread (mppi_node plans in a worker
@@ -7,12 +7,15 @@ thread for this reason).
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import threading
 
 import numpy as np
 import torch
+from std_msgs.msg import String
 
-from push_common.qos import PREDICT_QOS
+from push_common.qos import LATCHED, PREDICT_QOS
 from push_interfaces.srv import PredictPush
 from push_models.base import ForwardModel, Prediction
 from push_models.predict_request import from_field, to_field
@@ -45,6 +48,7 @@ class ServiceForwardModel(ForwardModel):
         self.service_name = service_name
         self.timeout = timeout
         self.calls = 0
+        self.model_name = "no answer yet"  # model_name of the last answer
 
     def available(self, wait: float = 0.0) -> bool:
         return self._client.wait_for_service(timeout_sec=wait)
@@ -66,6 +70,7 @@ class ServiceForwardModel(ForwardModel):
         if not response.success:
             raise ModelUnavailable(f"{self.service_name} refused: {response.message}")
         self.calls += 1
+        self.model_name = response.model_name
         return response
 
     def predict(self, states: torch.Tensor, actions: torch.Tensor) -> Prediction:
@@ -100,3 +105,79 @@ def model_sources(node, settings, callback_group) -> tuple[ServiceForwardModel, 
                                 "using the service")
         model = None
     return service, model
+
+
+class ModelMirror:
+    """model_server's model, loaded in-process: plans at in-process speed with the one served
+    model (the paper's MPPI makes T (L + 1) model calls per push; through the service each is a
+    round trip).
+
+    Subscribes ``info_topic`` (model_server's latched ``/forward_model/info``); an announcement
+    of a model the mirror does not hold yet is kept as pending, and :meth:`poll`, called by the
+    planning thread before every step, loads it there, so a model announced before a push is
+    planned is the one that plans it. The file must have the SHA-256 that the server announced
+    (a newer file in its place is not the served model); a file that is missing, has another
+    digest or does not load is refused with the reason, and the last good model stays.
+    """
+
+    def __init__(self, node, info_topic: str = "/forward_model/info", callback_group=None):
+        self._lock = threading.Lock()
+        self._pending: dict | None = None
+        self.model = None          # the mirrored model, None until one loaded
+        self.announced: dict = {}  # the info of ``model``
+        self.error = ""            # why the last announcement was not taken ("" when it was)
+        self.loads = 0
+        self.info_topic = info_topic
+        node.create_subscription(String, info_topic, self._on_info, LATCHED,
+                                 callback_group=callback_group)
+
+    def _on_info(self, msg) -> None:
+        try:
+            info = json.loads(msg.data)
+            if not isinstance(info, dict):
+                raise ValueError("not a JSON object")
+        except ValueError as exc:
+            with self._lock:
+                self.error = f"unreadable {self.info_topic}: {exc}"
+            return
+        with self._lock:
+            self._pending = info
+
+    def _key(self, info: dict) -> tuple:
+        return info.get("model_path"), info.get("version"), info.get("sha256")
+
+    def poll(self) -> tuple[bool, str]:
+        """Adopt a pending announcement: (whether the model changed, what happened: '' when
+        nothing was pending)."""
+        with self._lock:
+            info, self._pending = self._pending, None
+        if info is None:
+            return False, ""
+        if not info.get("loaded") or not info.get("model_path"):
+            return False, (f"model_server announces no model ({info.get('error') or 'none'});"
+                           " planning with " + (self.describe() or "nothing yet"))
+        if self.model is not None and self._key(info) == self._key(self.announced):
+            return False, ""
+        path, digest = str(info["model_path"]), str(info.get("sha256") or "")
+        try:
+            if digest:
+                with open(path, "rb") as f:
+                    found = hashlib.sha256(f.read()).hexdigest()
+                if found != digest:
+                    raise ValueError(f"its SHA-256 is {found[:12]}, model_server loaded "
+                                     f"{digest[:12]} (replaced since; a newer announcement "
+                                     "follows)")
+            model = in_process_model(path)
+        except Exception as exc:  # noqa: BLE001 - any failure keeps the last good model
+            self.error = (f"cannot mirror {path} v{info.get('version')}: {exc}; kept "
+                          f"{self.describe() or 'no model'}")
+            return False, self.error
+        self.model, self.announced, self.error = model, info, ""
+        self.loads += 1
+        return True, f"mirroring {self.describe()}"
+
+    def describe(self) -> str:
+        """'<file> v<server version>' of the mirrored model, '' before the first."""
+        if self.model is None:
+            return ""
+        return f"{self.announced.get('model_path')} v{self.announced.get('version')}"

@@ -35,6 +35,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from push_common.graph import executor_missing
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node
 from push_common.settings import Meta, setting
@@ -116,7 +117,8 @@ class CollectorNode(Node):
             self.create_subscription(DiagnosticStatus, name + "/status", self._on_heartbeat, 10)
 
         self.cmd_pub = self.create_publisher(PushCommand, "/push_command", QOS)
-        self.create_subscription(PushResult, "/push_result", self._on_result, QOS)
+        self.result_sub = self.create_subscription(PushResult, "/push_result", self._on_result,
+                                                   QOS)
         self.reset_client = self.create_client(ResetBox, "/sim/reset_box")
 
         self.phase = "waiting"
@@ -167,10 +169,9 @@ class CollectorNode(Node):
         """'' when everything needed is there, else what is missing."""
         if not self.reset_client.service_is_ready():
             return "service /sim/reset_box"
-        if self.cmd_pub.get_subscription_count() < 1:
-            return "a subscriber of /push_command (executor_node)"
-        if self.count_publishers("/push_result") < 1:
-            return "a publisher of /push_result (executor_node)"
+        missing = executor_missing(self, self.cmd_pub, self.result_sub)
+        if missing:
+            return missing
         return self._recorder_missing()
 
     def _on_heartbeat(self, msg: DiagnosticStatus) -> None:

@@ -27,6 +27,11 @@ name                       type                         QoS
 /box/pose  (pub)           geometry_msgs/PoseStamped    reliable, volatile, keep last 10
 /joint_states  (pub)       sensor_msgs/JointState       reliable, volatile, keep last 10
 /sim/box_on_table  (pub)   std_msgs/Bool                reliable, transient local, keep last 1
+/robot_description (pub)   std_msgs/String (URDF)       reliable, transient local, keep last 1
+/sim/markers  (pub)        visualization_msgs/MarkerArray  reliable, transient local, keep last 1
+/tf  (pub)                 tf2_msgs/TFMessage           world -> box and every robot link, when
+                                                        tf2_msgs is importable (a ROS install)
+/planner/status  (sub)     push_interfaces/PlannerStatus  goal and sigma-hat for the markers
 /sim/execute_trajectory    push_interfaces/ExecuteTrajectory (service)
 /sim/reset_box             push_interfaces/ResetBox (service)
 =========================  ===========================  ========================================
@@ -50,7 +55,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
+from visualization_msgs.msg import MarkerArray
 
 from push_common.qos import LATCHED
 from push_common.ros_params import changes, declare, read
@@ -64,7 +70,9 @@ from push_common.world_config import (
     WorldChoice,
     world_config,
 )
+from push_interfaces.msg import PlannerStatus
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
+from push_sim import visuals
 from push_sim.node_params import (
     declare_list,
     declare_parts,
@@ -123,6 +131,9 @@ class SimSettings:
     pose_rate: float = setting(50.0, "Rate of /box/pose and /joint_states in simulated time (Hz).",
                                lo=1.0, hi=240.0)
     clock_rate: float = setting(100.0, "Rate of /clock in simulated time (Hz).", lo=1.0, hi=240.0)
+    marker_rate: float = setting(5.0, "Rate of /sim/markers (the scene, the box and the goal) "
+                                      "and of /tf in simulated time (Hz); 0: neither, and no "
+                                      "/robot_description.", lo=0.0, hi=240.0)
 
 
 # What may change while the node runs; every other parameter is read once, at start-up.
@@ -167,6 +178,7 @@ class SimNode(Node):
         self._pose_pub = self.create_publisher(PoseStamped, "/box/pose", QOS_STREAM)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", QOS_STREAM)
         self._on_table_pub = self.create_publisher(Bool, "/sim/box_on_table", LATCHED)
+        self._init_visuals()
         group = ReentrantCallbackGroup()
         self.create_service(ExecuteTrajectory, "/sim/execute_trajectory", self._on_execute,
                             callback_group=group)
@@ -269,6 +281,10 @@ class SimNode(Node):
             self._next_pose = max(self._next_pose + pose_period, t) if not force \
                 else t + pose_period
             sent = stamp
+        rate = self.settings.marker_rate
+        if rate > 0 and (force or t + eps >= self._next_marker):
+            self._publish_visuals(stamp or time_msg(self._stamp_ns()))
+            self._next_marker = max(self._next_marker + 1.0 / rate, t)
         on_table = self.world.box_on_table()
         if on_table != self._box_on_table:
             if self._box_on_table is not None and not on_table:
@@ -278,6 +294,51 @@ class SimNode(Node):
             self._box_on_table = on_table
             self._on_table_pub.publish(Bool(data=on_table))
         return sent
+
+    # --- what RViz and Foxglove show (push_sim.visuals) ------------------------------------
+    def _init_visuals(self) -> None:
+        self._planner_goal = None
+        self._planner_sigma: Optional[float] = None
+        self._next_marker = 0.0
+        self._tf_pub = None
+        if self.settings.marker_rate <= 0:
+            return
+        self._description_pub = self.create_publisher(String, "/robot_description", LATCHED)
+        try:
+            self._description_pub.publish(String(data=self.world.urdf_path.read_text()))
+        except OSError as exc:  # reported; the simulation goes on without a description
+            self.get_logger().error(f"no /robot_description: cannot read the robot's URDF "
+                                    f"{self.world.urdf_path}: {exc}")
+        self._marker_pub = self.create_publisher(MarkerArray, "/sim/markers", LATCHED)
+        self.create_subscription(PlannerStatus, "/planner/status", self._on_planner_status,
+                                 LATCHED)
+        if visuals.tf_available():
+            from tf2_msgs.msg import TFMessage
+            self._tf_pub = self.create_publisher(TFMessage, "/tf", 100)
+        else:
+            self.get_logger().info("tf2_msgs is not importable (no ROS install): no /tf; "
+                                   "/sim/markers and /robot_description are published")
+
+    def _on_planner_status(self, msg: PlannerStatus) -> None:
+        with self._lock:
+            self._planner_goal = list(msg.goal)
+            if msg.phase == PlannerStatus.PHASE_PUSHING:
+                self._planner_sigma = float(msg.last_uncertainty)
+
+    def _publish_visuals(self, stamp: TimeMsg) -> None:
+        """Markers (and /tf) of the world now; called by the physics thread."""
+        cfg = self.world.config
+        pos, orn = self.world.box_pose_3d()
+        with self._lock:
+            goal, sigma = self._planner_goal, self._planner_sigma
+        markers = visuals.scene_markers(cfg, self.world.surface.regions(), stamp)
+        markers.append(visuals.box_marker(pos, orn, cfg.box_size, sigma, stamp))
+        markers.append(visuals.goal_marker(goal, cfg.box_size, cfg.table_height + 0.002, stamp))
+        self._marker_pub.publish(visuals.marker_array(markers))
+        if self._tf_pub is not None:
+            msg = visuals.tf_message(self.world.link_poses(), (pos, orn), stamp)
+            if msg is not None:
+                self._tf_pub.publish(msg)
 
     def _publish_pose(self, stamp: TimeMsg) -> None:
         pos, orn = self.world.box_pose_3d()

@@ -164,6 +164,7 @@ class PushWorld:
             home.update(zip(baxter_model.arm_joint_names("right"), cfg.right_home))
             home.update(zip(baxter_model.arm_joint_names("left"), cfg.left_home))
         self.robot_id = c.loadURDF(str(urdf), [0.0, 0.0, 0.0], useFixedBase=True)
+        self.urdf_path = Path(urdf)  # the robot as loaded (sim_node's /robot_description)
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         self._limits: dict[str, tuple[float, float, float, float]] = {}
@@ -308,6 +309,18 @@ class PushWorld:
                              "move the arm away first")
         self.step(settle_steps)
         return self.box_pose()
+
+    def link_poses(self) -> dict[str, tuple[tuple, tuple]]:
+        """{link name: (position, quaternion xyzw)} of the robot's base and every link, world
+        frame (URDF link frames: what sim_node's /tf carries for RViz's robot model)."""
+        c = self.client
+        pos, orn = c.getBasePositionAndOrientation(self.robot_id)
+        base = c.getBodyInfo(self.robot_id)[0].decode()
+        out = {base: (tuple(pos), tuple(orn))}
+        for name, index in self.link_index.items():
+            state = c.getLinkState(self.robot_id, index, computeForwardKinematics=True)
+            out[name] = (tuple(state[4]), tuple(state[5]))  # the URDF link frame
+        return out
 
     def box_pose(self) -> np.ndarray:
         """[x, y, theta] of the box (world frame); theta is the yaw in (-pi, pi]."""

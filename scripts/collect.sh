@@ -15,13 +15,23 @@
 # not exist; it receives worker_0 ... worker_<K-1> and logs/. `push_dataset info DIR` (or
 # push_models.dataset.read_transitions([DIR])) reads all the bags together.
 #
+# Defaults: --workers 1, --seed 0, --storage mcap, --compression none, --world baxter, the
+#   collector's push length and protocol (push_sim/collector_node.py).
+# e.g. scripts/collect.sh --pushes 200 --out data/run1 --workers 2
+#
 # Exit status: 0 done; 1 a process failed (the message names it and its log); 2 bad usage.
 # Everything started is stopped on exit, Ctrl-C or SIGTERM.
 set -euo pipefail
 . "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n "2,10p" "$0" | sed "s/^# \{0,1\}//" >&2; exit "${1:-2}"; }
+# usage [STATUS]: the header (to stdout for --help, to stderr for bad usage), then exit
+usage() {
+  local rc="${1:-2}"
+  if [ "$rc" = 0 ]; then sed -n "2,21p" "$0" | sed "s/^# \{0,1\}//"
+  else sed -n "2,10p" "$0" | sed "s/^# \{0,1\}//" >&2; fi
+  exit "$rc"
+}
 die_usage() { echo "collect.sh: $*" >&2; usage; }
 
 pushes="" out="" workers=1 seed=0 storage=mcap compression=none push_length="" reset_every="" cover=0

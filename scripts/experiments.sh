@@ -8,9 +8,14 @@
 #            [--exp2-pushes N] [--exp2-budget B]
 #            [--resolution R] [--actions A]
 # Results (JSON, Markdown, PNG) go to results/experiments/<exp>/ unless --out says otherwise.
+# Defaults: --data data (bags reused), --pushes 800, --workers 2, --epochs 3000, --budget 200,
+#   --study-budget 40, --pairs 20, every planner, --seed 0, --seeds 0 1 2, --exp2-pushes 160,
+#   --exp2-budget 30, --resolution 30, --actions 32.
+# e.g. scripts/experiments.sh exp3
+#      scripts/experiments.sh study --pairs 5 --planners gamma0 averse
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 [ $# -ge 1 ] || { usage >&2; exit 2; }
 case "$1" in
   exp1|exp2|exp3|exp4|study|all) ;;

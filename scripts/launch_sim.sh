@@ -16,7 +16,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"
 
-usage() { sed -n '2,12p' "$0"; }
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 sim_args=()
 exec_args=()
 while [ $# -gt 0 ]; do

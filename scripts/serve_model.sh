@@ -1,13 +1,27 @@
 #!/usr/bin/env bash
 # Serve a forward model on /forward_model/predict (model_server) until Ctrl-C or SIGTERM.
-#   scripts/serve_model.sh MODEL_FILE|box2d|physics [extra ROS parameters, e.g. max_rows:=5000]
-# Exits with model_server's exit code (0 after a clean shutdown).
+#
+# Usage: scripts/serve_model.sh MODEL [NAME:=VALUE]...
+#   MODEL         a model file written by push_train, or box2d / physics (built-in baselines)
+#   NAME:=VALUE   more model_server parameters (max_rows, stats_period; msg_docs/graph.md)
+#   -h, --help    this text
+#   e.g. scripts/serve_model.sh results/models/emdn.pt max_rows:=5000
+# Exits with model_server's exit code (0 after a clean shutdown); 2 for bad usage.
 set -euo pipefail
 . "$(dirname "${BASH_SOURCE[0]}")/restore_sigint.sh"  # SIGINT stops us, even if inherited ignored
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-if [ $# -lt 1 ] || [ "$1" = "-h" ] || [ "$1" = "--help" ]; then
-  sed -n '2,4p' "$0"; [ $# -ge 1 ] && exit 0 || exit 2
-fi
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; }
+case "${1:-}" in
+  -h|--help) usage; exit 0 ;;
+  "") echo "serve_model.sh: MODEL is missing" >&2; usage >&2; exit 2 ;;
+  -*) echo "serve_model.sh: unknown option '$1'" >&2; usage >&2; exit 2 ;;
+esac
+for p in "${@:2}"; do
+  case "$p" in
+    *:=*) ;;
+    *) echo "serve_model.sh: '$p' is not NAME:=VALUE" >&2; usage >&2; exit 2 ;;
+  esac
+done
 # shellcheck disable=SC1091
 . "$ROOT/scripts/env.sh"
 model="$1"; shift

@@ -9,6 +9,9 @@ string PHASE_PLANNING = "planning"
 string PHASE_PUSHING = "pushing"
 string PHASE_WAITING_FOR_MODEL = "waiting_for_model"
 string PHASE_WAITING_FOR_POSE = "waiting_for_pose"
+# No executor (a node subscribing /push_command and publishing /push_result) is matched yet:
+# no push is sent until one is.
+string PHASE_WAITING_FOR_EXECUTOR = "waiting_for_executor"
 string PHASE_REACHED = "reached"
 string PHASE_BUDGET_EXHAUSTED = "budget_exhausted"
 string PHASE_FAILED = "failed"
@@ -29,5 +32,11 @@ uint32 pushes
 float64 cost
 # Scalar predicted uncertainty sigma-hat of the last push sent (see msg_docs/PredictPush.md), m.
 float64 last_uncertainty
+# Wall-clock seconds that planning the last push took (one MPPI control step), s.
+float64 plan_time
 # Why the phase changed, or what the node is waiting for.
 string message
+# The model the planner plans with: "<source> <file> v<version>", where source is "mirror"
+# (model_server's file, loaded in-process), "service" (/forward_model/predict) or "file"
+# (model_path); version counts the models this node has planned with (1 = the first).
+string model

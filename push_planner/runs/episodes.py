@@ -55,6 +55,8 @@ class Episode:
     results: list = field(default_factory=list)    # PushResult per push (all, failed too)
     rollouts: list = field(default_factory=list)   # [N, T + 1, 3] before each push
     uncertainty: list = field(default_factory=list)  # predicted sigma-hat per push sent
+    plan_times: list = field(default_factory=list)   # seconds each push took to plan
+    models: list = field(default_factory=list)       # PlannerStatus.model of each push sent
     final_phase: str = ""
     message: str = ""
     wall_time: float = 0.0
@@ -108,8 +110,9 @@ class EpisodeClient(BackgroundNode):
         self._waypoints: Optional[np.ndarray] = None
         n = self.node
         n.create_subscription(PoseStamped, "/box/pose", self._on_pose, 10)
-        n.create_subscription(PlannerStatus, "/planner/status", self._on_status, LATCHED)
-        n.create_subscription(PushResult, "/push_result", self._on_result, 10)
+        self._status_sub = n.create_subscription(PlannerStatus, "/planner/status",
+                                                 self._on_status, LATCHED)
+        self._result_sub = n.create_subscription(PushResult, "/push_result", self._on_result, 10)
         n.create_subscription(MarkerArray, "/planner/rollouts", self._on_rollouts, 10)
         n.create_subscription(PathMsg, "/planner/waypoints", self._on_waypoints, LATCHED)
         self.goal_pub = n.create_publisher(PoseStamped, "/goal_pose", 10)
@@ -158,6 +161,10 @@ class EpisodeClient(BackgroundNode):
                     return False
                 self._lock.wait(min(remaining, 0.1))
             return True
+
+    def status_seen(self, predicate, timeout: float) -> bool:
+        """Whether a /planner/status message for which ``predicate`` holds arrives (or has)."""
+        return self.wait(lambda: any(predicate(m) for m in self._status), timeout)
 
     def pose(self, timeout: float = 10.0) -> np.ndarray:
         if not self.wait(lambda: self._pose is not None, timeout):
@@ -218,11 +225,20 @@ class EpisodeClient(BackgroundNode):
         return (any(i.node_name == planner for i in infos)
                 and self.goal_pub.get_subscription_count() >= len(infos))
 
+    def hearing(self, sub, topic: str, node_name: str) -> bool:
+        """Whether node ``node_name`` publishes ``topic`` and our subscription ``sub`` has
+        matched every publisher of it (results a publisher sends before it matched are lost)."""
+        infos = self.node.get_publishers_info_by_topic(topic)
+        return (any(i.node_name == node_name for i in infos)
+                and sub.get_publisher_count() >= len(infos))
+
     def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
             reset: bool = True, planner: str = "mppi_node",
-            also_listening: Sequence[str] = ()) -> Episode:
+            also_listening: Sequence[str] = (), executor: Optional[str] = "executor_node"
+            ) -> Episode:
         """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
-        ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens,
+        ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens and
+        we hear the planner's /planner/status and ``executor``'s /push_result (None: no check),
         record until the planner reports a final phase for this goal."""
         goal = np.asarray(goal, float)
         if reset:
@@ -231,6 +247,13 @@ class EpisodeClient(BackgroundNode):
         for name in (planner, *also_listening):
             if not self.wait(lambda node=name: self.planner_listening(node), 60.0):
                 raise TimeoutError(f"{name} does not subscribe to /goal_pose (is it running?)")
+        heard = [(self._status_sub, "/planner/status", planner)]
+        if executor is not None:
+            heard.append((self._result_sub, "/push_result", executor))
+        for sub, topic, name in heard:
+            if not self.wait(lambda s=sub, t=topic, n=name: self.hearing(s, t, n), 60.0):
+                raise TimeoutError(f"our {topic} subscription did not match {name}'s publisher "
+                                   "within 60 s")
         with self._lock:
             n_status, n_results, n_roll = len(self._status), len(self._results), len(
                 self._rollouts)
@@ -252,7 +275,9 @@ class EpisodeClient(BackgroundNode):
             rollouts = list(self._rollouts[n_roll:])
             statuses = list(self._status[n_status:])
         poses = [start_pose] + [np.array(r.pose_after) for r in results if r.success]
-        unc = [m.last_uncertainty for m in statuses if m.phase == PlannerStatus.PHASE_PUSHING]
+        pushing = [m for m in statuses if m.phase == PlannerStatus.PHASE_PUSHING]
         return Episode(start=start_pose, goal=goal, poses=np.array(poses), results=results,
-                       rollouts=rollouts, uncertainty=unc, final_phase=final.phase,
+                       rollouts=rollouts, uncertainty=[m.last_uncertainty for m in pushing],
+                       plan_times=[m.plan_time for m in pushing],
+                       models=[m.model for m in pushing], final_phase=final.phase,
                        message=final.message, wall_time=time.monotonic() - t0)

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     with EpisodeClient("send_goal") as client:
         try:
             start = client.pose(timeout=30.0)
-            ep = client.run(start, goal, timeout=args.timeout, reset=False)
+            ep = client.run(start, goal, timeout=args.timeout, reset=False, executor=None)
         except TimeoutError as exc:
             print(f"send_goal: {exc}", file=sys.stderr)
             return 1

@@ -10,8 +10,6 @@ from push_common.qos import LATCHED
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_planner.ros_conversions import state_to_pose_stamped
 
-from ros_helpers import wait_until
-
 GOAL = (0.68, -0.05, 0.0)
 PLANNER = {"num_samples": 48, "decay_steps": 4, "push_budget": 40, "result_timeout": 15.0,
            "position_tolerance": 0.01}
@@ -25,16 +23,9 @@ def start_graph(launch, **planner_params):
     return server, planner
 
 
-def executor_listening(graph) -> bool:
-    """executor_node's /push_command subscription is in the graph. The planner sends its first
-    push as soon as it has a goal; one sent before the executor subscribed is lost (a start-order
-    race of its own, not the fault under test), so the goal waits for it."""
-    infos = graph.node.get_subscriptions_info_by_topic("/push_command")
-    return any(i.node_name == "executor_node" for i in infos)
-
-
 def send_goal(graph, planners: int = 1):
-    assert wait_until(lambda: executor_listening(graph), 30.0), "executor_node never subscribed"
+    """The goal goes out once the planners listen; they wait for the executor themselves
+    (waiting_for_executor, test_start_order.py)."""
     pub = graph.publisher(PoseStamped, "/goal_pose")
     assert graph.wait_for_subscribers(pub, planners, 30.0)
     pub.publish(state_to_pose_stamped(GOAL, graph.node.get_clock().now().to_msg()))
@@ -44,7 +35,8 @@ def test_model_server_dies_and_comes_back(launch, graph):
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
     commands = graph.collect(PushCommand, "/push_command")
     results = graph.collect(PushResult, "/push_result")
-    server, planner = start_graph(launch)
+    # Through the service: a mirrored model (the default) would plan on without the server
+    server, planner = start_graph(launch, model_source="service")
     send_goal(graph)
     assert results.wait_count(1, 120.0), planner.log()[-2000:]
     server.stop(sig=signal.SIGKILL)
@@ -61,6 +53,23 @@ def test_model_server_dies_and_comes_back(launch, graph):
     assert planner.alive()
     ids = [c.id for c in commands.messages]
     assert len(ids) == len(set(ids))
+
+
+def test_mirrored_planner_plans_on_when_the_model_server_dies(launch, graph):
+    """With model_source mirror the planner holds model_server's model in-process: the server's
+    death stops nothing, and every push says it was planned with the mirrored file."""
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    results = graph.collect(PushResult, "/push_result")
+    server, planner = start_graph(launch)
+    send_goal(graph)
+    assert results.wait_count(1, 120.0), planner.log()[-2000:]
+    server.stop(sig=signal.SIGKILL)
+    done = len(results)
+    assert results.wait_for(lambda r: len(r) >= done + 2, 120.0), planner.log()[-2000:]
+    pushing = [m for m in status.messages if m.phase == PlannerStatus.PHASE_PUSHING]
+    assert pushing and all(m.model == "mirror physics v1" for m in pushing), \
+        {m.model for m in pushing}
+    assert not any(m.phase == PlannerStatus.PHASE_WAITING_FOR_MODEL for m in status.messages)
 
 
 def test_executor_dies_mid_push_and_comes_back(launch, graph):

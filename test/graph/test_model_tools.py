@@ -239,3 +239,63 @@ def test_trainer_node_learns_from_a_replayed_bag(launch, graph, trained, tmp_pat
     assert r.success and str(out) in r.model_name
     assert load_model(out).describe()["metadata"]["transitions"] == 160
     assert trainer.stop() == 0 and server.stop() == 0
+
+
+def test_a_newly_trained_model_reaches_the_mirroring_planner(launch, graph, trained, tmp_path):
+    """Hot swap with the mirror: trainer_node trains, model_server loads the file, and the
+    planner's next goal is pushed with it (version 2 on /planner/status). Announcements of a
+    missing or replaced file are refused with the reason; the last good model stays."""
+    from geometry_msgs.msg import PoseStamped
+
+    from push_interfaces.msg import PlannerStatus
+
+    from fixtures.analytic_world import AnalyticWorld, goal_msg
+
+    world = AnalyticWorld(graph.node, start=(0.62, -0.22, 0.0))
+    world.stop_serving()
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    out = tmp_path / "streamed.pt"
+    server = launch.start("model_server", params={"model_path": str(trained["gp"])})
+    trainer = launch.start("trainer_node", params={
+        "output": str(out), "epochs": 20, "members": 3, "hidden": [16], "min_transitions": 50})
+    planner = launch.start("mppi_node", params={"num_samples": 24, "decay_steps": 2,
+                                                "push_budget": 2, "result_timeout": 30.0})
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(goal_pub, 1, 60.0)
+    final = (PlannerStatus.PHASE_REACHED, PlannerStatus.PHASE_BUDGET_EXHAUSTED)
+
+    def push_with(goal, label_start):
+        n = len(status)
+        goal_pub.publish(goal_msg(graph.node, *goal))
+        assert status.wait_for(lambda m: len(m) > n and m[-1].phase in final
+                               and any(x.phase == PlannerStatus.PHASE_PLANNING for x in m[n:]),
+                               120.0), planner.log()[-2000:]
+        models = {m.model for m in status.messages[n:] if m.phase == PlannerStatus.PHASE_PUSHING}
+        assert models and all(x.startswith(label_start) for x in models), models
+
+    push_with((0.70, -0.15, 0.0), f"mirror {trained['gp']} v1")
+    assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
+    player = launch.start("bag_player", params={"bag": str(trained["bag"]), "rate": 50.0,
+                                                "topics": ["/push_result"],
+                                                "wait_for_subscribers": 1})
+    assert wait_until(lambda: not player.alive(), 120.0), player.log()
+    result = graph.call(graph.client(Trigger, "/trainer/train"), Trigger.Request(), 240.0)
+    assert "model_server loaded it" in result.message, result.message
+    assert status.wait_for(lambda m: m[-1].model == f"mirror {out} v2", 30.0), \
+        planner.log()[-2000:]
+    push_with((0.64, -0.25, 0.0), f"mirror {out} v2")
+    # Announcements the mirror must refuse: a file that is not there, a file replaced since.
+    info = graph.publisher(String, "/forward_model/info", LATCHED)
+    fake = out.with_name("changed.pt")
+    fake.write_bytes(out.read_bytes() + b" ")
+    for path, why in ((tmp_path / "gone.pt", "No such file"), (fake, "SHA-256")):
+        n = len(status)
+        info.publish(String(data=json.dumps({"model_path": str(path), "loaded": True,
+                                             "version": 7, "sha256": "0" * 64})))
+        assert status.wait_for(lambda m, w=why, k=n: any("cannot mirror" in x.message
+                                                         and w in x.message for x in m[k:]),
+                               30.0), \
+            planner.log()[-2000:]
+    push_with((0.70, -0.15, 0.0), f"mirror {out} v2")
+    assert server.alive() and planner.alive()
+    assert trainer.stop() == 0 and server.stop() == 0 and planner.stop() == 0
