@@ -78,7 +78,7 @@ class ModelServer(Node):
         if path:
             try:
                 self._use(*self._load(path))
-            except Exception as exc:  # noqa: BLE001 - a bad file must not kill the server
+            except Exception as exc:
                 if self.settings.model_required:
                     raise ValueError(f"model_path '{path}' does not load: {exc}") from exc
                 self.get_logger().error(f"could not load model_path '{path}': {exc}")

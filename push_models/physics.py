@@ -46,12 +46,15 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-import pybullet
 import torch
-from pybullet_utils.bullet_client import BulletClient
 
 from push_common.geometry import push_stroke_world, wrap_angle
+from push_common.quiet import quiet_c
 from push_models.base import EngineConfig, EngineModel
+
+with quiet_c():  # pybullet's start-up banner goes to the log, not the terminal
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 _LOG = logging.getLogger(__name__)
 
@@ -124,7 +127,8 @@ class PhysicsModel(EngineModel):
     # ------------------------------------------------------------------ world
     def _connect(self):
         c = self.config
-        cl = BulletClient(connection_mode=pybullet.DIRECT)
+        with quiet_c():  # connecting prints argv[0]=
+            cl = BulletClient(connection_mode=pybullet.DIRECT)
         cl.setGravity(0.0, 0.0, -9.81)
         cl.setTimeStep(c.time_step)
         cl.setPhysicsEngineParameter(deterministicOverlappingPairs=1,

@@ -401,7 +401,7 @@ class MPPINode(Node):
                          f"push {number}: direction ({action[0]:.3f}, {action[1]:.3f}), "
                          f"contact {action[2]:.3f}, planned in {plan_time * 1e3:.1f} ms",
                          last_uncertainty=float(sigma), model=model_label,
-                         plan_time=float(plan_time), **common)
+                         plan_time=float(plan_time), **dict(common, pushes=number))
         self._cmd_pub.publish(cmd)
         self._wait(lambda: command_id in self._results or self._tracker.task is not task,
                    settings.result_timeout)

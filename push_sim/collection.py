@@ -156,11 +156,22 @@ class CollectionStats:
     consecutive_failures: int = 0
 
     def line(self, target: int, elapsed_s: float) -> str:
+        """One progress line: pushes done of ``target``, failures, resets, rate and ETA."""
         rate = 60.0 * self.successes / elapsed_s if elapsed_s > 0 else 0.0
         fails = ", ".join(f"{k} {v}" for k, v in sorted(self.failures.items())) or "none"
         resets = ", ".join(f"{k} {v}" for k, v in sorted(self.resets.items())) or "none"
+        left = max(target - self.successes, 0)
+        eta = (f", ETA {format_duration(60.0 * left / rate)}" if rate > 0 and left else "")
         return (f"pushes {self.successes}/{target} ok of {self.commands} sent; failures: "
-                f"{fails}; resets: {resets}; {rate:.1f} successful pushes/min")
+                f"{fails}; resets: {resets}; {rate:.1f} successful pushes/min{eta}")
+
+
+def format_duration(seconds: float) -> str:
+    """``m:ss`` (``h:mm:ss`` from an hour on)."""
+    s = int(round(seconds))
+    h, rest = divmod(s, 3600)
+    m, sec = divmod(rest, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
 
 
 class CollectionPlan:

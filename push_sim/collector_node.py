@@ -76,6 +76,9 @@ class CollectorSettings:
                                                 "in a row.", lo=1, hi=10**6)
     log_every: int = setting(10, "Log progress every this many successful pushes.", lo=1,
                              hi=10**6)
+    progress_period: float = setting(10.0, "... and at least every this many seconds (pushes "
+                                           "done of the target, rate, ETA); 0: only every "
+                                           "log_every pushes.", lo=0.0, hi=3600.0)
     first_id: int = setting(1, "Id of the first PushCommand; later ones count up.", lo=1,
                             hi=2**62)
     wait_for_recorder: str = setting("", "Node name of a recorder to wait for before the first "
@@ -88,7 +91,7 @@ class CollectorSettings:
 
 # What may change while the collection runs; the rest is read once, at start-up.
 RUN_TIME = ("result_timeout", "reset_timeout", "max_consecutive_failures", "log_every",
-            "recorder_timeout")
+            "progress_period", "recorder_timeout")
 AVOID = Meta(doc="Regions where no push starts or ends, 4 numbers each [x_min, x_max, y_min, "
                  "y_max, ...] (m, world); for lesioned data; [] for none.", kind="floats")
 
@@ -122,6 +125,7 @@ class CollectorNode(Node):
         self.reset_client = self.create_client(ResetBox, "/sim/reset_box")
 
         self.phase = "waiting"
+        self._progress_at: Optional[float] = None  # when the last timed progress line went out
         self.rc: Optional[int] = None          # set when finished: 0 done, 1 failed
         self.pose: Optional[np.ndarray] = None
         self._deadline = time.monotonic() + s.startup_timeout
@@ -258,15 +262,26 @@ class CollectorNode(Node):
                     self._finish(1, f"gave up after {self.settings.startup_timeout:g} s waiting "
                                     f"for "
                                     f"{missing}")
-            elif self.phase == "resetting":
-                self._poll_reset(now)
-            elif self.phase == "ready" and now >= self._retry_at:
-                if self._recorder_ready(now):
-                    self._next_push(now)
-            elif self.phase == "pushing":
-                self._poll_push(now)
+            else:
+                self._log_progress(now)
+                if self.phase == "resetting":
+                    self._poll_reset(now)
+                elif self.phase == "ready" and now >= self._retry_at:
+                    if self._recorder_ready(now):
+                        self._next_push(now)
+                elif self.phase == "pushing":
+                    self._poll_push(now)
         except Exception as exc:  # noqa: BLE001 - a bug here must end the run with a message, not hang it
             self._finish(1, f"collection stopped: {type(exc).__name__}: {exc}")
+
+    def _log_progress(self, now: float) -> None:
+        """A progress line once ``progress_period`` passed without one (pushes may be slow)."""
+        period = self.settings.progress_period
+        if self._progress_at is None:
+            self._progress_at = now
+        elif period > 0 and now - self._progress_at >= period:
+            self._progress_at = now
+            self.get_logger().info(self.plan.stats.line(self.plan.cfg.pushes, self._elapsed()))
 
     def _start_reset(self, reason: str) -> None:
         pose = self.plan.reset_pose()

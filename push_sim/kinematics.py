@@ -26,8 +26,6 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from push_common.geometry import (
     FACE_MINUS_X,
@@ -36,9 +34,14 @@ from push_common.geometry import (
     FACE_PLUS_Y,
     push_stroke_world,
 )
+from push_common.quiet import quiet_c
 from push_common.settings import setting
 from push_common.world_config import PusherSpec, PushPlanConfig, check_config
 from push_sim import baxter_model
+
+with quiet_c():  # pybullet's start-up banner goes to the log, not the terminal
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 _LOG = logging.getLogger(__name__)
 
@@ -207,10 +210,12 @@ class BaxterKinematics:
         self.pusher = pusher
         self._tmp = tempfile.TemporaryDirectory(prefix="push_sim_kin_")
         urdf = baxter_model.prepare_urdf(Path(self._tmp.name), pusher)
-        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        with quiet_c():  # connecting prints argv[0]=
+            self.client = BulletClient(connection_mode=pybullet.DIRECT)
         c = self.client
-        self.robot = c.loadURDF(str(urdf), useFixedBase=True,
-                                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        with quiet_c():  # the importer's warnings (no inertial data for link ...) to the log
+            self.robot = c.loadURDF(str(urdf), useFixedBase=True,
+                                    flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         joints, links, movable = {}, {}, []
         for j in range(c.getNumJoints(self.robot)):
             info = c.getJointInfo(self.robot, j)

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
-import pybullet
 
+from push_common.quiet import quiet_c
 from push_common.world_config import WorldConfig
 from push_sim.kinematics import (
     BaxterKinematics,
@@ -24,6 +24,9 @@ from push_sim.kinematics import (
     plan_push,
 )
 from push_sim.world import PushWorld
+
+with quiet_c():  # pybullet's start-up banner goes to the log, not the terminal
+    import pybullet
 
 LOG = logging.getLogger(__name__)
 

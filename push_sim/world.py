@@ -37,14 +37,17 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from push_common.geometry import yaw_from_quaternion
+from push_common.quiet import quiet_c
 from push_common.world_config import WorldConfig
 from push_sim import baxter_model, gantry
 from push_sim.kinematics import close_bullet
 from push_sim.surface import TableSurface
+
+with quiet_c():  # pybullet's start-up banner goes to the log, not the terminal
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 _LOG = logging.getLogger(__name__)
 
@@ -100,7 +103,8 @@ class PushWorld:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self._tmp = tempfile.TemporaryDirectory(prefix="push_sim_world_")
-        self.client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        with quiet_c():  # connecting prints argv[0]=
+            self.client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         self.steps = 0
         c = self.client
         c.resetSimulation()
@@ -163,7 +167,8 @@ class PushWorld:
             home = {}
             home.update(zip(baxter_model.arm_joint_names("right"), cfg.right_home))
             home.update(zip(baxter_model.arm_joint_names("left"), cfg.left_home))
-        self.robot_id = c.loadURDF(str(urdf), [0.0, 0.0, 0.0], useFixedBase=True)
+        with quiet_c():  # the importer's warnings (no inertial data for link ...) to the log
+            self.robot_id = c.loadURDF(str(urdf), [0.0, 0.0, 0.0], useFixedBase=True)
         self.urdf_path = Path(urdf)  # the robot as loaded (sim_node's /robot_description)
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}

@@ -119,10 +119,12 @@ stop_group() {  # stop_group PID GRACE_S: SIGINT the group, SIGKILL after GRACE_
   return "$rc"
 }
 cleaning=0
+progress_pid=""
 cleanup() {
   [ "$cleaning" = 1 ] && return
   cleaning=1
   local i
+  [ -z "$progress_pid" ] || kill "$progress_pid" 2>/dev/null || true
   for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
     if alive "${pids[$i]}"; then stop_group "${pids[$i]}" 5 || true; fi
   done
@@ -177,6 +179,12 @@ for ((k = 0; k < workers; k++)); do
   echo "collect.sh: worker $k: $n pushes in the $world world, seed $((seed + k)), ROS_DOMAIN_ID $dom, bag $out/worker_$k"
 done
 
+# --- progress on the terminal (a bar on a tty, a line every 10 s otherwise) -----------------
+collector_logs=()
+for i in "${collectors[@]}"; do collector_logs+=("${logfiles[$i]}"); done
+python -m push_sim.progress --total "$pushes" --period 10 "${collector_logs[@]}" &
+progress_pid=$!
+
 # --- wait for the collectors; any other process ending early is a failure --------------------
 limit="${timeout_s:-$((600 + 10 * (per + 1)))}"
 t0=$SECONDS
@@ -201,6 +209,9 @@ while [ "${#finished[@]}" -lt "${#collectors[@]}" ]; do
   sleep 0.5
 done
 wall=$((SECONDS - t0))
+kill "$progress_pid" 2>/dev/null || true
+wait "$progress_pid" 2>/dev/null || true
+progress_pid=""
 
 # --- close the bags, then stop the simulation ----------------------------------------------
 status=0

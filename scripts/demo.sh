@@ -8,6 +8,7 @@
 # Usage: scripts/demo.sh [--out DIR] [--data DIR] [--pushes N] [--workers K] [--epochs E]
 #                        [--budget B] [--seed S] [--treatments box2d emdn gp physics]
 #                        [--world baxter|planar] [--aversion-pushes N] [--aversion-budget B]
+#                        [--verbose]  (pybullet's own output on the terminal too)
 # Defaults: --out results/demo, --data data/demo (bags there are reused), --pushes 160,
 #   --workers 2, --epochs 3000 (the paper's), --budget 30, --seed 0, --world baxter,
 #   --treatments box2d emdn gp, --aversion-pushes 300 (0: no step 5), --aversion-budget 40.
@@ -15,7 +16,7 @@
 #      scripts/demo.sh --pushes 40 --epochs 300 --treatments emdn --aversion-pushes 0
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; }
 # shellcheck source=scripts/python_job.sh
 . "$ROOT/scripts/python_job.sh"
 check_options demo.sh "--out --data --pushes --workers --epochs --budget --seed --treatments \

@@ -6,7 +6,7 @@
 #            [--pushes N] [--workers K] [--epochs E] [--budget B] [--study-budget B] [--pairs P]
 #            [--planners gamma0 averse alg2 averse_h2 alg2_smooth] [--seed S] [--seeds S...]
 #            [--exp2-pushes N] [--exp2-budget B]
-#            [--resolution R] [--actions A]
+#            [--resolution R] [--actions A] [--verbose]
 # Results (JSON, Markdown, PNG) go to results/experiments/<exp>/ unless --out says otherwise.
 # Defaults: --data data (bags reused), --pushes 800, --workers 2, --epochs 3000, --budget 200,
 #   --study-budget 40, --pairs 20, every planner, --seed 0, --seeds 0 1 2, --exp2-pushes 160,

@@ -3,8 +3,9 @@
 # then set-up, the workspace environment, a ROS domain id of the job's own and one torch thread.
 
 # check_options NAME "ALLOWED OPTIONS" ARG...: exit 0 after --help, 2 on an unknown option.
+# --verbose is every job's: pybullet's own output reaches the terminal (PUSH_VERBOSE=1).
 check_options() {
-  local name="$1" allowed=" $2 " arg
+  local name="$1" allowed=" $2 --verbose " arg
   shift 2
   for arg in "$@"; do
     case "$arg" in
@@ -26,5 +27,9 @@ exec_python_job() {
   . "$ROOT/scripts/env.sh"
   export ROS_DOMAIN_ID="${PUSH_DEMO_DOMAIN_ID:-$domain}"
   export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
-  exec python -m "$module" "$@"
+  local args=() arg
+  for arg in "$@"; do
+    if [ "$arg" = --verbose ]; then export PUSH_VERBOSE=1; else args+=("$arg"); fi
+  done
+  exec python -m "$module" "${args[@]}"
 }

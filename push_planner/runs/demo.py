@@ -28,13 +28,15 @@ import logging
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from push_planner.config import MPPIConfig, config_file, mppi_preset, node_parameters
-from push_planner.runs.episodes import EpisodeClient, table_q, weighted_cost
+from push_planner.runs.episodes import EpisodeClient, push_lines, table_q, weighted_cost
 from push_planner.runs.figures import push_sequence_figure, surface_regions
 from push_planner.runs.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
 
@@ -84,14 +86,26 @@ def say(msg: str) -> None:
     print(f"[demo {time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
 
-def run_logged(step: str, cmd: list, log: Path, timeout: float) -> None:
-    """Run ``cmd`` in its own process group, output to ``log`` (and the last lines on failure)."""
+def run_logged(step: str, cmd: list, log: Path, timeout: float,
+               echo: Optional[str] = None) -> None:
+    """Run ``cmd`` in its own process group, output to ``log`` (and the last lines on failure);
+    lines that start with ``echo`` (progress lines) are also shown on the terminal."""
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as fh:
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT,
-                                start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT,
+                                start_new_session=True, text=True, errors="replace")
+
+        def copy():
+            for line in proc.stdout:
+                fh.write(line)
+                fh.flush()
+                if echo and line.startswith(echo):
+                    say("          " + line[len(echo):].strip())
+        copier = threading.Thread(target=copy, name=f"{step}-output", daemon=True)
+        copier.start()
         try:
             rc = proc.wait(timeout=timeout)
+            copier.join(timeout=10.0)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, 2)
             try:
@@ -137,7 +151,7 @@ def collect(args, out: Path) -> None:
                            str(args.pushes), "--out", str(data), "--workers", str(args.workers),
                            "--seed", str(args.seed), "--world", args.world],
                out / "logs" / "collect.log",
-               timeout=args.pushes * 12 + 120)
+               timeout=args.pushes * 12 + 120, echo="[collect.sh] ")
     say(f"          {count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
 
 
@@ -234,7 +248,9 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                 for proc in launcher.processes:
                     if not proc.alive():
                         raise StepFailed("graph", f"{proc.name} died", proc.log_path)
-                ep = client.run(start, goal, timeout=args.budget * 60.0)
+                say(f"          {name}, {pose_name}: from {list(start)} to {list(goal)}")
+                ep = client.run(start, goal, timeout=args.budget * 60.0,
+                                on_push=push_lines(args.budget, say))
                 c0, c1 = weighted_cost(ep.poses[0], goal, Q_TABLE), weighted_cost(
                     ep.poses[-1], goal, Q_TABLE)
                 tag = f"{kind}_{pose_name.replace(' ', '').lower()}"
@@ -258,7 +274,7 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
 def render_strip(args, out: Path, row: dict) -> Path:
     """Frames of the Baxter replaying one run's pushes, from pybullet's headless renderer, as a
     PNG strip and a GIF; pybullet's own output goes to logs/render.log."""
-    from push_sim.quiet import c_output_to
+    from push_common.quiet import c_output_to
     # pybullet's banner and URDF warnings go to the log, not the user's terminal
     with c_output_to(out / "logs" / "render.log"):
         from push_sim.render import render_push_strip

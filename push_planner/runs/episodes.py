@@ -12,7 +12,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -95,6 +95,15 @@ def _param(name: str, value) -> Parameter:
     else:
         raise TypeError(f"unsupported parameter value for {name}: {value!r}")
     return Parameter(name=name, value=v)
+
+
+def push_lines(budget: int, say: Callable[[str], None], indent: str = "          "):
+    """An ``on_push`` for :meth:`EpisodeClient.run`: one line per push (push k of the budget,
+    the goal cost before it, its predicted sigma-hat, the planning time)."""
+    def report(m: PlannerStatus) -> None:
+        say(f"{indent}push {m.pushes}/{budget}: cost {m.cost:.4f}, predicted sigma-hat "
+            f"{m.last_uncertainty * 1e3:.1f} mm, planned in {m.plan_time * 1e3:.0f} ms")
+    return report
 
 
 class EpisodeClient(BackgroundNode):
@@ -234,12 +243,13 @@ class EpisodeClient(BackgroundNode):
 
     def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
             reset: bool = True, planner: str = "mppi_node",
-            also_listening: Sequence[str] = (), executor: Optional[str] = "executor_node"
-            ) -> Episode:
+            also_listening: Sequence[str] = (), executor: Optional[str] = "executor_node",
+            on_push: Optional[Callable[[PlannerStatus], None]] = None) -> Episode:
         """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
         ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens and
         we hear the planner's /planner/status and ``executor``'s /push_result (None: no check),
-        record until the planner reports a final phase for this goal."""
+        record until the planner reports a final phase for this goal. ``on_push`` is called
+        with every ``pushing`` status of the episode as it arrives (progress lines)."""
         goal = np.asarray(goal, float)
         if reset:
             self.reset_box(start)
@@ -267,8 +277,23 @@ class EpisodeClient(BackgroundNode):
             return any(m.phase in FINAL_PHASES and (for_this_goal(m) or m.phase ==
                                                     PlannerStatus.PHASE_REFUSED_GOAL)
                        for m in self._status[n_status:])
-        if not self.wait(finished, timeout):
-            raise TimeoutError(f"episode to {goal.tolist()} did not finish within {timeout} s")
+        deadline = time.monotonic() + timeout
+        seen = n_status
+        while True:
+            done = self.wait(lambda k=seen: finished() or len(self._status) > k,
+                             max(0.0, deadline - time.monotonic()))
+            with self._lock:
+                fresh, seen = self._status[seen:], len(self._status)
+            if on_push is not None:
+                for m in fresh:
+                    if m.phase == PlannerStatus.PHASE_PUSHING:
+                        on_push(m)
+            with self._lock:
+                if finished():
+                    break
+            if not done:
+                raise TimeoutError(f"episode to {goal.tolist()} did not finish within "
+                                   f"{timeout} s")
         with self._lock:
             final = [m for m in self._status[n_status:] if m.phase in FINAL_PHASES][-1]
             results = list(self._results[n_results:])

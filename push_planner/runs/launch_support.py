@@ -31,6 +31,8 @@ import re
 from pathlib import Path
 
 PACKAGE = "push_planner"
+#: Nodes that ended a launch with a non-zero status (this process's launches; main's exit code).
+FAILED: list = []
 #: Node names that differ from their executable's name (the others are the executable's).
 NODE_NAMES = {"collector_node": "collector", "recorder_node": "recorder"}
 _ARG = re.compile(r"\$([a-z_][a-z0-9_]*)")
@@ -120,6 +122,8 @@ def describe(arguments: dict, nodes: list):
                 return None
             why = (f"{exe} finished" if code == 0 else
                    f"{exe} exited with status {code} (its reason is in its output above)")
+            if code != 0:
+                FAILED.append(why)
             return [LogInfo(msg=f"push_planner: {why}; stopping the launch"),
                     EmitEvent(event=Shutdown(reason=why))]
 
@@ -154,10 +158,22 @@ def main(argv=None) -> int:
               f"'ros2 launch {PACKAGE} {args.file.name}', else the scripts under scripts/",
               file=sys.stderr)
         return 2
-    service = LaunchService(argv=[f"{n}:={v}" for n, v in pairs])
+    import signal
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started in the background by a shell
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    # Without a terminal, no Ctrl-C reaches the nodes' process group: launch must pass SIGINT on
+    # (what `ros2 launch -n` does).
+    service = LaunchService(argv=[f"{n}:={v}" for n, v in pairs],
+                            noninteractive=not sys.stdin.isatty())
     service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
         PythonLaunchDescriptionSource(str(args.file.resolve())), launch_arguments=pairs)]))
-    return service.run()
+    rc = service.run()
+    # The launch files import this module by its name; run as __main__ it is a second copy.
+    from push_planner.runs import launch_support
+    if rc == 0 and launch_support.FAILED:
+        print(f"launch_support: {launch_support.FAILED[0]}", file=sys.stderr)
+        return 1
+    return rc
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def collect(data: Path, pushes: int, workers: int, seed: int, log: Path,
            "--protocol", "even", "--through-centre"]
     say(f"collecting {pushes} planar pushes through the box centre into {data}")
     t0 = time.monotonic()
-    run_logged(f"collect {data.name}", cmd, log, timeout=pushes * 12 + 120)
+    run_logged(f"collect {data.name}", cmd, log, timeout=pushes * 12 + 120, echo="[collect.sh] ")
     say(f"{count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
     return data
 
@@ -137,7 +137,7 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
 
     Raises RuntimeError when a node dies and TimeoutError when a run does not finish.
     """
-    from push_planner.runs.episodes import EpisodeClient
+    from push_planner.runs.episodes import EpisodeClient, push_lines
     budget = int(mppi_params["push_budget"])
     launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser)
     records = []
@@ -150,7 +150,8 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
                         raise RuntimeError(f"{proc.name} died; its log is {proc.log_path}")
                 # Algorithm 2's node must have the goal too, or it plans no path for it
                 ep = client.run(start, goal, timeout=budget * 30.0 + 300.0,
-                                also_listening=("path_optimizer_node",) if optimiser else ())
+                                also_listening=("path_optimizer_node",) if optimiser else (),
+                                on_push=push_lines(budget, say, indent=f"{label} {i + 1}: "))
                 rec = record(ep, heat, model, dict(mppi_params, file=mppi_file), budget)
                 if keep_rollouts:
                     rec["rollouts"] = ep.rollouts

@@ -104,3 +104,20 @@ def test_recorder_killed_mid_collection_pauses_the_collector_until_a_new_recorde
     # disk, so the bags hold the 60 counted pushes; a push at the very edge of the last flush
     # before the SIGKILL may fall either way.
     assert abs(len(ids1) + len(ids2) - 60) <= 1, (len(ids1), len(ids2), col.log()[-1500:])
+
+
+def test_progress_lines_come_at_the_promised_interval(launch, tmp_path):
+    """Pushes slower than the log interval: a progress line (done/total, rate, ETA) at least
+    every progress_period seconds, not only every log_every pushes."""
+    import re
+    launch.start_command([sys.executable, str(FAKE_SIM), "--push-time", "0.4"], name="fake_sim")
+    col = launch.start("collector_node", params={
+        "pushes": 8, "seed": 1, "log_every": 1000, "progress_period": 1.0,
+        "startup_timeout": 30.0})
+    assert wait_until(lambda: not col.alive(), timeout=60.0), col.log()
+    assert col.popen.returncode == 0, col.log()
+    stamps = [float(t) for t in re.findall(r"\[(\d+\.\d+)\] \[collector\]: pushes \d+/8 ok.*ETA",
+                                           col.log())]
+    assert len(stamps) >= 2, col.log()
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert max(gaps) < 1.6, gaps

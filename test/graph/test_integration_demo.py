@@ -3,6 +3,7 @@ a bag, training, and sim + executor + model server + planner pushing the box to 
 import csv
 import json
 import os
+import re
 
 from ros_helpers import ROOT, wait_until
 
@@ -31,10 +32,14 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
         assert 1 <= int(r["pushes"]) <= 5
     assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
     assert "b3Warning" not in demo.log() and "pybullet build time" not in demo.log()
-    assert "b3Warning" in (out / "logs" / "render.log").read_text()
     assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
     log = demo.log()
     assert "collecting 20 random pushes" in log and "done in" in log
+    # progress: the collection's done/total with rate (collect.sh's lines, every 10 s) and one
+    # line per push of every planning run (push k of the budget, cost, sigma-hat)
+    assert re.search(r"\d+/20 pushes, [\d.]+/min", log), log[-3000:]
+    assert re.search(r"push 1/5: cost [\d.]+, predicted sigma-hat [\d.]+ mm", log), log[-3000:]
+    assert "argv[0]" not in log
 
 
 def test_demo_in_the_planar_world(launch, tmp_path):
@@ -49,6 +54,8 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     for r in rows:
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
     assert "planar world" in demo.log()
+    for noise in ("b3Warning", "pybullet build time", "argv[0]"):
+        assert noise not in demo.log(), noise
     assert not (out / "baxter_pushing.png").exists()
     # step 5: the three planners across the zone, the figure and the one-line summary
     runs = json.loads((out / "aversion.json").read_text())
