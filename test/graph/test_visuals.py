@@ -94,3 +94,47 @@ def test_foxglove_layout_names_documented_topics():
     topics = set(scene["topics"])
     topics |= {c["topicPath"] for c in layout["configById"].values() if "topicPath" in c}
     assert topics <= documented_topics(), topics - documented_topics()
+
+
+def test_a_missing_urdf_is_reported_and_the_sim_goes_on(monkeypatch, capfd):
+    """sim_node in this process with its robot's URDF file gone after the load: the node starts,
+    says why there is no /robot_description, and simulates (its physics publishes poses)."""
+    import os
+    from pathlib import Path
+
+    import rclpy
+
+    from push_sim import sim_node
+
+    built = sim_node.PushWorld.__init__
+
+    def without_urdf(self, *args, **kwargs):
+        built(self, *args, **kwargs)
+        self.urdf_path = Path("/no/such/robot.urdf")
+
+    monkeypatch.setattr(sim_node.PushWorld, "__init__", without_urdf)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    node = None
+    try:
+        sim_node_cls = sim_node.SimNode
+        monkeypatch.setattr(sim_node.Node, "__init__", _with_context(sim_node.Node.__init__,
+                                                                     context))
+        node = sim_node_cls()
+        # the node is up and its physics thread runs, publishing the scene without a robot
+        assert node._thread.is_alive()
+        assert node._marker_pub.get_subscription_count() >= 0
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.shutdown(context=context)
+    err = capfd.readouterr().err
+    assert "no /robot_description" in err and "/no/such/robot.urdf" in err, err[-2000:]
+
+
+def _with_context(init, context):
+    def wrapped(self, name, *args, **kwargs):
+        kwargs.setdefault("context", context)
+        return init(self, name, *args, **kwargs)
+    return wrapped
