@@ -6,9 +6,9 @@ Starts sim_node and executor_node (the planar world, as fast as it runs), model_
 an untrained E-MDN of the paper's size (M = 10, 3 x 20; its weights do not change the cost of a
 call) and, one after the other, mppi_node with each model source:
 
+* ``file``: the planner's own ``model_path`` (the in-process reference inside the node);
 * ``mirror`` (the default): model_server's file loaded in-process by the planner;
-* ``service``: every one of the T (L + 1) model calls per step over ``/forward_model/predict``;
-* ``file``: the planner's own ``model_path`` (the in-process reference inside the node).
+* ``service``: every one of the T (L + 1) model calls per step over ``/forward_model/predict``.
 
 Each planner pushes the box ``--pushes`` times towards a far goal; the step time is
 PlannerStatus.plan_time of every push after the first (median). The same step is also timed in
@@ -39,7 +39,7 @@ from push_planner.runs.launching import Launcher, exit_on_sigterm
 START, GOAL = (-0.30, 0.0, 0.0), (0.40, 0.30, 0.0)  # planar world; far: never reached
 SETTINGS = {"paper N=150 T=2 L=20": {"num_samples": 150, "horizon": 2, "decay_steps": 20},
             "N=1000 T=10 L=20": {"num_samples": 1000, "horizon": 10, "decay_steps": 20}}
-SOURCES = ("mirror", "service", "file")
+SOURCES = ("file", "mirror", "service")
 
 
 def in_process_step(path: str, params: dict) -> float:
@@ -98,6 +98,11 @@ def main(argv=None) -> int:
         launcher.start("model_server", params={"model_path": path, "stats_period": 0.0})
         with EpisodeClient("bench_graph_planning") as client:
             client.pose(timeout=120.0)
+            # every node up (model_server has loaded torch and the file) before the first planner
+            from push_interfaces.srv import PredictPush
+            if not client.node.create_client(PredictPush, "/forward_model/predict") \
+                    .wait_for_service(timeout_sec=120.0):
+                raise RuntimeError("model_server did not come up")
             for label in args.settings:
                 params = SETTINGS[label]
                 ref = refs[label]

@@ -128,12 +128,13 @@ class SimSettings:
                                 "redrawn, friction jitter, contact noise); false = deterministic "
                                 "world.")
     gui: bool = setting(False, "Open pybullet's GUI instead of running headless (DIRECT).")
-    pose_rate: float = setting(50.0, "Rate of /box/pose and /joint_states in simulated time (Hz).",
-                               lo=1.0, hi=240.0)
+    pose_rate: float = setting(50.0, "Rate of /box/pose and /joint_states in simulated time "
+                                     "(Hz); faster than real time, at most this in wall time "
+                                     "too.", lo=1.0, hi=240.0)
     clock_rate: float = setting(100.0, "Rate of /clock in simulated time (Hz).", lo=1.0, hi=240.0)
     marker_rate: float = setting(5.0, "Rate of /sim/markers (the scene, the box and the goal) "
-                                      "and of /tf in simulated time (Hz); 0: neither, and no "
-                                      "/robot_description.", lo=0.0, hi=240.0)
+                                      "and of /tf in wall time (Hz, for viewers); 0: neither, "
+                                      "and no /robot_description.", lo=0.0, hi=240.0)
 
 
 # What may change while the node runs; every other parameter is read once, at start-up.
@@ -191,6 +192,7 @@ class SimNode(Node):
         self._running = True
         self._next_pose = 0.0
         self._next_clock = 0.0
+        self._wall_pose = self._wall_clock = 0.0  # monotonic time before which none is sent
         self._box_on_table: Optional[bool] = None
         self._pace_reset()
         # Come to rest before the first message (publishing nothing meanwhile): every pose
@@ -262,29 +264,41 @@ class SimNode(Node):
         return int(round(self._ticks() * self.world.config.time_step * 1e9))
 
     def _publish(self, force: bool = False) -> Optional[TimeMsg]:
-        """Publish what is due at the current simulated time; returns the pose stamp if sent."""
+        """Publish what is due at the current simulated time; returns the pose stamp if sent.
+
+        Each stream is sent when it is due in simulated time and, faster than real time
+        (real_time_factor 0 or above 1), no more often than its rate in wall time as well: a
+        reader cannot use more, and publishing every simulated period slowed the physics of a
+        push through the nodes by about a third (bench/bench_sim.py). ``force`` sends all."""
         t = self._now()
+        wall = time.monotonic()
         stamp = None
         eps = 1e-9
         clock_period = 1.0 / self.settings.clock_rate
         pose_period = 1.0 / self.settings.pose_rate
-        if force or t + eps >= self._next_clock:
+        if force or (t + eps >= self._next_clock and wall >= self._wall_clock):
             stamp = time_msg(self._stamp_ns())
             self._clock_pub.publish(Clock(clock=stamp))
             self._next_clock = max(self._next_clock + clock_period, t) if not force \
                 else t + clock_period
+            self._wall_clock = wall + clock_period
         sent = None
-        if force or t + eps >= self._next_pose:
+        if force or (t + eps >= self._next_pose and wall >= self._wall_pose):
             stamp = stamp or time_msg(self._stamp_ns())
             self._publish_pose(stamp)
             self._publish_joints(stamp)
             self._next_pose = max(self._next_pose + pose_period, t) if not force \
                 else t + pose_period
+            self._wall_pose = wall + pose_period
             sent = stamp
+            self._check_on_table()  # with every pose sent (and every forced one)
         rate = self.settings.marker_rate
-        if rate > 0 and (force or t + eps >= self._next_marker):
+        if rate > 0 and (force or wall >= self._next_marker):  # for people: wall time
             self._publish_visuals(stamp or time_msg(self._stamp_ns()))
-            self._next_marker = max(self._next_marker + 1.0 / rate, t)
+            self._next_marker = wall + 1.0 / rate
+        return sent
+
+    def _check_on_table(self) -> None:
         on_table = self.world.box_on_table()
         if on_table != self._box_on_table:
             if self._box_on_table is not None and not on_table:
@@ -293,13 +307,12 @@ class SimNode(Node):
                                         f"{np.round(pos, 3).tolist()}; /sim/reset_box puts it back")
             self._box_on_table = on_table
             self._on_table_pub.publish(Bool(data=on_table))
-        return sent
 
     # --- what RViz and Foxglove show (push_sim.visuals) ------------------------------------
     def _init_visuals(self) -> None:
         self._planner_goal = None
         self._planner_sigma: Optional[float] = None
-        self._next_marker = 0.0
+        self._next_marker = 0.0  # monotonic time of the next /sim/markers
         self._tf_pub = None
         if self.settings.marker_rate <= 0:
             return
