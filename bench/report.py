@@ -82,11 +82,16 @@ def section_sim(d) -> list[str]:
            f"| real-time factor while pushing (world alone) | {_med(w['rtf']):.1f} |"]
     if "ros" in d:
         r = d["ros"]
+        alone = _med(w['plan_s']) + _med(w['run_s'])
+        ratio = _med(r['push_wall_s']) / alone
         out += [f"| one push, command to result through sim_node + executor_node (wall) | "
                 f"{_med(r['push_wall_s']):.2f} s |",
+                f"| the same push in the world alone (IK + physics) | {alone:.2f} s |",
+                f"| through the nodes / world alone (issue 15: <= 1.5x) | {ratio:.2f}x: "
+                f"{_verdict(ratio <= 1.5)} |",
                 f"| real-time factor through the nodes | {_med(r['rtf']):.1f} |",
                 f"| start-up until serving | {r['startup_s']:.1f} s |"]
-    return out + ["", "No target in the issue; the numbers are reported."]
+    return out + ["", "Both halves ran in the same bench run, one after the other."]
 
 
 def section_collect(rows) -> list[str]:
@@ -214,7 +219,8 @@ def section_graph_planning(d) -> list[str]:
     out = ["## The MPPI control step through the graph (`bench/bench_graph_planning.py`)", "",
            f"mppi_node on the planar world's sim_node and executor_node, model_server serving "
            f"{d['model']}; median PlannerStatus.plan_time over {d['pushes']} pushes (the first "
-           "left out), against MPPI.step on the same file in the bench process, same run.", "",
+           "left out), against MPPI.step on the same file in the bench process before the graph "
+           "started (nothing else running), same run.", "",
            "| setting | planner | median step | ratio to in-process | target (issue 15) |",
            "|---|---|---|---|---|"]
     for label, row in d["rows"].items():
