@@ -22,6 +22,7 @@ written to a temporary name in the same folder and renamed (atomic on POSIX).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import pickle
@@ -55,6 +56,18 @@ def _model_classes() -> dict:
 def model_types() -> tuple:
     """The type names a model file may carry."""
     return tuple(_model_classes())
+
+
+def sha256_of(path) -> str:
+    """SHA-256 (hex) of a file, or of every file under a folder in sorted order (a bag)."""
+    path = Path(path)
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
 
 
 def save_model(model: ForwardModel, path, metadata: Optional[dict] = None) -> Path:

@@ -13,7 +13,6 @@ atomically when it loaded; a bad file is refused with the reason and the old mod
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import threading
@@ -32,7 +31,7 @@ from push_common.runtime import run_node
 from push_common.settings import setting
 from push_interfaces.srv import PredictPush
 from push_models.base import set_torch_threads
-from push_models.io import load_forward_model
+from push_models.io import load_forward_model, sha256_of
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 
 
@@ -103,8 +102,7 @@ class ModelServer(Node):
         finds another digest knows a newer file is there); a built-in name as it is, no hash."""
         if os.path.exists(path):
             path = os.path.abspath(path)
-            with open(path, "rb") as f:
-                digest = hashlib.sha256(f.read()).hexdigest()
+            digest = sha256_of(path)
         else:
             digest = ""
         return path, digest, load_forward_model(path)

@@ -15,7 +15,6 @@ their SHA-256, the counts, the calibration and the metrics.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import logging
 import math
@@ -34,16 +33,6 @@ SPLIT = (0.8, 0.1, 0.1)
 
 class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    for f in files:
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()
 
 
 def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
@@ -73,8 +62,9 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
         test, held_out = Transitions.concat([val, test]), "validation+test"
         if len(test) < 2:
             test, held_out = train, "training (too few transitions to hold any out)"
+    from push_models.io import sha256_of  # torch-heavy: after the cheap checks
     info = {
-        "bags": [{"path": str(Path(b).resolve()), "sha256": _sha256(Path(b))}
+        "bags": [{"path": str(Path(b).resolve()), "sha256": sha256_of(b)}
                  for b in bags if Path(b).exists()],
         "left_out": report.left_out,
         "transitions": len(data), "lesioned": removed, "lesion_regions": [list(r) for r in

@@ -7,7 +7,6 @@ thread for this reason).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import threading
 
@@ -126,7 +125,6 @@ class ModelMirror:
         self.model = None          # the mirrored model, None until one loaded
         self.announced: dict = {}  # the info of ``model``
         self.error = ""            # why the last announcement was not taken ("" when it was)
-        self.loads = 0
         self.info_topic = info_topic
         node.create_subscription(String, info_topic, self._on_info, LATCHED,
                                  callback_group=callback_group)
@@ -136,10 +134,8 @@ class ModelMirror:
             info = json.loads(msg.data)
             if not isinstance(info, dict):
                 raise ValueError("not a JSON object")
-        except ValueError as exc:
-            with self._lock:
-                self.error = f"unreadable {self.info_topic}: {exc}"
-            return
+        except ValueError as exc:  # reported by poll as an announcement of no model
+            info = {"loaded": False, "error": f"unreadable {self.info_topic}: {exc}"}
         with self._lock:
             self._pending = info
 
@@ -161,8 +157,8 @@ class ModelMirror:
         path, digest = str(info["model_path"]), str(info.get("sha256") or "")
         try:
             if digest:
-                with open(path, "rb") as f:
-                    found = hashlib.sha256(f.read()).hexdigest()
+                from push_models.io import sha256_of  # torch-heavy, as in_process_model
+                found = sha256_of(path)
                 if found != digest:
                     raise ValueError(f"its SHA-256 is {found[:12]}, model_server loaded "
                                      f"{digest[:12]} (replaced since; a newer announcement "
@@ -173,7 +169,6 @@ class ModelMirror:
                           f"{self.describe() or 'no model'}")
             return False, self.error
         self.model, self.announced, self.error = model, info, ""
-        self.loads += 1
         return True, f"mirroring {self.describe()}"
 
     def describe(self) -> str:

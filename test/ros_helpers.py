@@ -68,7 +68,6 @@ class Collector:
     def __init__(self, node: Node, msg_type, topic: str, qos):
         self.messages: list = []
         self._cond = threading.Condition()
-        self._node = node
         self.subscription = node.create_subscription(msg_type, topic, self._on_msg, qos)
 
     def _on_msg(self, msg):
@@ -104,13 +103,6 @@ class Collector:
             return False
 
         return found[0] if self.wait_for(check, timeout) else None
-
-    def hears(self, node_name: str) -> bool:
-        """Node ``node_name`` publishes this topic and our subscription has matched every
-        publisher of it (a message sent before the match is not received)."""
-        infos = self._node.get_publishers_info_by_topic(self.subscription.topic_name)
-        return (any(i.node_name == node_name for i in infos)
-                and self.subscription.get_publisher_count() >= len(infos))
 
     def __len__(self):
         with self._cond:

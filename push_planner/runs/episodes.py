@@ -56,7 +56,6 @@ class Episode:
     rollouts: list = field(default_factory=list)   # [N, T + 1, 3] before each push
     uncertainty: list = field(default_factory=list)  # predicted sigma-hat per push sent
     plan_times: list = field(default_factory=list)   # seconds each push took to plan
-    models: list = field(default_factory=list)       # PlannerStatus.model of each push sent
     final_phase: str = ""
     message: str = ""
     wall_time: float = 0.0
@@ -303,6 +302,5 @@ class EpisodeClient(BackgroundNode):
         pushing = [m for m in statuses if m.phase == PlannerStatus.PHASE_PUSHING]
         return Episode(start=start_pose, goal=goal, poses=np.array(poses), results=results,
                        rollouts=rollouts, uncertainty=[m.last_uncertainty for m in pushing],
-                       plan_times=[m.plan_time for m in pushing],
-                       models=[m.model for m in pushing], final_phase=final.phase,
+                       plan_times=[m.plan_time for m in pushing], final_phase=final.phase,
                        message=final.message, wall_time=time.monotonic() - t0)
