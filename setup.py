@@ -33,6 +33,7 @@ setup(
         ("share/" + package_name + "/msg_docs", glob("msg_docs/*.md")),
         ("share/" + package_name + "/scripts", glob("scripts/*.sh") + glob("scripts/*.py")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config/dds", glob("config/dds/*.xml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/rviz", glob("rviz/*")),
     ],

@@ -32,5 +32,8 @@ esac
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Fast DDS: a service answers a client whose response reader is still being discovered instead
+# of dropping the answer after 100 ms (config/dds/fastdds_profiles.xml says why).
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_push_root/config/dds/fastdds_profiles.xml}"
 export PYTHONUNBUFFERED=1
 unset _push_root

@@ -18,6 +18,10 @@ else:
     domain = 1 + os.getpid() % 100
     os.environ["ROS_DOMAIN_ID"] = str(domain if domain != 42 else 43)
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
+# The project's Fast DDS profile (as scripts/env.sh sets it): services wait for a new client's
+# response reader instead of dropping the answer.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                      str(ROOT / "config" / "dds" / "fastdds_profiles.xml"))
 
 
 def pytest_addoption(parser):

@@ -50,16 +50,34 @@ class GraphClient(BackgroundNode):
     def client(self, srv_type, name: str):
         return self.node.create_client(srv_type, name)
 
-    def call(self, client, request, timeout: float = 10.0):
-        """Call a service and wait for the answer; raises TimeoutError."""
+    def call(self, client, request, timeout: float = 10.0, resend_every: float | None = None):
+        """Call a service and wait for the answer; raises TimeoutError.
+
+        ``resend_every``: for queries that may be asked twice (list or get parameters), send the
+        request again when no answer came in that many seconds, and take whichever answer comes
+        first. An answer can be lost while a new node's response writer has not yet matched this
+        client (config/dds/fastdds_profiles.xml gives that match 5 s, not forever).
+        """
         if not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"service {client.srv_name} not available after {timeout} s")
-        future = client.call_async(request)
         done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise TimeoutError(f"no answer from {client.srv_name} within {timeout} s")
-        return future.result()
+        deadline = time.monotonic() + timeout
+        futures = []
+        while True:
+            futures.append(client.call_async(request))
+            futures[-1].add_done_callback(lambda _f: done.set())
+            left = deadline - time.monotonic()
+            wait = left if resend_every is None else min(left, resend_every)
+            if done.wait(max(wait, 0.0)) or time.monotonic() >= deadline:
+                break
+        answered = [f for f in futures if f.done()]
+        for f in futures:
+            if not f.done():
+                client.remove_pending_request(f)
+        if not answered:
+            raise TimeoutError(f"no answer from {client.srv_name} within {timeout} s"
+                               f" ({len(futures)} request(s) sent)")
+        return answered[0].result()
 
 
 class Collector:

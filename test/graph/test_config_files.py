@@ -31,12 +31,13 @@ def check_node_takes_file(launch, graph, exe: str, path, section: dict, status=N
     lister = graph.client(ListParameters, f"/{exe}/list_parameters")
     assert wait_until(lambda: lister.service_is_ready() or not proc.alive(), 30.0), proc.log()
     assert proc.alive(), proc.log()
-    declared = set(graph.call(lister, ListParameters.Request(), 30.0).result.names)
+    answer = graph.call(lister, ListParameters.Request(), 30.0, resend_every=5.0)
+    declared = set(answer.result.names)
     unknown = set(section) - declared
     assert not unknown, f"{path.name}: {exe} declares no {sorted(unknown)}"
     getter = graph.client(GetParameters, f"/{exe}/get_parameters")
     names = sorted(section)
-    values = graph.call(getter, GetParameters.Request(names=names), 30.0).values
+    values = graph.call(getter, GetParameters.Request(names=names), 30.0, resend_every=5.0).values
     for name, value in zip(names, values):
         back = parameter_value_to_python(value)
         assert _same(section[name], back), f"{path.name}: {exe}.{name} = {back!r}"

@@ -94,7 +94,8 @@ def test_every_parameter_a_launch_file_sets_is_declared_by_its_node(launch, grap
         lister = graph.client(ListParameters, f"/{name}/list_parameters")
         assert wait_until(lambda c=lister, p=proc: c.service_is_ready() or not p.alive(), 60.0), \
             proc.log()[-2000:]
-        declared = set(graph.call(lister, ListParameters.Request(), 30.0).result.names)
+        answer = graph.call(lister, ListParameters.Request(), 30.0, resend_every=5.0)
+        declared = set(answer.result.names)
         assert params <= declared, f"{name} declares no {sorted(params - declared)}"
         assert proc.stop() in (0, 130), proc.log()[-2000:]  # 130: a collection interrupted
 
