@@ -40,6 +40,11 @@ Sweep (``--sweep``): ms per control step of :class:`MPPI` on an N x T grid (``--
 ``--sweep-t``; the paper's N=150, T=2 and N=1000, T=10 among the defaults; L = 20), interleaved
 with the model's floor: where the planner's own arithmetic costs, against its model calls.
 
+Device (``--device cuda``): ms per control step of :class:`MPPI` with the E-MDN on the GPU at
+N=150/T=2, N=1000/T=10 and N=4000/T=20 (L = 20), beside the same step on the CPU and the GPU
+model's floor, timed with a CUDA synchronisation after every step. Target: N=4000, T=20, L=20
+within 50 ms per control step. Without a usable GPU it says so and prints "not measured".
+
 Hook for other transports: :func:`bench_setting` takes any ``predict(states [N, 3], actions
 [N, 3]) -> (mean [N, 3], uncertainty [N])`` callable, e.g. a client of the model service, and
 returns the same row; ``main(extra_predicts={"service": fn})`` adds a column of our step time
@@ -68,6 +73,9 @@ SETTINGS = ((150, 2, 20), (1000, 10, 20), (4000, 20, 20))
 TARGET_PAPER_SPEEDUP = 3.0      # vs pytorch_mppi at (150, 2, 20)
 TARGET_LARGE_SPEEDUP = 1.5      # vs pytorch_mppi at (4000, 20, 20)
 TARGET_FLOOR_RATIO = 2.0        # ours / floor, at most
+#: (N, T, L) of the device table, and the GPU target at N=4000, T=20, L=20.
+DEVICE_SETTINGS = ((150, 2, 20), (1000, 10, 20), (4000, 20, 20))
+TARGET_GPU_MS = 50.0
 
 PredictFn = Callable[[torch.Tensor, torch.Tensor], tuple]
 
@@ -264,6 +272,62 @@ def sweep(predict: PredictFn, Ns: Sequence[int] = SWEEP_NS,
     return rows
 
 
+def bench_device(device_name: str, settings=DEVICE_SETTINGS, rounds: int = 0,
+                 stat: str = "median", floor_calls: int = 20) -> dict:
+    """ms per control step of :class:`MPPI` with an untrained paper-size E-MDN on
+    ``device_name`` and on the CPU, interleaved round by round, and the model's floor on the
+    device. Returns ``{"device": ..., "measured": bool, "note": ..., "rows": [...]}``; without
+    the device (push_models.base.resolve_device falls back) nothing is timed."""
+    from push_models.base import resolve_device
+
+    device, note = resolve_device(device_name)
+    if device.type == "cpu" and device_name != "cpu":
+        return {"device": device_name, "measured": False, "rows": [],
+                "note": f"{note}; GPU figures not measured"}
+    name = (torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu")
+
+    def sync():
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+
+    reduce = {"median": statistics.median, "min": min}[stat]
+    state, goal = np.array([0.0, 0.0, 0.0]), np.array([0.4, 0.2, 0.5])
+    rows = []
+    for N, T, L in settings:
+        cfg = MPPIConfig(num_samples=N, horizon=T, decay_steps=L, gamma=1.0)
+        on_device = MPPI(make_model("emdn"), cfg, device=device)
+        on_cpu = MPPI(make_model("emdn"), cfg, device="cpu")
+        lean = as_dynamics(make_model("emdn"), device)
+        g = torch.Generator().manual_seed(1)
+        s_rows = (torch.randn(N, 3, generator=g) * 0.2).to(device)
+        a_rows = torch.randn(N, 3, generator=g).to(device)
+
+        def floor_job(lean=lean, s_rows=s_rows, a_rows=a_rows):
+            with torch.inference_mode():
+                for _ in range(floor_calls):
+                    lean(s_rows, a_rows)
+
+        jobs = {"device": lambda c=on_device: c.step(state, goal),
+                "cpu": lambda c=on_cpu: c.step(state, goal), "floor": floor_job}
+        n_rounds = rounds or (30 if N * T <= 2000 else 10)
+        times = {k: [] for k in jobs}
+        for k in range(n_rounds + 1):
+            for key, job in jobs.items():
+                sync()
+                t0 = time.perf_counter()
+                job()
+                sync()
+                if k:  # round 0 warms up (CUDA context, kernels, caches)
+                    times[key].append(time.perf_counter() - t0)
+        row = {key: reduce(v) * 1e3 for key, v in times.items()}
+        row["floor"] *= T * (L + 1) / floor_calls
+        row.update(N=N, T=T, L=L, speedup=row["cpu"] / row["device"])
+        rows.append(row)
+        LOG.info("%5d %3d %3d | %10.2f | %10.2f | %9.2f | %6.2fx", N, T, L, row["device"],
+                 row["floor"], row["cpu"], row["speedup"])
+    return {"device": str(device), "name": name, "measured": True, "note": note, "rows": rows}
+
+
 def _fmt_ms(s: float) -> str:
     return f"{s * 1e3:8.2f}"
 
@@ -296,10 +360,16 @@ def main(argv: Optional[Sequence[str]] = None,
                    help="comma list of N for --sweep")
     p.add_argument("--sweep-t", default=",".join(map(str, SWEEP_TS)),
                    help="comma list of T for --sweep")
+    p.add_argument("--device", default="",
+                   help="instead of the table: MPPI with the E-MDN on this device ('cuda') at "
+                        "N=150/T=2, 1000/T=10, 4000/T=20 (L = 20) beside the CPU; target "
+                        f"N=4000 T=20 <= {TARGET_GPU_MS:g} ms; 'not measured' without a GPU")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.device:
+        return _main_device(args)
     if args.sweep:
         LOG.info("sweep: model %s, %d intra-op thread(s), %s %s time per control step",
                  args.model, torch.get_num_threads(), args.stat, args.clock)
@@ -393,6 +463,37 @@ def main(argv: Optional[Sequence[str]] = None,
                        "rows": rows, "verdicts": [{"target": t, "ok": ok, "value": v}
                                                   for t, ok, v in verdicts]}, fh, indent=2)
     return 0 if all(ok for _, ok, _ in verdicts if ok is not None) else 1
+
+
+def _main_device(args) -> int:
+    """``--device``: the device table and its target; 0 when met or not measured."""
+    from push_models.base import check_device_name
+
+    check_device_name(args.device)
+    LOG.info("device %s: MPPI step with an untrained E-MDN (M=10, 3 x 20), L = 20, %s of "
+             "interleaved rounds, CUDA synchronised; torch %s, %d CPU thread(s)", args.device,
+             args.stat, torch.__version__, torch.get_num_threads())
+    LOG.info("%5s %3s %3s | %10s | %10s | %9s | %7s", "N", "T", "L", "device ms", "floor ms",
+             "cpu ms", "cpu/dev")
+    out = bench_device(args.device, rounds=args.rounds, stat=args.stat)
+    ok = True
+    if not out["measured"]:
+        LOG.info("%s", out["note"])
+        LOG.info("target N=4000 T=20 L=20 <= %g ms on the GPU: not measured", TARGET_GPU_MS)
+    else:
+        LOG.info("on %s (%s)%s", out["device"], out["name"],
+                 f"; {out['note']}" if out["note"] else "")
+        big = [r for r in out["rows"] if (r["N"], r["T"], r["L"]) == (4000, 20, 20)]
+        if big and out["device"] != "cpu":
+            ok = big[0]["device"] <= TARGET_GPU_MS
+            LOG.info("target N=4000 T=20 L=20 <= %g ms on the GPU: %.2f ms  %s",
+                     TARGET_GPU_MS, big[0]["device"], "ok" if ok else "MISS")
+        out["target_ok"] = ok
+    if args.json:
+        import json
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+    return 0 if ok else 1
 
 
 def _pytorch_mppi_version() -> str:

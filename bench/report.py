@@ -259,10 +259,31 @@ def section_mppi(d) -> list[str]:
     return out
 
 
+def section_mppi_device(d) -> list[str]:
+    out = ["## MPPI on a GPU (`bench/bench_mppi.py --device cuda`)", ""]
+    if not d["measured"]:
+        return out + [f"Not measured: {d['note']}.", "",
+                      "| setting | GPU step | target (issue 15) |", "|---|---|---|",
+                      "| N=4000, T=20, L=20 | not measured | <= 50 ms: not measured |"]
+    out += [f"MPPI.step with an untrained E-MDN (M=10, 3x20) on {d['device']} ({d['name']}) "
+            "beside the same step on the CPU, interleaved, CUDA synchronised; the floor is the "
+            "GPU model's T (L + 1) calls alone.", "",
+            "| N | T | L | GPU step ms | GPU floor ms | CPU step ms | CPU / GPU | target |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        goal = ""
+        if (r["N"], r["T"], r["L"]) == (4000, 20, 20):
+            goal = f"<= 50 ms: {_verdict(r['device'] <= 50.0)}"
+        out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['device']:.2f} | {r['floor']:.2f} | "
+                   f"{r['cpu']:.2f} | {r['speedup']:.2f}x | {goal} |")
+    return out
+
+
 SECTIONS = (("sim", section_sim), ("collect", section_collect), ("zones", section_zones),
             ("models", section_models), ("box2d", section_box2d),
             ("world_models", section_world_models), ("service", section_service),
-            ("graph_planning", section_graph_planning), ("mppi", section_mppi))
+            ("graph_planning", section_graph_planning), ("mppi", section_mppi),
+            ("mppi_device", section_mppi_device))
 
 
 def main(argv=None) -> int:

@@ -9,7 +9,8 @@
 # models (bench_models: E-MDN training at the paper's setting, GP, predict latency, physics), the
 # Box2D baseline (bench_box2d), the models in the world with zones (bench_world_models), the
 # PredictPush service (bench_service), the control step through the graph (bench_graph_planning)
-# and MPPI against pytorch_mppi (bench_mppi). A benchmark that fails is named with its log; the others
+# MPPI against pytorch_mppi (bench_mppi) and MPPI on a GPU (bench_mppi --device cuda: "not
+# measured" without one). A benchmark that fails is named with its log; the others
 # still run, RESULTS.md says which failed, and the exit status is 1.
 # e.g. bench/run_all.sh --quick     (a smoke run)
 set -uo pipefail
@@ -69,6 +70,8 @@ run graph_planning python bench/bench_graph_planning.py "${GRAPH[@]}" \
 # bench_mppi exits 1 when a target is missed: the JSON says which, so that is no failure here
 run mppi bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ "${MPPI[@]}" \
   --json "$OUT/mppi.json"
+run mppi_device bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ \
+  --device cuda --json "$OUT/mppi_device.json"
 python - "$OUT/loadavg.json" <<'PY'
 import json, os, sys
 d = json.load(open(sys.argv[1])); d["after"] = os.getloadavg(); json.dump(d, open(sys.argv[1], "w"))

@@ -12,6 +12,8 @@ ARGUMENTS = {
     "model": ("box2d", "model file to serve first, or box2d / physics"),
     "config": ("experiment2", "parameter file config/<config>.yaml for the planners"),
     "optimise": ("false", "also run path_optimizer_node (Algorithm 2)"),
+    "device": ("cpu", "where model_server and mppi_node compute: cpu or cuda (without a GPU: "
+                      "the CPU, with a warning)"),
     "trained_model": ("results/launch/emdn.pt", "where trainer_node writes the model it trains"),
     "bag": ("results/launch/bag", "bag folder the recorder writes (must not exist)"),
 }
@@ -20,9 +22,10 @@ NODES = [
     {"executable": "executor_node", "parameters": {"world": "$world"}},
     {"executable": "recorder_node", "parameters": {"output": "$bag"}},
     {"executable": "model_server", "parameters": {"model_path": "$model",
-                                                  "model_required": True}},
+                                                  "model_required": True, "device": "$device"}},
     {"executable": "trainer_node", "parameters": {"output": "$trained_model"}},
-    {"executable": "mppi_node", "params_file": "config/$config.yaml"},
+    {"executable": "mppi_node", "params_file": "config/$config.yaml",
+     "parameters": {"device": "$device"}},
     {"executable": "path_optimizer_node", "params_file": "config/$config.yaml",
      "condition": "$optimise"},
 ]

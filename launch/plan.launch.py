@@ -4,6 +4,7 @@ a goal on /goal_pose (scripts/plan.sh --goal X Y THETA does both on the PyPI rou
 
   ros2 launch push_planner plan.launch.py model:=results/models/emdn.pt config:=experiment3
   ros2 launch push_planner plan.launch.py model:=box2d optimise:=true config:=experiment4
+  ros2 launch push_planner plan.launch.py model:=results/models/emdn.pt device:=cuda
 """
 ARGUMENTS = {
     "model": ("box2d", "model file to serve (push_train's), or box2d / physics"),
@@ -12,12 +13,14 @@ ARGUMENTS = {
     "model_source": ("mirror", "mppi_node's predictions: mirror (the served file, in-process) "
                                "or service"),
     "optimise": ("false", "also run path_optimizer_node (Algorithm 2)"),
+    "device": ("cpu", "where model_server and mppi_node compute: cpu or cuda (without a GPU: "
+                      "the CPU, with a warning)"),
 }
 NODES = [
     {"executable": "model_server", "parameters": {"model_path": "$model",
-                                                  "model_required": True}},
+                                                  "model_required": True, "device": "$device"}},
     {"executable": "mppi_node", "params_file": "config/$config.yaml",
-     "parameters": {"model_source": "$model_source"}},
+     "parameters": {"model_source": "$model_source", "device": "$device"}},
     {"executable": "path_optimizer_node", "params_file": "config/$config.yaml",
      "condition": "$optimise"},
 ]

@@ -18,12 +18,19 @@ scale [3] per dimension of the box-frame change (dx, dy, dtheta) fitted on held-
 Its predictions then multiply both parts of the box-frame variance, aleatoric and epistemic, by
 that scale (the mean is unchanged), so sigma, sigma_epistemic and the scalar uncertainty are
 all calibrated and ``sigma^2 = sigma_epistemic^2 + sigma_aleatoric^2`` still holds.
+
+Devices: a model runs where :attr:`ForwardModel.device` says. The E-MDN can be moved to a GPU
+(``supports_device``, :meth:`ForwardModel.to`); the GP, the Box2D and the pybullet models run on
+the CPU only. :func:`resolve_device` turns a requested ``"cpu"``, ``"cuda"`` or ``"cuda:N"`` into
+the device that is there (a CUDA request without a GPU falls back to the CPU, with the reason),
+and :func:`place_model` puts a model on it where the model can go.
 """
 from __future__ import annotations
 
 import abc
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -33,6 +40,49 @@ import torch
 from push_common.geometry import apply_delta_box, rotation
 
 DEFAULT_ANGLE_LENGTH_SCALE = 0.1  # m / rad
+#: What a device request may say (a ROS parameter's string).
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:[0-9]+)?")
+CPU = torch.device("cpu")
+
+
+def check_device_name(requested: str) -> str:
+    """``requested`` if it is 'cpu', 'cuda' or 'cuda:N'; ValueError otherwise."""
+    if not isinstance(requested, str) or not DEVICE_PATTERN.fullmatch(requested):
+        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {requested!r}")
+    return requested
+
+
+def resolve_device(requested) -> tuple[torch.device, str]:
+    """The device to run on for ``requested`` ('cpu', 'cuda', 'cuda:N' or a torch.device), and
+    why it is not the one requested ('' when it is). A CUDA request on a machine without a
+    usable GPU (or without that GPU) falls back to the CPU."""
+    if isinstance(requested, torch.device):
+        requested = str(requested)
+    check_device_name(requested)
+    device = torch.device(requested)
+    if device.type == "cpu":
+        return CPU, ""
+    if not torch.cuda.is_available():
+        return CPU, (f"device '{requested}' requested but no GPU is usable here "
+                     "(torch.cuda.is_available() is False): running on the CPU")
+    index = 0 if device.index is None else device.index
+    count = torch.cuda.device_count()
+    if index >= count:
+        return CPU, (f"device '{requested}' requested but this machine has {count} GPU(s): "
+                     "running on the CPU")
+    return torch.device("cuda", index), ""
+
+
+def place_model(model, requested) -> tuple[torch.device, str]:
+    """Put ``model`` on the device ``requested`` where it can go (:func:`resolve_device`):
+    (the device it now runs on, a warning or ''). A model that runs on the CPU only stays
+    there and says so."""
+    device, note = resolve_device(requested)
+    if device.type != "cpu" and not getattr(model, "supports_device", False):
+        kind = getattr(model, "model_type", type(model).__name__)
+        return CPU, f"the {kind} model runs on the CPU only ({device} requested)"
+    model.to(device)
+    return device, note
 
 
 @dataclass
@@ -171,10 +221,28 @@ class ForwardModel(abc.ABC):
             :class:`Prediction` of tensors with the dtype of ``states``.
         """
 
+    #: Whether :meth:`to` can move the model off the CPU (the E-MDN).
+    supports_device: bool = False
+
+    @property
+    def device(self) -> torch.device:
+        """Where the model computes; :meth:`predict` takes and returns tensors there."""
+        return CPU
+
+    def to(self, device) -> "ForwardModel":
+        """Move the model to ``device`` in place (as torch.nn.Module.to) and return it. Models
+        without ``supports_device`` run on the CPU only: any other device is a ValueError."""
+        if torch.device(device).type != "cpu":
+            raise ValueError(f"the {self.model_type} model runs on the CPU only, "
+                             f"not on {device}")
+        return self
+
     def predict_numpy(self, states, actions) -> Prediction:
         """:meth:`predict` for array-likes [N, 3]; returns float64 ndarrays."""
-        s = torch.as_tensor(np.asarray(states, dtype=np.float32).reshape(-1, 3))
-        a = torch.as_tensor(np.asarray(actions, dtype=np.float32).reshape(-1, 3))
+        s = torch.as_tensor(np.asarray(states, dtype=np.float32).reshape(-1, 3),
+                            device=self.device)
+        a = torch.as_tensor(np.asarray(actions, dtype=np.float32).reshape(-1, 3),
+                            device=self.device)
         with torch.no_grad():
             p = self.predict(s, a)
         return Prediction(*(t.detach().cpu().numpy().astype(np.float64)

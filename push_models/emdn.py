@@ -100,6 +100,7 @@ import numpy as np
 import torch
 
 from push_models.base import (
+    CPU,
     DEFAULT_ANGLE_LENGTH_SCALE,
     ForwardModel,
     Prediction,
@@ -206,6 +207,7 @@ class EnsembleMDN(ForwardModel):
 
     model_type = "emdn"
     supports_calibration = True
+    supports_device = True
 
     def __init__(self, config: Optional[EMDNConfig] = None,
                  generator: Optional[torch.Generator] = None):
@@ -225,6 +227,7 @@ class EnsembleMDN(ForwardModel):
         for fan_in, fan_out in zip(self.widths[:-1], self.widths[1:]):
             sizes += [M * fan_in * fan_out, M * fan_out]
         self.flat = torch.zeros(sum(sizes), dtype=torch.float32)
+        self._device = CPU
         self.weights, self.biases = self._views(self.flat)
         if generator is None:
             generator = torch.Generator().manual_seed(int(c.seed))
@@ -239,6 +242,29 @@ class EnsembleMDN(ForwardModel):
         self.y_mean = torch.zeros(N_OUTPUTS)
         self.y_std = torch.ones(N_OUTPUTS)
         self.refresh_inference()
+
+    # ------------------------------------------------------------------ device
+    @property
+    def device(self) -> torch.device:
+        return self._device
+
+    def to(self, device) -> "EnsembleMDN":
+        """Move the weights, the prior networks, the normalisation and the inference copies to
+        ``device`` (e.g. a GPU) in place; returns self. Predictions then take inputs on any
+        device, compute there and return tensors there. Training runs on the CPU (``fit``
+        moves the model there and back)."""
+        device = torch.device(device)
+        if device == self.device:
+            return self
+        self.flat = self.flat.to(device)
+        self._device = self.flat.device
+        self.weights, self.biases = self._views(self.flat)
+        if self.prior_flat is not None:
+            self.prior_flat = self.prior_flat.to(device)
+        self.x_mean, self.x_std, self.y_mean, self.y_std = (
+            t.to(device) for t in (self.x_mean, self.x_std, self.y_mean, self.y_std))
+        self.refresh_inference()
+        return self
 
     # ------------------------------------------------------------------ parameters
     def _views(self, flat: torch.Tensor):
@@ -278,8 +304,8 @@ class EnsembleMDN(ForwardModel):
 
     def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
         """Set input [6] and target [3] normalisation (mean, std > 0) and refresh caches."""
-        vals = [torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(-1).clone()
-                for v in (x_mean, x_std, y_mean, y_std)]
+        vals = [torch.as_tensor(np.asarray(torch.as_tensor(v).cpu(), dtype=np.float32))
+                .reshape(-1).clone() for v in (x_mean, x_std, y_mean, y_std)]
         for name, v, n in zip(("x_mean", "x_std", "y_mean", "y_std"), vals,
                               (N_INPUTS, N_INPUTS, N_OUTPUTS, N_OUTPUTS)):
             if v.numel() != n or not torch.isfinite(v).all():
@@ -287,7 +313,7 @@ class EnsembleMDN(ForwardModel):
         if (vals[1] <= 0).any() or (vals[3] <= 0).any():
             raise ValueError(f"std must be > 0, got x_std={vals[1].tolist()} "
                              f"y_std={vals[3].tolist()}")
-        self.x_mean, self.x_std, self.y_mean, self.y_std = vals
+        self.x_mean, self.x_std, self.y_mean, self.y_std = (v.to(self.device) for v in vals)
         self.refresh_inference()
 
     def refresh_inference(self) -> None:
@@ -335,11 +361,12 @@ class EnsembleMDN(ForwardModel):
             self._w_last, self._b_last = WL.contiguous(), bL.contiguous()
             self._sigma_floor = (c.min_sigma * self.y_std).view(3, 1).contiguous()
             L = float(self.angle_length_scale)
-            self._unc_weights = torch.tensor([[1.0, 1.0, L * L]])        # [1, 3]
-            self._inv_m = torch.tensor(1.0 / M)
+            dev = self.device
+            self._unc_weights = torch.tensor([[1.0, 1.0, L * L]], device=dev)   # [1, 3]
+            self._inv_m = torch.tensor(1.0 / M, device=dev)
             # member variances are averaged with weight 1/M, times the calibration if any
             self._var_w = self._inv_m if self.calibration is None else \
-                (self.calibration.float() / M).view(3, 1).contiguous()
+                (self.calibration.to(dev, torch.float32) / M).view(3, 1).contiguous()
         self._act_ = torch.Tensor.tanh_ if c.activation == "tanh" else torch.Tensor.relu_
 
     # ------------------------------------------------------------------ differentiable reference
@@ -405,7 +432,7 @@ class EnsembleMDN(ForwardModel):
         act_ = self._act_
         ones = self._ones.get(N)
         if ones is None:
-            ones = torch.ones(N, 1)
+            ones = torch.ones(N, 1, device=self.device)
             if len(self._ones) < 8:
                 self._ones[N] = ones
         # first layer of all members at once, bias folded in as a column: [M*H1, 7] @ [7, N]
@@ -437,7 +464,7 @@ class EnsembleMDN(ForwardModel):
         activations stay in cache (faster at N = 40 000 than one block: bench/bench_models.py).
         """
         N = states.shape[0]
-        if N > 2 * _CHUNK_ROWS:
+        if N > 2 * _CHUNK_ROWS and self.device.type == "cpu":
             out = torch.empty(3, 3, N)
             for i in range(0, N, _CHUNK_ROWS):
                 j = min(i + _CHUNK_ROWS, N)
@@ -453,6 +480,12 @@ class EnsembleMDN(ForwardModel):
         d = mu - mean
         epi = d.mul_(d).sum(0).mul_(var_w)
         return mean, var.sum(0).mul_(var_w).add_(epi), epi
+
+    def _input(self, rows: torch.Tensor) -> torch.Tensor:
+        """[N, 3] rows as float32 on the model's device (no copy when they are already)."""
+        if rows.device != self._device:
+            rows = rows.to(self._device)
+        return rows.float()
 
     def set_calibration(self, var_scale) -> None:
         """Multiply the ensemble's aleatoric and epistemic box-frame variances by ``var_scale``
@@ -470,7 +503,7 @@ class EnsembleMDN(ForwardModel):
         [3, N] tensors).
         """
         with torch.no_grad():
-            mean, var, epi = self._combine_t(states.float(), actions.float())
+            mean, var, epi = self._combine_t(self._input(states), self._input(actions))
             return mean.t(), var.t(), epi.t()
 
     def predict_mean_uncertainty(self, states: torch.Tensor, actions: torch.Tensor):
@@ -482,8 +515,8 @@ class EnsembleMDN(ForwardModel):
         xy covariance does not depend on the frame, so no world variances are formed).
         """
         with torch.no_grad():
-            st = states.float()
-            mean, var, _ = self._combine_t(st, actions.float())
+            st = self._input(states)
+            mean, var, _ = self._combine_t(st, self._input(actions))
             unc = torch.mm(self._unc_weights, var).sqrt_().view(-1)
             return _world_mean_t(st, mean)[0], unc
 
@@ -491,8 +524,8 @@ class EnsembleMDN(ForwardModel):
         """Next states and uncertainties (ForwardModel). states, actions [N, 3]."""
         check_predict_rows(states, actions)
         with torch.no_grad():
-            st = states.float()
-            mean, var, epi = self._combine_t(st, actions.float())
+            st = self._input(states)
+            mean, var, epi = self._combine_t(st, self._input(actions))
             nxt, c, s = _world_mean_t(st, mean)
             sig, sig_e = _world_var_t(c.mul_(c), s.mul_(s), torch.stack((var, epi))).sqrt_()
             unc = scalar_uncertainty(sig, self.angle_length_scale)
@@ -520,6 +553,8 @@ class EnsembleMDN(ForwardModel):
             ``train_seconds``, ``steps``.
         """
         X, Y = training_tensors(inputs, targets, np.float32)
+        device = self.device
+        self.to(CPU)  # training runs on the CPU (tiny tensors: per-op overhead dominates)
         if self.calibration is not None:
             _LOG.info("E-MDN fit: the calibration of the previous weights is removed")
             self.calibration = None
@@ -539,6 +574,7 @@ class EnsembleMDN(ForwardModel):
             history = EMDNTrainer(self).run(Xn, Yn, generator, progress)
         finally:
             torch.set_num_threads(old_threads)
+            self.to(device)
         history["train_seconds"] = time.perf_counter() - t0
         self.refresh_inference()
         return history
@@ -546,10 +582,11 @@ class EnsembleMDN(ForwardModel):
     # ------------------------------------------------------------------ persistence
     def state_for_save(self):
         """(config dict, tensors dict) for push_models.io."""
-        tensors = {"flat": self.flat.clone(), "x_mean": self.x_mean, "x_std": self.x_std,
-                   "y_mean": self.y_mean, "y_std": self.y_std}
+        tensors = {"flat": self.flat.cpu().clone(), "x_mean": self.x_mean.cpu(),
+                   "x_std": self.x_std.cpu(), "y_mean": self.y_mean.cpu(),
+                   "y_std": self.y_std.cpu()}
         if self.prior_flat is not None:
-            tensors["prior_flat"] = self.prior_flat.clone()
+            tensors["prior_flat"] = self.prior_flat.cpu().clone()
         return self.config.to_dict(), tensors
 
     @classmethod

@@ -30,7 +30,7 @@ from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node
 from push_common.settings import setting
 from push_interfaces.srv import PredictPush
-from push_models.base import set_torch_threads
+from push_models.base import place_model, resolve_device, set_torch_threads
 from push_models.io import load_forward_model, sha256_of
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 
@@ -51,6 +51,10 @@ class ServerSettings:
                                    "serving refusals until a good one is set (the launch files "
                                    "set it: a bad model argument stops the launch).",
                                    read_only=True)
+    device: str = setting("cpu", "Where the served model computes: 'cpu', or 'cuda' (the "
+                          "first GPU; without one, the CPU and a warning). Only the E-MDN moves "
+                          "to a GPU; the GP, Box2D and physics models stay on the CPU.",
+                          choices=("cpu", "cuda"), read_only=True)
 
 
 class ModelServer(Node):
@@ -72,6 +76,9 @@ class ModelServer(Node):
         self._stats_timer = None
 
         self._info_pub = self.create_publisher(String, "/forward_model/info", LATCHED)
+        self._device, note = resolve_device(self.settings.device)
+        if note:
+            self.get_logger().warning(f"device: {note}")
 
         path = self.settings.model_path
         if path:
@@ -95,17 +102,22 @@ class ModelServer(Node):
         self.get_logger().info("serving /forward_model/predict")
 
     # --- model management -----------------------------------------------------------------
-    @staticmethod
-    def _load(path: str) -> tuple:
+    def _load(self, path: str) -> tuple:
         """(announced path, SHA-256, model) of ``path``: a file is announced by its absolute path
         and hashed before it is loaded (a trainer replaces files atomically, so a mirror that
-        finds another digest knows a newer file is there); a built-in name as it is, no hash."""
+        finds another digest knows a newer file is there); a built-in name as it is, no hash.
+        The model is put on the server's device where it can go."""
         if os.path.exists(path):
             path = os.path.abspath(path)
             digest = sha256_of(path)
         else:
             digest = ""
-        return path, digest, load_forward_model(path)
+        model = load_forward_model(path)
+        device, note = place_model(model, self._device)
+        if note:
+            self.get_logger().info(note)
+        self.get_logger().info(f"{path} computes on {device}")
+        return path, digest, model
 
     def _use(self, path: str, digest: str, model) -> None:
         """Serve ``model`` (loaded from ``path``) from the next request on."""

@@ -25,6 +25,7 @@ DTYPES = ("float32", "float64")
 CONTACT_MODES = ("free", "centre")
 SCALINGS = ("mean", "sum")
 WEIGHTINGS = ("path", "cost_to_go")
+DEVICES = ("cpu", "cuda")
 MIN_DIRECTION_NORM = 1e-6
 MAX_SEED = 2**31 - 1
 
@@ -228,6 +229,10 @@ class MPPINodeSettings(ModelSettings):
                                     "announcement that the mirror follows.", read_only=True)
     publish_rollouts: bool = setting(True, "Publish /planner/rollouts markers.")
     max_rollout_markers: int = setting(60, "Most sampled rollouts drawn.", lo=1, hi=10000)
+    device: str = setting("cpu", "Where MPPI and its in-process model compute: 'cpu', or "
+                          "'cuda' (the first GPU; without one, the CPU and a warning). A "
+                          "CPU-only model (GP, Box2D, physics, the service) stays on the CPU and "
+                          "its rows are copied.", choices=DEVICES, read_only=True)
 
     def __post_init__(self):
         check_settings(self)

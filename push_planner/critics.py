@@ -67,12 +67,13 @@ class GoalCost(Critic):
 
     Args:
         q_diag: the diagonal of Q (x, y, theta), each >= 0.
-        dtype: the dtype of the states it will score (torch).
+        dtype, device: those of the states it will score (torch).
     Reads ``r.states`` [K, ..., 3] and ``r.goal`` [3] (torch).
     """
 
-    def __init__(self, q_diag: Sequence[float], dtype: torch.dtype = torch.float64):
-        self.q = torch.tensor(tuple(q_diag), dtype=dtype)
+    def __init__(self, q_diag: Sequence[float], dtype: torch.dtype = torch.float64,
+                 device: Optional[torch.device] = None):
+        self.q = torch.tensor(tuple(q_diag), dtype=dtype, device=device)
         self._scratch: Optional[torch.Tensor] = None  # the error buffer of __call__, reused
 
     def squared_error(self, r: Rollouts, out: Optional[torch.Tensor] = None) -> torch.Tensor:
@@ -99,12 +100,13 @@ class ActionCost(Critic):
 
     Args:
         r_diag: the diagonal of R (dir_x, dir_y, contact), each >= 0.
-        dtype: the dtype of the actions it will score (torch).
+        dtype, device: those of the actions it will score (torch).
     Reads ``r.actions`` [T, ..., 3] (torch).
     """
 
-    def __init__(self, r_diag: Sequence[float], dtype: torch.dtype = torch.float64):
-        self.r = torch.tensor(tuple(r_diag), dtype=dtype)
+    def __init__(self, r_diag: Sequence[float], dtype: torch.dtype = torch.float64,
+                 device: Optional[torch.device] = None):
+        self.r = torch.tensor(tuple(r_diag), dtype=dtype, device=device)
 
     def terms(self, r: Rollouts) -> torch.Tensor:
         return (r.actions * r.actions) @ self.r

@@ -81,6 +81,18 @@ Vectorisation
     without the Prediction dataclass and the per-dimension sigmas) it is used, otherwise
     ``predict`` and its ``mean`` and ``uncertainty`` fields. The arithmetic runs in torch only
     (a numpy backend for small N * T did not pay: bench/RESULTS.md, "Recorded measurements").
+
+Device
+    ``MPPI(..., device="cuda")`` keeps the buffers, the generator and the cost weights on that
+    device (push_models.base.resolve_device: without a GPU it falls back to the CPU and logs
+    why). A model that can move there (the E-MDN) is moved in place, as torch.nn.Module.to
+    would; a CPU-only model (GP, Box2D, physics, the model service) gets the rows copied to the
+    CPU and its answers copied back at every call, and a plain callable is given tensors on the
+    device and must answer there. The inputs and outputs of :meth:`step` and :meth:`plan` stay
+    numpy on the host. The same seed draws other numbers on a GPU than on the CPU, so plans
+    agree across devices in distribution, not number for number. With ``contact_mode
+    "centre"`` the through-centre contact is computed on the host (one copy each way per
+    iteration).
 """
 from __future__ import annotations
 
@@ -92,7 +104,7 @@ import numpy as np
 import torch
 
 from push_common.geometry import centre_contact
-from push_models.base import ForwardModel
+from push_models.base import ForwardModel, resolve_device
 from push_planner.config import GammaSchedule, MPPIConfig
 from push_planner.critics import ActionCost, Critic, GoalCost, Rollouts, UncertaintyCost, total_cost
 from push_planner.path_integral import path_integral_weights
@@ -106,12 +118,20 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 _TIE_BREAK = 1e-12
 
 
-def as_dynamics(model: Union[ForwardModel, DynamicsFn]) -> DynamicsFn:
+def as_dynamics(model: Union[ForwardModel, DynamicsFn],
+                device: Optional[torch.device] = None) -> DynamicsFn:
     """The planner's view of a model: ``(states [N, 3], actions [N, 3]) -> (mean, uncertainty)``.
 
     Uses ``model.predict_mean_uncertainty`` when it exists (the lean path), else ``predict``. A
-    plain callable is taken to be such a function already (e.g. a service client's).
+    plain callable is taken to be such a function already (e.g. a service client's). With
+    ``device`` (not the CPU), a ForwardModel is moved there if it can go, and otherwise its
+    rows go to the CPU and its answers come back (module docstring, "Device").
     """
+    if isinstance(model, ForwardModel) and device is not None and device != model.device:
+        if getattr(model, "supports_device", False):
+            model.to(device)
+        else:
+            return _across_devices(as_dynamics(model), model.device, device)
     lean = getattr(model, "predict_mean_uncertainty", None)
     if callable(lean):
         return lean
@@ -125,6 +145,15 @@ def as_dynamics(model: Union[ForwardModel, DynamicsFn]) -> DynamicsFn:
     raise TypeError(f"model must be a ForwardModel or a callable, got {type(model).__name__}")
 
 
+def _across_devices(dynamics: DynamicsFn, model_device: torch.device,
+                    device: torch.device) -> DynamicsFn:
+    """``dynamics`` of a model on ``model_device`` called with rows on ``device``."""
+    def call(states, actions):
+        mean, sig = dynamics(states.to(model_device), actions.to(model_device))
+        return mean.to(device), sig.to(device)
+    return call
+
+
 class MPPI:
     """The paper's Algorithm 1, vectorised over the N samples (module docstring).
 
@@ -135,6 +164,8 @@ class MPPI:
             seeded with ``config.seed``. Same generator state, same model: same actions.
         gamma_schedule: if given, gamma of push k is ``gamma_schedule(k)`` instead of
             ``config.gamma``.
+        device: where the planner computes: "cpu" (default), "cuda" or "cuda:N" (module
+            docstring, "Device"); :attr:`device` is where it does (the CPU without a GPU).
 
     After :meth:`step` (or :meth:`plan`) the last iteration's samples are available through
     :attr:`last_actions` [N, T, 3], :attr:`last_rollouts` [N, T + 1, 3], :attr:`last_costs` [N],
@@ -144,18 +175,25 @@ class MPPI:
 
     def __init__(self, model: Union[ForwardModel, DynamicsFn], config: Optional[MPPIConfig] = None,
                  *, generator: Optional[torch.Generator] = None,
-                 gamma_schedule: Optional[GammaSchedule] = None):
-        self._dynamics = as_dynamics(model)
+                 gamma_schedule: Optional[GammaSchedule] = None,
+                 device: Union[str, torch.device] = "cpu"):
+        self.device, self.device_note = resolve_device(device)
+        if self.device_note:
+            logger.warning("MPPI: %s", self.device_note)
+        self.set_model(model)
         if generator is not None and not isinstance(generator, torch.Generator):
             raise TypeError(f"generator must be a torch.Generator, got {type(generator).__name__}")
+        if generator is not None and torch.device(generator.device).type != self.device.type:
+            raise ValueError(f"the generator is on {generator.device}, the planner on "
+                             f"{self.device}")
         self.gamma_schedule = gamma_schedule
         self.push_count = 0
         self._excluded: Optional[torch.Tensor] = None
         self._config: Optional[MPPIConfig] = None
         self._u_seq: Optional[torch.Tensor] = None
         cfg = MPPIConfig() if config is None else config
-        self.generator = generator if generator is not None else torch.Generator().manual_seed(
-            0 if cfg.seed is None else int(cfg.seed))
+        self.generator = generator if generator is not None else torch.Generator(
+            self.device).manual_seed(0 if cfg.seed is None else int(cfg.seed))
         self.set_config(cfg)
 
     # -- configuration ------------------------------------------------------------------------
@@ -165,8 +203,13 @@ class MPPI:
 
     def set_model(self, model: Union[ForwardModel, DynamicsFn]) -> None:
         """Plan with ``model`` from the next step on; the warm start, the generator, the push
-        count and the excluded actions are kept (a hot swap changes nothing else)."""
-        self._dynamics = as_dynamics(model)
+        count and the excluded actions are kept (a hot swap changes nothing else). A model that
+        can move to :attr:`device` is moved there; :attr:`model_note` says when one cannot."""
+        self._dynamics = as_dynamics(model, self.device)
+        stays = (isinstance(model, ForwardModel) and model.device != self.device
+                 and not model.supports_device)
+        self.model_note = (f"the {model.model_type} model runs on the CPU only: its rows are "
+                           f"copied from and to {self.device} at every call" if stays else "")
 
     def set_config(self, config: MPPIConfig) -> None:
         """Adopt a new (validated) config; the action sequence (the warm start) is kept, cut or
@@ -176,26 +219,26 @@ class MPPI:
             raise TypeError(f"config must be an MPPIConfig, got {type(config).__name__}")
         config.validate()
         self._config = config
-        dt = _DTYPES[config.dtype]
+        dt, dev = _DTYPES[config.dtype], self.device
         T, N, L = config.horizon, config.num_samples, config.decay_steps
         with torch.inference_mode():
-            self._u_init = torch.tensor(config.u_init, dtype=dt)
+            self._u_init = torch.tensor(config.u_init, dtype=dt, device=dev)
             old = self._u_seq
             self._u_seq = self._u_init.repeat(T, 1)
             if old is not None:
                 k = min(T, old.shape[0])
                 self._u_seq[:k] = old[:k].to(dt)
-            self._goal_cost = GoalCost(config.q_diag, dt)
-            self._action_cost = (ActionCost(config.r_diag, dt)
+            self._goal_cost = GoalCost(config.q_diag, dt, dev)
+            self._action_cost = (ActionCost(config.r_diag, dt, dev)
                                  if any(v != 0.0 for v in config.r_diag) else None)
             self._scales = [float(e) * config.noise_scale for e in config.eta_schedule()]
             # Time-major layouts: every model call gets contiguous [N, 3] rows.
-            self._noise = torch.empty((L + 1, T, N, 3), dtype=dt)
-            self._v = torch.empty((T, N, 3), dtype=dt)
-            self._traj = torch.zeros((T + 1, N, 3), dtype=dt)
-            self._unc = torch.zeros((T, N), dtype=dt)
-            self._costs = torch.zeros(N, dtype=dt)
-            self._weights = torch.full((N,), 1.0 / N, dtype=dt)
+            self._noise = torch.empty((L + 1, T, N, 3), dtype=dt, device=dev)
+            self._v = torch.empty((T, N, 3), dtype=dt, device=dev)
+            self._traj = torch.zeros((T + 1, N, 3), dtype=dt, device=dev)
+            self._unc = torch.zeros((T, N), dtype=dt, device=dev)
+            self._costs = torch.zeros(N, dtype=dt, device=dev)
+            self._weights = torch.full((N,), 1.0 / N, dtype=dt, device=dev)
             if self._excluded is not None:
                 self._excluded = self._excluded.to(dt)
         self._dtype = dt
@@ -229,7 +272,7 @@ class MPPI:
     @property
     def action_sequence(self) -> np.ndarray:
         """[T, 3] the current nominal action sequence (a copy)."""
-        return self._u_seq.numpy().astype(np.float64)
+        return _host(self._u_seq)
 
     def current_gamma(self) -> float:
         """The gamma the next step uses (schedule at :attr:`push_count`, else config.gamma)."""
@@ -240,7 +283,8 @@ class MPPI:
     def exclude_action(self, action: Sequence[float]) -> None:
         """Give zero weight to samples whose first action is within ``exclusion_radius`` of
         ``action`` [3] (module docstring, "Excluded actions")."""
-        a = torch.as_tensor(np.asarray(action, dtype=float).reshape(-1), dtype=self._dtype)
+        a = torch.as_tensor(np.asarray(action, dtype=float).reshape(-1), dtype=self._dtype,
+                            device=self.device)
         if a.shape != (3,) or not torch.isfinite(a).all():
             raise ValueError(f"excluded action must be 3 finite numbers, got {action!r}")
         a = a.reshape(1, 3)
@@ -254,14 +298,14 @@ class MPPI:
         """[K, 3] the excluded actions (K may be 0)."""
         if self._excluded is None:
             return np.zeros((0, 3))
-        return self._excluded.numpy().astype(np.float64)
+        return _host(self._excluded)
 
     # -- control ------------------------------------------------------------------------------
     def _to_state(self, name, value) -> torch.Tensor:
         a = np.asarray(value, dtype=float).reshape(-1)
         if a.shape != (3,) or not np.isfinite(a).all():
             raise ValueError(f"{name} must be 3 finite numbers [x, y, theta], got {value!r}")
-        return torch.as_tensor(a, dtype=self._dtype)
+        return torch.as_tensor(a, dtype=self._dtype, device=self.device)
 
     def plan(self, state: Sequence[float], goal: Sequence[float]) -> np.ndarray:
         """Run the L + 1 iterations from ``state`` [3] towards ``goal`` [3] without shifting.
@@ -274,7 +318,7 @@ class MPPI:
             self._optimise(x0, g, self.current_gamma())
             self._last_state = x0
             self._last_plan = self._u_seq.clone()
-        return self._u_seq.numpy().astype(np.float64)
+        return _host(self._u_seq)
 
     def step(self, state: Sequence[float], goal: Sequence[float]) -> np.ndarray:
         """One control step: :meth:`plan`, take ``u[0]``, shift the sequence and append u_init.
@@ -291,7 +335,7 @@ class MPPI:
             self._u_seq[:-1] = self._u_seq[1:].clone()
             self._u_seq[-1] = self._u_init
         self.push_count += 1
-        return u0.numpy().astype(np.float64)
+        return _host(u0)
 
     def retract_push(self) -> None:
         """The push of the last :meth:`step` was not sent: it does not count on the gamma
@@ -314,8 +358,13 @@ class MPPI:
 
     def _centre_contact_(self, actions: torch.Tensor) -> None:
         """In place on [..., 3] with unit directions: contact := the through-centre one."""
-        flat = actions.numpy().reshape(-1, 3)
-        flat[:, 2] = centre_contact(flat[:, :2], self._config.box_half_extents)
+        if actions.device.type == "cpu":
+            flat = actions.numpy().reshape(-1, 3)
+            flat[:, 2] = centre_contact(flat[:, :2], self._config.box_half_extents)
+            return
+        flat = actions.view(-1, 3)
+        contact = centre_contact(flat[:, :2].cpu().numpy(), self._config.box_half_extents)
+        flat[:, 2].copy_(torch.from_numpy(contact))
 
     def _optimise(self, x0: torch.Tensor, goal: torch.Tensor, gamma: float) -> None:
         """The L + 1 iterations (module docstring); leaves the last iteration's samples,
@@ -365,27 +414,27 @@ class MPPI:
     @property
     def last_actions(self) -> np.ndarray:
         """[N, T, 3] the sampled (projected) actions of the last iteration."""
-        return self._v.numpy().transpose(1, 0, 2).astype(np.float64)
+        return _host(self._v).transpose(1, 0, 2)
 
     @property
     def last_rollouts(self) -> np.ndarray:
         """[N, T + 1, 3] the sampled rollouts of the last iteration (row 0 = the start state)."""
-        return self._traj.numpy().transpose(1, 0, 2).astype(np.float64)
+        return _host(self._traj).transpose(1, 0, 2)
 
     @property
     def last_uncertainty(self) -> np.ndarray:
         """[N, T] sigma-hat of every sampled transition of the last iteration."""
-        return self._unc.numpy().T.astype(np.float64)
+        return _host(self._unc).T
 
     @property
     def last_costs(self) -> np.ndarray:
         """[N] cost-to-go S of each sample of the last iteration (x_0's state cost included)."""
-        return self._costs.numpy().astype(np.float64) + self._c0
+        return _host(self._costs) + self._c0
 
     @property
     def last_weights(self) -> np.ndarray:
         """[N] the weights of the last iteration."""
-        return self._weights.numpy().astype(np.float64)
+        return _host(self._weights)
 
     def planned_rollout(self) -> tuple[np.ndarray, np.ndarray]:
         """The plan of the last step through the model: (states [T + 1, 3], sigma-hat [T]).
@@ -402,8 +451,7 @@ class MPPI:
                 x, s = self._dynamics(x, self._last_plan[t].view(1, 3))
                 states.append(x.reshape(1, 3))
                 sig.append(s.reshape(1))
-            return (torch.cat(states).numpy().astype(np.float64),
-                    torch.cat(sig).numpy().astype(np.float64))
+            return _host(torch.cat(states)), _host(torch.cat(sig))
 
     def chosen_uncertainty(self) -> float:
         """Predicted sigma-hat of the action the last :meth:`step` returned (one model call)."""
@@ -413,3 +461,7 @@ class MPPI:
             _, s = self._dynamics(self._last_state.view(1, 3), self._last_plan[0].view(1, 3))
             return float(s.reshape(-1)[0])
 
+
+def _host(t: torch.Tensor) -> np.ndarray:
+    """A float64 numpy copy of ``t`` (from whatever device it is on)."""
+    return t.detach().cpu().numpy().astype(np.float64)

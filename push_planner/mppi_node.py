@@ -119,7 +119,9 @@ class MPPINode(Node):
         self._config = config
         self._pending: Optional[tuple[MPPIConfig, GammaSchedule]] = None
         self._model_changed = False
-        self._mppi = MPPI(self._planning_model(), config, gamma_schedule=schedule)
+        self._mppi = MPPI(self._planning_model(), config, gamma_schedule=schedule,
+                          device=settings.device)
+        self._log_device()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._status.model = self._model_label()
@@ -156,6 +158,17 @@ class MPPINode(Node):
             self._log_model()
         return SetParametersResult(successful=True)
 
+    def _log_device(self) -> None:
+        """Where planning computes: a CUDA request without a GPU falls back and says so."""
+        if self._mppi.device_note:
+            self.get_logger().warning(f"device: {self._mppi.device_note}")
+        self.get_logger().info(f"planning on {self._mppi.device}")
+        self._log_model_note()
+
+    def _log_model_note(self) -> None:
+        if self._mppi.model_note:
+            self.get_logger().info(self._mppi.model_note)
+
     def _refuse(self, reason: str) -> SetParametersResult:
         self.get_logger().warning(reason)
         return SetParametersResult(successful=False, reason=reason)
@@ -191,6 +204,7 @@ class MPPINode(Node):
             self.get_logger().info(message)
         if changed and self._model is None and self._settings.model_source == "mirror":
             self._mppi.set_model(self._mirror.model)
+            self._log_model_note()
             with self._lock:
                 self._status.model = self._model_label()
             self._publish_status()
@@ -207,6 +221,7 @@ class MPPINode(Node):
         self._config = config
         if model_changed:
             self._mppi.set_model(self._planning_model())
+            self._log_model_note()
             with self._lock:
                 self._status.model = self._model_label()
         self._mppi.set_config(config)

@@ -2,7 +2,7 @@
 # Push the box to a goal with mppi_node against a running sim and model server.
 #
 # Usage: scripts/plan.sh --goal X Y THETA [--optimise] [--params FILE] [--timeout S]
-#                        [--param NAME:=VALUE]...
+#                        [--param NAME:=VALUE]...   (e.g. --param device:=cuda)
 #   --optimise      also run path_optimizer_node (Algorithm 2) and follow its waypoints
 #   --params FILE   a parameter file for mppi_node (e.g. config/experiment3.yaml)
 # Exits 0 when the goal was reached, 1 otherwise (the final status is printed), 2 on bad usage.

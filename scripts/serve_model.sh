@@ -3,7 +3,7 @@
 #
 # Usage: scripts/serve_model.sh MODEL [NAME:=VALUE]...
 #   MODEL         a model file written by push_train, or box2d / physics (built-in baselines)
-#   NAME:=VALUE   more model_server parameters (max_rows, stats_period; msg_docs/graph.md)
+#   NAME:=VALUE   more model_server parameters (max_rows, stats_period, device:=cuda; graph.md)
 #   -h, --help    this text
 #   e.g. scripts/serve_model.sh results/models/emdn.pt max_rows:=5000
 # Exits with model_server's exit code (0 after a clean shutdown); 2 for bad usage.

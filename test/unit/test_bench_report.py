@@ -4,6 +4,9 @@ import json
 import subprocess
 from pathlib import Path
 
+import pytest
+import torch
+
 from bench import report
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -63,3 +66,18 @@ def test_report_world_sections_show_their_targets(tmp_path):
            "**MISSED** |" in text
     assert "(1 worker(s), while collecting) | 5.0x | **MISSED** |" in text
     assert "| predict, N=150 | 26.0 ms | target <= 50 ms: met |" in text
+
+
+def test_gpu_section_says_not_measured_without_a_gpu_and_checks_the_target_with_one(tmp_path):
+    from bench.bench_mppi import bench_device
+    measured = bench_device("cuda")
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is here: bench_device times it (bench/run_all.sh)")
+    assert not measured["measured"] and "not measured" in measured["note"]
+    text = "\n".join(report.section_mppi_device(measured))
+    assert "| N=4000, T=20, L=20 | not measured | <= 50 ms: not measured |" in text
+    row = {"N": 4000, "T": 20, "L": 20, "device": 61.0, "floor": 40.0, "cpu": 1900.0,
+           "speedup": 31.1}
+    text = "\n".join(report.section_mppi_device(
+        {"measured": True, "device": "cuda:0", "name": "GPU", "note": "", "rows": [row]}))
+    assert "| 4000 | 20 | 20 | 61.00 | 40.00 | 1900.00 | 31.10x | <= 50 ms: **MISSED** |" in text
