@@ -8,14 +8,14 @@
 # collection (bench_collect, both worlds, 1 and 2 workers), the zone spread (bench_zones),
 # models (bench_models: E-MDN training at the paper's setting, GP, predict latency, physics), the
 # Box2D baseline (bench_box2d), the models in the world with zones (bench_world_models), the
-# PredictPush service (bench_service), the control step through the graph (bench_graph_planning)
-# MPPI against pytorch_mppi (bench_mppi) and MPPI on a GPU (bench_mppi --device cuda: "not
-# measured" without one). A benchmark that fails is named with its log; the others
-# still run, RESULTS.md says which failed, and the exit status is 1.
+# PredictPush service (bench_service), the control step through the graph (bench_graph_planning),
+# MPPI against pytorch_mppi and on a GPU (bench_mppi; --device cuda is "not measured" without
+# one). A benchmark that fails is named with its log; the others still run, RESULTS.md says which
+# failed, and the exit status is 1.
 # e.g. bench/run_all.sh --quick     (a smoke run)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 OUT="" QUICK=0
 while [ $# -gt 0 ]; do
   case "$1" in
