@@ -295,9 +295,10 @@ def bench_device(device_name: str, settings=DEVICE_SETTINGS, rounds: int = 0,
     rows = []
     for N, T, L in settings:
         cfg = MPPIConfig(num_samples=N, horizon=T, decay_steps=L, gamma=1.0)
-        on_device = MPPI(make_model("emdn"), cfg, device=device)
+        model = make_model("emdn")
+        on_device = MPPI(model, cfg, device=device)      # moves the model to the device
         on_cpu = MPPI(make_model("emdn"), cfg, device="cpu")
-        lean = as_dynamics(make_model("emdn"), device)
+        lean = as_dynamics(model, device)
         g = torch.Generator().manual_seed(1)
         s_rows = (torch.randn(N, 3, generator=g) * 0.2).to(device)
         a_rows = torch.randn(N, 3, generator=g).to(device)

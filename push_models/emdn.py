@@ -304,8 +304,8 @@ class EnsembleMDN(ForwardModel):
 
     def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
         """Set input [6] and target [3] normalisation (mean, std > 0) and refresh caches."""
-        vals = [torch.as_tensor(np.asarray(torch.as_tensor(v).cpu(), dtype=np.float32))
-                .reshape(-1).clone() for v in (x_mean, x_std, y_mean, y_std)]
+        vals = [torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(-1).clone()
+                for v in (x_mean, x_std, y_mean, y_std)]
         for name, v, n in zip(("x_mean", "x_std", "y_mean", "y_std"), vals,
                               (N_INPUTS, N_INPUTS, N_OUTPUTS, N_OUTPUTS)):
             if v.numel() != n or not torch.isfinite(v).all():

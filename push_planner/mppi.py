@@ -128,7 +128,7 @@ def as_dynamics(model: Union[ForwardModel, DynamicsFn],
     rows go to the CPU and its answers come back (module docstring, "Device").
     """
     if isinstance(model, ForwardModel) and device is not None and device != model.device:
-        if getattr(model, "supports_device", False):
+        if model.supports_device:
             model.to(device)
         else:
             return _across_devices(as_dynamics(model), model.device, device)
@@ -205,9 +205,8 @@ class MPPI:
         """Plan with ``model`` from the next step on; the warm start, the generator, the push
         count and the excluded actions are kept (a hot swap changes nothing else). A model that
         can move to :attr:`device` is moved there; :attr:`model_note` says when one cannot."""
-        self._dynamics = as_dynamics(model, self.device)
-        stays = (isinstance(model, ForwardModel) and model.device != self.device
-                 and not model.supports_device)
+        self._dynamics = as_dynamics(model, self.device)  # moves the model if it can
+        stays = isinstance(model, ForwardModel) and model.device != self.device
         self.model_note = (f"the {model.model_type} model runs on the CPU only: its rows are "
                            f"copied from and to {self.device} at every call" if stays else "")
 
@@ -357,7 +356,8 @@ class MPPI:
         return first[idx].clone()
 
     def _centre_contact_(self, actions: torch.Tensor) -> None:
-        """In place on [..., 3] with unit directions: contact := the through-centre one."""
+        """In place on [..., 3] with unit directions: contact := the through-centre one (on the
+        CPU in place through numpy; from another device, one copy each way)."""
         if actions.device.type == "cpu":
             flat = actions.numpy().reshape(-1, 3)
             flat[:, 2] = centre_contact(flat[:, :2], self._config.box_half_extents)
