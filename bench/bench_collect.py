@@ -26,6 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import write_json
+
 ROOT = Path(__file__).resolve().parents[1]
 STAMP = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[collector\]: (.*)$")
 
@@ -110,7 +113,7 @@ def main(argv=None) -> int:
             print(f"workers {k}: planar / Baxter pushes per minute while collecting: "
                   f"{rate['planar'] / rate['baxter']:.1f}x (target >= 10x)", flush=True)
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
+        write_json(args.json, results)
     if not args.keep:
         subprocess.run(["rm", "-rf", str(base)], check=False)
     return 0

@@ -35,15 +35,14 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import os
-import pathlib
 import statistics
 import time
 
 import numpy as np
 import torch
 
+from bench.common import write_json
 from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.emdn_trainer import EMDNTrainer
 from push_models.synthetic import SyntheticPushWorld
@@ -200,7 +199,7 @@ def main(argv=None):
                "prior_scale": cfg.prior_scale, "wall_us_per_step": wall,
                "cpu_us_per_step": cpu, "private_speedup": verdicts, "loadavg_end": os.getloadavg()}
     if args.json:
-        pathlib.Path(args.json).write_text(json.dumps(results, indent=2))
+        write_json(args.json, results)
     return results
 
 

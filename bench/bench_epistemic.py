@@ -33,7 +33,6 @@ Run (small defaults, a few minutes on 2 cores; the paper's sizes with the flags)
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
@@ -41,7 +40,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from push_common.geometry import centre_contact
+from bench.common import write_json
+from push_common.geometry import centre_angle
 from push_common.world_config import world_config
 from push_models.base import scalar_uncertainty, set_torch_threads
 from push_models.calibration import calibrate
@@ -100,9 +100,8 @@ def action_samples(n: int, seed: int, half_extents) -> tuple[np.ndarray, np.ndar
     """n common (yaw [n], through-centre action [n, 3]) samples."""
     rng = np.random.default_rng(seed)
     yaw = rng.uniform(-np.pi, np.pi, n)
-    phi = rng.uniform(-np.pi, np.pi, n)
-    d = np.column_stack([np.cos(phi), np.sin(phi)])
-    return yaw, np.column_stack([d, centre_contact(d, half_extents)])
+    s = rng.uniform(0.0, 4.0, n)
+    return yaw, np.column_stack([s, centre_angle(s, half_extents), np.full(n, 0.05)])
 
 
 def epistemic_at(model, xy: np.ndarray, yaw, actions, component="epistemic") -> np.ndarray:
@@ -287,7 +286,7 @@ def main(argv=None) -> int:
         args.variants = ["none", "prior"] if args.part == "epistemic" else ["prior"]
     results = part_epistemic(args) if args.part == "epistemic" else part_calibration(args)
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+        write_json(args.json, results, indent=1)
     return 0
 
 

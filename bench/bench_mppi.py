@@ -12,8 +12,9 @@ hits all columns alike:
   emulated as ``command(state)`` (which shifts the nominal sequence first, as a step that follows
   an executed action does) followed by L calls of ``command(state, shift_nominal_trajectory=
   False)``. The exploration decay is emulated by scaling its diagonal noise factor
-  (``_noise_sigma_sqrt_diag``) by eta before every pass; noise covariance I / (rho dt), lambda =
-  h, actions clamped to [-1, 1] x [-1, 1] x [0, 1] (it has no re-normalisation). Its dynamics
+  (``_noise_sigma_sqrt_diag``) by eta before every pass; noise covariance
+  diag(action_scale^2) / (rho dt), lambda = h, actions clamped to s in [0, 4], alpha and L to
+  their ranges (it has no circular mean for s). Its dynamics
   calls the model once per horizon step and keeps the uncertainty for the running cost, which it
   evaluates on the next state: ``gamma sigma_t + e_{t+1}^T Q e_{t+1} + u_t^T R u_t``; summed over
   t that is our S less the constant x_0 term, so no terminal cost is given (its terminal-cost path
@@ -63,6 +64,7 @@ from typing import Callable, Dict, Optional, Sequence
 import numpy as np
 import torch
 
+from bench.common import write_json
 from push_planner.config import MPPIConfig
 from push_planner.mppi import MPPI, as_dynamics
 
@@ -82,14 +84,55 @@ PredictFn = Callable[[torch.Tensor, torch.Tensor], tuple]
 
 def make_model(name: str = "emdn"):
     """The model to time: an untrained ``EnsembleMDN(EMDNConfig())`` (M=10, hidden (20,20,20)),
-    or the analytic model (``"analytic"``)."""
+    the hybrid (``"hybrid"``: the analytic model of the simulated worlds' box, pusher friction
+    0.3 and the uniform limit surface, plus that E-MDN as its residual, weight 1), the analytic
+    model alone (``"analytic"``) or the synthetic field model of the planner's tests
+    (``"field"``)."""
+    from push_models.emdn import EMDNConfig, EnsembleMDN
     if name == "emdn":
-        from push_models.emdn import EMDNConfig, EnsembleMDN
         return EnsembleMDN(EMDNConfig())
-    if name == "analytic":
-        from push_models.analytic import AnalyticPushModel, UncertaintyBlob
-        return AnalyticPushModel(blobs=[UncertaintyBlob((0.3, 0.0), 0.1, 0.05)])
-    raise ValueError(f"unknown model {name!r}; expected 'emdn' or 'analytic'")
+    if name in ("hybrid", "analytic"):
+        from push_models.hybrid import HybridModel
+        from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
+        analytic = QuasiStaticPushModel(QuasiStaticConfig())
+        analytic.table()                       # built once, as a loaded model does on first use
+        return HybridModel(analytic, EnsembleMDN(EMDNConfig())) if name == "hybrid" \
+            else analytic
+    if name == "field":
+        from push_models.field import FieldPushModel, UncertaintyBlob
+        return FieldPushModel(blobs=[UncertaintyBlob((0.3, 0.0), 0.1, 0.05)])
+    raise ValueError(f"unknown model {name!r}; expected 'emdn', 'hybrid', 'analytic' or 'field'")
+
+
+#: The hybrid against the E-MDN alone (issue: forward models): settings and target ratio.
+HYBRID_SETTINGS = ((150, 2, 20), (1000, 10, 20))
+TARGET_HYBRID_RATIO = 1.3
+
+
+def bench_hybrid(rounds: int = 20, stat: str = "median", clock: str = "wall") -> list[dict]:
+    """ms per MPPI control step with the hybrid and with the E-MDN alone (the same untrained
+    network), interleaved round by round, and their ratio, at HYBRID_SETTINGS."""
+    measure = _CLOCKS[clock]
+    reduce = statistics.median if stat == "median" else min
+    rows = []
+    for N, T, L in HYBRID_SETTINGS:
+        cfg = MPPIConfig(num_samples=N, horizon=T, decay_steps=L, seed=0)
+        planners = {name: MPPI(make_model(name), cfg) for name in ("emdn", "hybrid")}
+        state, goal = [0.6, -0.2, 0.0], [0.8, 0.0, 0.5]
+        times = {name: [] for name in planners}
+        n = rounds if N * T <= 2000 else max(3, rounds // 3)
+        for r in range(n + 1):
+            for name, mppi in planners.items():
+                t = _timed(lambda m=mppi, s=state, g=goal: m.step(s, g), measure)
+                if r:                                              # the first is a warm-up
+                    times[name].append(t)
+        e, h = (1e3 * reduce(times[k]) for k in ("emdn", "hybrid"))
+        rows.append({"N": N, "T": T, "L": L, "emdn_ms": e, "hybrid_ms": h, "ratio": h / e,
+                     "ok": h / e <= TARGET_HYBRID_RATIO})
+        LOG.info("N=%d T=%d L=%d: E-MDN %.2f ms, hybrid %.2f ms per control step: %.2fx "
+                 "(target <= %.1fx: %s)", N, T, L, e, h, h / e, TARGET_HYBRID_RATIO,
+                 "ok" if h / e <= TARGET_HYBRID_RATIO else "MISS")
+    return rows
 
 
 class _PytorchMPPIStep:
@@ -126,11 +169,14 @@ class _PytorchMPPIStep:
 
         torch.manual_seed(generator_seed)  # pytorch_mppi draws from the global generator
         u_init = torch.tensor(cfg.u_init, dtype=dt)
+        unit = torch.tensor(cfg.action_scale, dtype=dt)
+        lo, hi = cfg.push_length_range
         self.ctrl = TorchMPPI(
             dynamics, running_cost, nx=3,
-            noise_sigma=torch.eye(3, dtype=dt) / (cfg.rho * cfg.dt),
+            noise_sigma=torch.diag(unit * unit) / (cfg.rho * cfg.dt),
             num_samples=cfg.num_samples, horizon=cfg.horizon, lambda_=cfg.temperature,
-            u_min=torch.tensor([-1.0, -1.0, 0.0]), u_max=torch.tensor([1.0, 1.0, 1.0]),
+            u_min=torch.tensor([0.0, -cfg.max_push_angle, lo]),
+            u_max=torch.tensor([4.0, cfg.max_push_angle, hi]),
             u_init=u_init, U_init=u_init.repeat(cfg.horizon, 1))
         self.base_sqrt = self.ctrl._noise_sigma_sqrt_diag.clone()
         self.etas = [float(e) for e in cfg.eta_schedule()]
@@ -340,7 +386,9 @@ def main(argv: Optional[Sequence[str]] = None,
     ``extra_predicts``: name -> dynamics callable; adds a column with our step time through it.
     """
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default="emdn", choices=("emdn", "analytic"))
+    p.add_argument("--model", default="emdn", choices=("emdn", "hybrid", "analytic", "field"))
+    p.add_argument("--hybrid", action="store_true",
+                   help="the MPPI step with the hybrid against the E-MDN alone (target 1.3x)")
     p.add_argument("--rounds", type=int, default=0,
                    help="timed rounds per setting (0: 30 / 10 / 3 by size)")
     p.add_argument("--threads", type=int, default=1,
@@ -371,6 +419,15 @@ def main(argv: Optional[Sequence[str]] = None,
         torch.set_num_threads(args.threads)
     if args.device:
         return _main_device(args)
+    if args.hybrid:
+        LOG.info("the MPPI control step with the hybrid (analytic table + E-MDN residual) and "
+                 "with the E-MDN alone, %s %s time of interleaved rounds, %d thread(s)",
+                 args.stat, args.clock, torch.get_num_threads())
+        rows = bench_hybrid(rounds=args.rounds or 20, stat=args.stat, clock=args.clock)
+        write_json(args.json, {"threads": torch.get_num_threads(), "clock": args.clock,
+                               "stat": args.stat, "rows": rows,
+                               "target_ratio": TARGET_HYBRID_RATIO})
+        return 0
     if args.sweep:
         LOG.info("sweep: model %s, %d intra-op thread(s), %s %s time per control step",
                  args.model, torch.get_num_threads(), args.stat, args.clock)
@@ -380,10 +437,8 @@ def main(argv: Optional[Sequence[str]] = None,
                      [int(t) for t in args.sweep_t.split(",")], rounds=args.rounds,
                      stat=args.stat, clock=args.clock)
         if args.json:
-            import json
-            with open(args.json, "w") as fh:
-                json.dump({"threads": torch.get_num_threads(), "clock": args.clock,
-                           "stat": args.stat, "model": args.model, "rows": rows}, fh, indent=2)
+            write_json(args.json, {"threads": torch.get_num_threads(), "clock": args.clock,
+                                   "stat": args.stat, "model": args.model, "rows": rows})
         return 0
     settings = SETTINGS
     if args.settings:
@@ -457,12 +512,10 @@ def main(argv: Optional[Sequence[str]] = None,
     for text, ok, value in verdicts:
         LOG.info("  %-62s %8s  %s", text, value, "" if ok is None else ("ok" if ok else "MISS"))
     if args.json:
-        import json
-        with open(args.json, "w") as fh:
-            json.dump({"threads": torch.get_num_threads(), "clock": args.clock,
-                       "stat": args.stat, "pytorch_mppi": _pytorch_mppi_version(),
-                       "rows": rows, "verdicts": [{"target": t, "ok": ok, "value": v}
-                                                  for t, ok, v in verdicts]}, fh, indent=2)
+        write_json(args.json, {"threads": torch.get_num_threads(), "clock": args.clock,
+                               "stat": args.stat, "pytorch_mppi": _pytorch_mppi_version(),
+                               "rows": rows, "verdicts": [{"target": t, "ok": ok, "value": v}
+                                                          for t, ok, v in verdicts]})
     return 0 if all(ok for _, ok, _ in verdicts if ok is not None) else 1
 
 
@@ -491,9 +544,7 @@ def _main_device(args) -> int:
                      TARGET_GPU_MS, big[0]["device"], "ok" if ok else "MISS")
         out["target_ok"] = ok
     if args.json:
-        import json
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=2)
+        write_json(args.json, out)
     return 0 if ok else 1
 
 

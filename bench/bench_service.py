@@ -24,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.common import write_json
 from push_models.base import set_torch_threads
 from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.io import load_model, save_model
@@ -94,8 +95,7 @@ def main(argv=None) -> int:
                   f"{np.median(times) * 1e3:8.1f} ms")
             numbers["mppi_step_ms"][name] = float(np.median(times) * 1e3)
         if args.json:
-            import json
-            args.json.write_text(json.dumps(numbers, indent=2))
+            write_json(args.json, numbers)
         return 0
     finally:
         if client is not None:

@@ -17,7 +17,6 @@ The graph runs on ROS_DOMAIN_ID $PUSH_BENCH_DOMAIN_ID (default 88), away from ot
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import os
@@ -30,8 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
-ACTIONS = [(1.0, 0.0, 0.5), (0.0, 1.0, 0.5), (-1.0, 0.0, 0.3), (0.0, -1.0, 0.7),
-           (0.7, 0.7, 0.5), (1.0, 0.0, 0.0), (-0.6, 0.8, 0.6), (0.0, 1.0, 1.0)]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import write_json
+
+# Pushes (s, alpha, L) of push_common.geometry: every face, through and off the centre, along
+# the normal and oblique, 5 cm each.
+ACTIONS = [(0.5, 0.0, 0.05), (1.5, 0.0, 0.05), (2.3, 0.0, 0.05), (3.7, 0.0, 0.05),
+           (1.5, -0.6, 0.05), (0.02, 0.0, 0.05), (2.6, 0.5, 0.05), (3.98, 0.0, 0.05)]
 START = (0.62, -0.25, 0.0)
 
 
@@ -57,7 +61,7 @@ def bench_world(pushes: int) -> dict:
         world.reset_box(START)
         _, q, _ = world.joint_state(names)
         t = time.perf_counter()
-        traj = plan_push(kin, world.box_pose(), ACTIONS[k % len(ACTIONS)], 0.05, q, cfg.box_size,
+        traj = plan_push(kin, world.box_pose(), ACTIONS[k % len(ACTIONS)], q, cfg.box_size,
                          cfg.table_height)
         plan_s.append(time.perf_counter() - t)
         n0 = world.steps
@@ -81,6 +85,7 @@ def bench_ros(pushes: int) -> dict:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from rosgraph_msgs.msg import Clock
 
+    from push_common.commands import fill_command
     from push_common.runtime import BackgroundNode
     from push_interfaces.msg import PushCommand, PushResult
     from push_interfaces.srv import ResetBox
@@ -126,9 +131,7 @@ def bench_ros(pushes: int) -> dict:
             while not future.done() and time.monotonic() < end:
                 time.sleep(0.01)
             time.sleep(0.1)  # let the reset pose reach the executor; not timed
-            a = ACTIONS[k % len(ACTIONS)]
-            cmd = PushCommand(id=k + 1, direction_x=a[0], direction_y=a[1], contact=a[2],
-                              push_length=0.05)
+            cmd = fill_command(PushCommand(id=k + 1), ACTIONS[k % len(ACTIONS)])
             with cond:
                 clock0 = state["clock"]
             t = time.perf_counter()
@@ -210,7 +213,7 @@ def main(argv=None) -> int:
         print(f"  real-time factor reached   {summary(r['rtf'])}")
         print(f"  statuses                   {r['status']}")
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
+        write_json(args.json, results)
     return 0
 
 

@@ -1,14 +1,18 @@
-"""What the forward models make of a world whose predictability varies: the trained E-MDN's
-sigma-hat inside the unpredictable zone against outside, and the Box2D baseline's and the
-E-MDN's errors against the world, outside the zone, inside it and across the friction patch.
+"""What the forward models make of a world whose predictability varies: the learned models'
+(E-MDN, hybrid) sigma-hat inside the unpredictable zone against outside, and the Box2D
+baseline's and the learned models' errors against the world, outside the zone, inside it and
+across the friction patch.
 
 Per world (planar and/or baxter):
 1. random pushes in-process (push_sim.direct: the collector's decisions and the executor's
    planning without the ROS graph), protocol ``even`` (resets anywhere in the workspace, any yaw,
    every 10 pushes) so that every region has data; 80 / 20 train / test split;
-2. an E-MDN at the paper's size (M = 10, 3 x 20, K = 1, batch 5, adversarial) on the training
-   pushes, and the Box2D baseline with nominal parameters (load_forward_model('box2d'), which
-   knows nothing about tiles, zones or patches);
+2. the E-MDN at the paper's size (M = 10, 3 x 20, K = 1, batch 5, adversarial) and the hybrid
+   (analytic model + that E-MDN on its residuals) through the one training path
+   (push_models.training.train_model: 70 / 10 / 20 train / validation / test, the residual's
+   weight on the validation part, sigma uncalibrated: a calibration scales the heat map's cells
+   per dimension alike), and the Box2D baseline with nominal parameters
+   (load_forward_model('box2d'), which knows nothing about tiles, zones or patches);
 3. the heat map of push_models.heatmap (mean sigma-hat over 64 random actions and yaws, common
    samples) over the box workspace: mean over cells whose centre lies in the zone, against
    cells whose box cannot touch the zone (centre farther than the box's half diagonal from it);
@@ -17,8 +21,11 @@ Per world (planar and/or baxter):
    grouped by where the push started: "zone" (>= half the footprint on zone tiles), "patch edge"
    (the footprint partly on a friction patch), "plain" (neither).
 
+Pushes are general (any face and contact, up to 70 deg off the normal, 1-7 cm long), or with
+``--through-centre`` through the box centre (the paper's simulation).
+
 Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 300]
-         [--epochs 1000] [--json FILE]
+         [--epochs 1000] [--models emdn hybrid] [--json FILE]
 """
 from __future__ import annotations
 
@@ -35,7 +42,7 @@ import torch
 from push_common.geometry import state_delta_box
 from push_common.world_config import Rectangle, world_config
 from push_models.base import set_torch_threads
-from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.dataset import Transitions
 from push_models.heatmap import uncertainty_heatmap
 from push_models.io import load_forward_model
 from push_sim.collection import CollectionPlan, protocol_config
@@ -87,7 +94,8 @@ def errors(model, states, actions, nexts) -> np.ndarray:
 
 
 def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
-              hidden=(20, 20, 20), through_centre: bool = False, zone=None) -> dict:
+              hidden=(20, 20, 20), through_centre: bool = False, zone=None,
+              models=("emdn", "hybrid")) -> dict:
     t0 = time.time()
     cfg = world_config(name)
     if tile_friction is not None:
@@ -104,62 +112,74 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
         print(f"{name}: {len(data.states)} pushes in {t_collect:.0f} s "
               f"({60 * len(data.states) / t_collect:.0f}/min in-process), failures "
               f"{data.failures}", flush=True)
+        from push_models.training import TrainingConfig, train_model
         rng = np.random.default_rng(seed)
         order = rng.permutation(len(data.states))
-        n_train = int(0.8 * len(order))
-        tr, te = order[:n_train], order[n_train:]
-        inputs = np.column_stack([data.states, data.actions])
-        targets = state_delta_box(data.states, data.next_states)
-        t1 = time.time()
-        emdn = EnsembleMDN(EMDNConfig(epochs=epochs, seed=seed, hidden=tuple(hidden)))
-        emdn.fit(inputs[tr], targets[tr])
-        t_train = time.time() - t1
-        print(f"{name}: E-MDN (M=10, 3x20, {epochs} epochs) on {len(tr)} pushes in "
-              f"{t_train:.0f} s", flush=True)
+        n_train, n_val = int(0.7 * len(order)), int(0.1 * len(order))
+        tr, va, te = order[:n_train], order[n_train:n_train + n_val], order[n_train + n_val:]
+        k = len(data.states)
+        every = Transitions(data.states, data.actions, data.next_states, np.full(k, name),
+                            np.arange(k), np.arange(k, dtype=np.uint64),
+                            box_size=world.config.box_size[:2],
+                            pusher_radius=world.config.pusher.radius)
+        cfg = TrainingConfig(epochs=epochs, seed=seed, hidden=tuple(hidden), calibrate=False)
+        learned, t_train = {}, {}
+        for kind in models:
+            t1 = time.time()
+            learned[kind], _ = train_model(kind, every.select(tr), cfg,
+                                           validation=every.select(va))
+            t_train[kind] = time.time() - t1
+            print(f"{name}: {kind} (E-MDN M=10, {'x'.join(map(str, hidden))}, {epochs} "
+                  f"epochs) on {len(tr)} pushes in {t_train[kind]:.0f} s", flush=True)
         box2d = load_forward_model("box2d")
         ws = world.config.box_workspace
         heat = {}
-        for component in ("total", "epistemic"):
-            grid, xs, ys = uncertainty_heatmap(emdn, ws.x, ws.y, resolution=(24, 24), theta=None,
-                                               n_actions=64, component=component,
-                                               through_centre=through_centre,
-                                               half_extents=world.config.half_extents)
-            gx, gy = np.meshgrid(xs, ys)
-            zone = world.config.surface.zones[0].region
-            inside = (gx >= zone.x[0]) & (gx <= zone.x[1]) & (gy >= zone.y[0]) & (gy <= zone.y[1])
-            half_diag = math.hypot(*world.config.half_extents)
-            clear = rect_distance(gx, gy, zone) > half_diag
-            heat[component] = {"inside_mm": 1000 * float(grid[inside].mean()),
-                               "outside_mm": 1000 * float(grid[clear].mean()),
-                               "cells_inside": int(inside.sum()), "cells_clear": int(clear.sum())}
-            heat[component]["ratio"] = heat[component]["inside_mm"] / heat[component]["outside_mm"]
-            print(f"{name}: E-MDN {component} sigma-hat inside the zone "
-                  f"{heat[component]['inside_mm']:.1f} mm, clear of it "
-                  f"{heat[component]['outside_mm']:.1f} mm: ratio {heat[component]['ratio']:.2f}"
-                  f" (target >= 2 for total)", flush=True)
+        for kind, model in learned.items():
+            heat[kind] = {}
+            for component in ("total", "epistemic"):
+                grid, xs, ys = uncertainty_heatmap(model, ws.x, ws.y, resolution=(24, 24),
+                                                   theta=None, n_actions=64,
+                                                   component=component,
+                                                   through_centre=through_centre,
+                                                   half_extents=world.config.half_extents)
+                gx, gy = np.meshgrid(xs, ys)
+                zone = world.config.surface.zones[0].region
+                inside = (gx >= zone.x[0]) & (gx <= zone.x[1]) & (gy >= zone.y[0]) & \
+                    (gy <= zone.y[1])
+                half_diag = math.hypot(*world.config.half_extents)
+                clear = rect_distance(gx, gy, zone) > half_diag
+                h = {"inside_mm": 1000 * float(grid[inside].mean()),
+                     "outside_mm": 1000 * float(grid[clear].mean()),
+                     "cells_inside": int(inside.sum()), "cells_clear": int(clear.sum())}
+                h["ratio"] = h["inside_mm"] / h["outside_mm"]
+                heat[kind][component] = h
+                print(f"{name}: {kind} {component} sigma-hat inside the zone "
+                      f"{h['inside_mm']:.1f} mm, clear of it {h['outside_mm']:.1f} mm: ratio "
+                      f"{h['ratio']:.2f} (target >= 2 for total)", flush=True)
         where = groups(world, data.states[te])
-        err = {"emdn": errors(emdn, data.states[te], data.actions[te], data.next_states[te]),
-               "box2d": errors(box2d, data.states[te], data.actions[te], data.next_states[te])}
-        pred = emdn.predict_numpy(data.states[te], data.actions[te])
+        models_all = dict(learned, box2d=box2d)
+        err = {k: errors(m, data.states[te], data.actions[te], data.next_states[te])
+               for k, m in models_all.items()}
+        preds = {k: m.predict_numpy(data.states[te], data.actions[te])
+                 for k, m in learned.items()}
         table = {}
         for g in ("plain", "patch edge", "zone edge", "zone"):
             m = where == g
             if not m.any():
                 continue
-            table[g] = {"n": int(m.sum()), "emdn_sigma_hat_mm": 1000 * float(
-                pred.uncertainty[m].mean())}
+            table[g] = {"n": int(m.sum())}
+            for k, p in preds.items():
+                table[g][f"{k}_sigma_hat_mm"] = 1000 * float(p.uncertainty[m].mean())
             for k, e in err.items():
                 table[g][k] = {"pos_mm": 1000 * float(e[m, 0].mean()),
                                "yaw_deg": math.degrees(float(e[m, 1].mean())),
                                "scalar_mm": 1000 * float(e[m, 2].mean())}
-            print(f"{name}: {g:10s} n={table[g]['n']:3d}  error (scalar mm / pos mm / yaw deg):"
-                  f" E-MDN {table[g]['emdn']['scalar_mm']:5.1f} / {table[g]['emdn']['pos_mm']:5.1f}"
-                  f" / {table[g]['emdn']['yaw_deg']:4.1f}   Box2D "
-                  f"{table[g]['box2d']['scalar_mm']:5.1f}"
-                  f" / {table[g]['box2d']['pos_mm']:5.1f} / {table[g]['box2d']['yaw_deg']:4.1f}"
-                  f"   E-MDN sigma-hat {table[g]['emdn_sigma_hat_mm']:.1f} mm", flush=True)
+            print(f"{name}: {g:10s} n={table[g]['n']:3d}  error (scalar mm / pos mm / yaw "
+                  "deg): " + "   ".join(
+                      f"{k} {table[g][k]['scalar_mm']:5.1f} / {table[g][k]['pos_mm']:5.1f} / "
+                      f"{table[g][k]['yaw_deg']:4.1f}" for k in err), flush=True)
     return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)),
-            "train": int(len(tr)),
+            "train": int(len(tr)), "validation": int(len(va)),
             "test": int(len(te)), "epochs": epochs, "collect_s": t_collect,
             "train_s": t_train, "heatmap": heat, "errors": table}
 
@@ -178,6 +198,8 @@ def main(argv=None) -> int:
                     metavar=("X0", "X1", "Y0", "Y1"), help="override the (first) zone's region")
     ap.add_argument("--through-centre", action="store_true",
                     help="pushes (and the heat map's actions) through the box centre")
+    ap.add_argument("--models", nargs="+", default=["emdn", "hybrid"],
+                    choices=["emdn", "hybrid", "gp"])
     ap.add_argument("--json", default="")
     args = ap.parse_args(argv)
     set_torch_threads()
@@ -185,7 +207,8 @@ def main(argv=None) -> int:
     pushes = dict(zip(args.worlds, args.pushes + args.pushes[-1:] * len(args.worlds)))
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
-                         args.through_centre, args.zone) for w in args.worlds]
+                         args.through_centre, args.zone, tuple(args.models))
+               for w in args.worlds]
     write_json(args.json, results, indent=1)
     return 0
 

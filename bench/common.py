@@ -9,6 +9,8 @@ import statistics
 import time
 from pathlib import Path
 
+from push_common import provenance
+
 
 def median_call_seconds(fn, min_repeats: int = 5, budget_s: float = 2.0,
                         max_repeats: int = 2000) -> tuple[float, int, float]:
@@ -25,7 +27,19 @@ def median_call_seconds(fn, min_repeats: int = 5, budget_s: float = 2.0,
 
 
 def write_json(path, data, indent: int = 2) -> None:
-    """Write ``data`` to ``path`` (if one is given) and say so."""
+    """Write ``data`` to ``path`` (if one is given) with the run's provenance as its first key
+    (push_common.provenance; a list is stored under "rows"), and say so."""
     if path:
-        Path(path).write_text(json.dumps(data, indent=indent, default=float))
+        body = data if isinstance(data, dict) else {"rows": data}
+        provenance.write_json(path, body, provenance.current().record(), indent=indent)
         print(f"wrote {path}")
+
+
+def load_json(path):
+    """What :func:`write_json` wrote, without its provenance (a list comes back as a list)."""
+    data = json.loads(Path(path).read_text())
+    if isinstance(data, dict):
+        data.pop("provenance", None)
+        if set(data) == {"rows"}:
+            return data["rows"]
+    return data

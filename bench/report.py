@@ -8,7 +8,7 @@ with its ratio against that target and "met" or "MISSED". A benchmark whose JSON
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 import platform
 import statistics
@@ -18,6 +18,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Optional
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import load_json
+from push_common import provenance
+
 TRAIN_TARGET_S = 120.0          # issue 5: E-MDN at the paper's setting, under 2 minutes
 
 
@@ -25,7 +29,19 @@ def _load(folder: Path, name: str) -> Optional[object]:
     path = folder / f"{name}.json"
     if not path.exists():
         return None
-    return json.loads(path.read_text())
+    return load_json(path)
+
+
+def _sources(folder: Path) -> dict:
+    """{benchmark: its provenance's commit, dirty flag, command and wall time} of every JSON
+    that run_all.sh collected (push_common.provenance)."""
+    out = {}
+    for path in sorted(folder.glob("*.json")):
+        rec = provenance.read_provenance(path)
+        if rec:
+            out[path.stem] = {k: rec.get(k) for k in ("commit", "dirty", "command",
+                                                      "wall_time_s")}
+    return out
 
 
 def machine() -> list[str]:
@@ -151,29 +167,103 @@ def section_box2d(d) -> list[str]:
     return out
 
 
+_KIND_NAMES = {"emdn": "E-MDN", "hybrid": "hybrid", "gp": "GP", "box2d": "Box2D",
+               "analytic": "analytic"}
+
+
 def section_world_models(rows) -> list[str]:
     out = ["## Forward models in the world with zones (`bench/bench_world_models.py`)", ""]
     for r in rows:
-        h = r["heatmap"]
-        out += [f"### {r['world']} world: {r['pushes']} pushes (protocol even"
-                f"{', through the centre' if r.get('through_centre') else ''}), E-MDN M=10 3x20, "
-                f"{r['epochs']} epochs", "",
-                "| sigma-hat heat map | inside the zone | clear of it | ratio | |",
-                "|---|---|---|---|---|",
-                f"| total | {h['total']['inside_mm']:.1f} mm | {h['total']['outside_mm']:.1f} mm "
-                f"| {h['total']['ratio']:.2f} | target >= 2: "
-                f"{_verdict(h['total']['ratio'] >= 2)} |",
-                f"| epistemic | {h['epistemic']['inside_mm']:.1f} mm | "
-                f"{h['epistemic']['outside_mm']:.1f} mm | {h['epistemic']['ratio']:.2f} | |", "",
-                "| test pushes starting | n | E-MDN error mm (pos mm / yaw deg) | Box2D error mm "
-                "(pos mm / yaw deg) | E-MDN sigma-hat mm |", "|---|---|---|---|---|"]
+        heat = r["heatmap"]
+        kinds = list(heat)
+        pushes = "through the centre" if r.get("through_centre") else "general pushes"
+        out += [f"### {r['world']} world: {r['pushes']} pushes (protocol even, {pushes}), "
+                f"E-MDN M=10 3x20, {r['epochs']} epochs", "",
+                "| sigma-hat heat map | model | inside the zone | clear of it | ratio | |",
+                "|---|---|---|---|---|---|"]
+        for kind in kinds:
+            for component, h in heat[kind].items():
+                goal = f"target >= 2: {_verdict(h['ratio'] >= 2)}" if component == "total" \
+                    else ""
+                out.append(f"| {component} | {_KIND_NAMES.get(kind, kind)} | "
+                           f"{h['inside_mm']:.1f} mm | {h['outside_mm']:.1f} mm | "
+                           f"{h['ratio']:.2f} | {goal} |")
+        errs = [k for k in (*kinds, "box2d")]
+        out += ["", "| test pushes starting | n | " + " | ".join(
+            f"{_KIND_NAMES.get(k, k)} error mm (pos mm / yaw deg)" for k in errs) + " | "
+                + " | ".join(f"{_KIND_NAMES.get(k, k)} sigma-hat mm" for k in kinds) + " |",
+                "|---|---|" + "---|" * (len(errs) + len(kinds))]
         for g, e in r["errors"].items():
-            out.append(f"| {g} | {e['n']} | {e['emdn']['scalar_mm']:.1f} ({e['emdn']['pos_mm']:.1f}"
-                       f" / {e['emdn']['yaw_deg']:.1f}) | {e['box2d']['scalar_mm']:.1f} "
-                       f"({e['box2d']['pos_mm']:.1f} / {e['box2d']['yaw_deg']:.1f}) | "
-                       f"{e['emdn_sigma_hat_mm']:.1f} |")
+            cells = [f"{e[k]['scalar_mm']:.1f} ({e[k]['pos_mm']:.1f} / {e[k]['yaw_deg']:.1f})"
+                     for k in errs if k in e]
+            sig = [f"{e[f'{k}_sigma_hat_mm']:.1f}" for k in kinds if f"{k}_sigma_hat_mm" in e]
+            out.append(f"| {g} | {e['n']} | " + " | ".join(cells + sig) + " |")
         out.append("")
     return out[:-1]
+
+
+def _mm_deg(r) -> str:
+    return f"{1e3 * r['position_rmse']:.2f} mm / {math.degrees(r['yaw_rmse']):.2f} deg"
+
+
+def _verdict_rows(verdicts) -> list[str]:
+    out = ["| target | value | |", "|---|---|---|"]
+    for v in verdicts:
+        value = v["value"] if isinstance(v["value"], str) else f"{v['value']:.2f}"
+        out.append(f"| {v['target']} | {value} | {_verdict(v['ok'])} |")
+    return out
+
+
+def section_real_pushes(d) -> list[str]:
+    out = ["## Real pushes: MIT Push rect1 on plywood (`bench/bench_real_pushes.py`)", ""]
+    if not d.get("measured"):
+        return out + [f"Not measured: {d.get('note', 'no data')}."]
+    out += [f"Box {1e3 * d['box_size'][0]:.2f} x {1e3 * d['box_size'][1]:.2f} mm, tip radius "
+            f"{1e3 * d['pusher_radius']:.2f} mm; {d['trials']['train']} train and "
+            f"{d['trials']['val']} val trials; E-MDN {d['epochs']} epochs. Errors are RMS over "
+            "held-out trials.", ""]
+    for name, rows in d["protocols"].items():
+        out += [f"### {name}", "", "| model | position / yaw RMS | within 2 sigma | "
+                "within 1 sigma | train s |", "|---|---|---|---|---|"]
+        for kind, r in rows.items():
+            if kind == "baselines":
+                continue
+            out.append(f"| {_KIND_NAMES.get(kind, kind)} | {_mm_deg(r)} | "
+                       f"{100 * r['within_2sigma_all']:.1f} % | "
+                       f"{100 * r['within_1sigma_all']:.1f} % | {r.get('seconds', 0):.0f} |")
+        for b, r in rows.get("baselines", {}).items():
+            out.append(f"| ({b}) | {_mm_deg(r)} | | | |")
+        out.append("")
+    return out + _verdict_rows(d.get("verdicts", []))
+
+
+def section_data_efficiency(d) -> list[str]:
+    out = ["## Data efficiency (`bench/bench_data_efficiency.py`)", "",
+           f"Position / yaw RMS on held-out pushes against the training pushes (E-MDN "
+           f"{d['epochs']} epochs; {100 * d['validation_share']:.0f} % of each set for "
+           "calibration, cross-validation below 30).", ""]
+    for part in ("sim", "real"):
+        if part not in d:
+            continue
+        curves = d[part]["curves"]
+        sizes = sorted({r["pushes"] for rows in curves.values() for r in rows})
+        label = (f"sim ({d['sim']['world']} world, general pushes, {d['sim']['test_pushes']} "
+                 "test pushes)" if part == "sim" else
+                 f"real (MIT Push, {d['real']['test_trials']} val trials)")
+        out += [f"### {label}", "", "| model | " + " | ".join(str(n) for n in sizes) + " |",
+                "|---|" + "---|" * len(sizes)]
+        for kind, rows in curves.items():
+            by = {r["pushes"]: r for r in rows}
+            out.append(f"| {_KIND_NAMES.get(kind, kind)} | " + " | ".join(
+                (f"{1e3 * by[n]['position_rmse']:.1f} / "
+                 f"{math.degrees(by[n]['yaw_rmse']):.1f} "
+                 f"({100 * by[n]['within_2sigma_all']:.0f} %)") if n in by else ""
+                for n in sizes) + " |")
+        out.append("")
+    out.append("Cells: position mm / yaw deg (within 2 sigma).")
+    if d.get("verdicts"):
+        out += [""] + _verdict_rows(d["verdicts"])
+    return out
 
 
 def section_models(d) -> list[str]:
@@ -279,11 +369,25 @@ def section_mppi_device(d) -> list[str]:
     return out
 
 
+def section_mppi_hybrid(d) -> list[str]:
+    out = ["## MPPI with the hybrid model (`bench/bench_mppi.py --hybrid`)", "",
+           f"One control step with the hybrid (analytic table + E-MDN residual) against the "
+           f"E-MDN alone, {d['threads']} thread, {d['stat']} of interleaved rounds, "
+           f"{d['clock']} clock.", "", "| N | T | L | E-MDN ms | hybrid ms | ratio | |",
+           "|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['emdn_ms']:.2f} | "
+                   f"{r['hybrid_ms']:.2f} | {r['ratio']:.2f}x | target <= "
+                   f"{d['target_ratio']:.1f}x: {_verdict(r['ok'])} |")
+    return out
+
+
 SECTIONS = (("sim", section_sim), ("collect", section_collect), ("zones", section_zones),
             ("models", section_models), ("box2d", section_box2d),
             ("world_models", section_world_models), ("service", section_service),
             ("graph_planning", section_graph_planning), ("mppi", section_mppi),
-            ("mppi_device", section_mppi_device))
+            ("mppi_device", section_mppi_device), ("mppi_hybrid", section_mppi_hybrid),
+            ("real_pushes", section_real_pushes), ("data_efficiency", section_data_efficiency))
 
 
 def main(argv=None) -> int:
@@ -294,6 +398,17 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=None, help="wall time of the whole run")
     args = p.parse_args(argv)
     now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    sources = _sources(args.folder)
+    run = provenance.begin(argv=["bench/run_all.sh"])
+    if any(v.get("dirty") for v in sources.values()):
+        run.git["dirty"] = True
+        run.git["dirty_files"] = [f"(benchmark {k} ran on a dirty tree)"
+                                  for k, v in sources.items() if v.get("dirty")]
+    commits = sorted({str(v.get("commit")) for v in sources.values()})
+    record = run.record(sources=sources, **({"wall_time_s": round(args.seconds, 1)}
+                                            if args.seconds else {}))
+    if len(commits) > 1:
+        record["warning_commits"] = f"the benchmarks ran at {len(commits)} commits: {commits}"
     lines = ["# Benchmark results", "",
              f"Generated by `bench/run_all.sh` on {now}"
              + (f" in {args.seconds / 60:.1f} min" if args.seconds else "") + ". Do not edit: "
@@ -315,7 +430,7 @@ def main(argv=None) -> int:
     recorded = Path(__file__).resolve().with_name("recorded.md")
     if recorded.exists():  # hand-kept figures that run_all.sh does not measure again
         lines += recorded.read_text().rstrip().splitlines() + [""]
-    args.results.write_text("\n".join(lines))
+    provenance.write_markdown(args.results, "\n".join(lines), record)
     print(f"wrote {args.results}" + (f" ({len(failed)} benchmark(s) failed: "
                                      f"{', '.join(failed)})" if failed else ""))
     return 1 if failed else 0

@@ -10,12 +10,14 @@
 # Box2D baseline (bench_box2d), the models in the world with zones (bench_world_models), the
 # PredictPush service (bench_service), the control step through the graph (bench_graph_planning),
 # MPPI against pytorch_mppi and on a GPU (bench_mppi; --device cuda is "not measured" without
-# one). A benchmark that fails is named with its log; the others still run, RESULTS.md says which
-# failed, and the exit status is 1.
+# one), the MPPI step with the hybrid model (bench_mppi --hybrid), the models on the MIT Push
+# trials (bench_real_pushes) and data efficiency (bench_data_efficiency). A benchmark that
+# fails is named with its log; the others still run, RESULTS.md says which failed, and the exit
+# status is 1.
 # e.g. bench/run_all.sh --quick     (a smoke run)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; }
 OUT="" QUICK=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -37,11 +39,13 @@ cd "$ROOT"
 if [ "$QUICK" = 1 ]; then
   SIM=(--pushes 3) COLLECT=(--pushes 10 --workers 1 2) MODELS=(--epochs 100)
   SERVICE=(--requests 100 --steps 3) MPPI=(--rounds 3) ZONES=(--repeats 4) GRAPH=(--pushes 3)
-  WORLD_MODELS=(--pushes 200 100 --epochs 100 --through-centre)
+  WORLD_MODELS=(--pushes 200 100 --epochs 100 --through-centre) REAL=(--epochs 100)
+  EFFICIENCY=(--epochs 100 --sizes 25 50 100)
 else
   SIM=(--pushes 8) COLLECT=(--pushes 40 --workers 1 2) MODELS=()
   SERVICE=(--requests 500 --steps 10) MPPI=(--clock cpu --stat min --rounds 12) GRAPH=(--pushes 8)
   ZONES=(--repeats 20) WORLD_MODELS=(--pushes 800 800 --epochs 3000 --through-centre)
+  REAL=() EFFICIENCY=()
 fi
 python -c 'import json, os, sys; json.dump({"before": os.getloadavg()}, open(sys.argv[1], "w"))' \
   "$OUT/loadavg.json"
@@ -72,6 +76,10 @@ run mppi bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ "${MP
   --json "$OUT/mppi.json"
 run mppi_device bash -c 'python -m bench.bench_mppi "$@"; rc=$?; [ $rc -le 1 ]' _ \
   --device cuda --json "$OUT/mppi_device.json"
+run mppi_hybrid python -m bench.bench_mppi --hybrid "${MPPI[@]}" --json "$OUT/mppi_hybrid.json"
+run real_pushes python bench/bench_real_pushes.py "${REAL[@]}" --json "$OUT/real_pushes.json"
+run data_efficiency python bench/bench_data_efficiency.py "${EFFICIENCY[@]}" \
+  --json "$OUT/data_efficiency.json"
 python - "$OUT/loadavg.json" <<'PY'
 import json, os, sys
 d = json.load(open(sys.argv[1])); d["after"] = os.getloadavg(); json.dump(d, open(sys.argv[1], "w"))

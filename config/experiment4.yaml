@@ -10,6 +10,9 @@ mppi_node:
     temperature: 2.0
     rho: 2.0
     dt: 0.05
+    # "In simulation the box is pushed at its CoR, so it will not rotate" (the paper, Fig. 4):
+    # every push's line through the box centre.
+    contact_mode: centre
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
 path_optimizer_node:

@@ -1,18 +1,37 @@
-"""Planar push geometry shared by the executor, the physics model and the data pipeline (pure).
+"""Planar push geometry shared by the executor, every forward model and the data pipeline (pure).
 
 Conventions (REP-103): metres, radians, right-handed, z up. A box pose is ``[x, y, theta]`` in the
 world frame with theta the yaw, wrapped to (-pi, pi]. The box frame has its origin at the box
-centre, x along the box's ``size_x`` side and y along its ``size_y`` side.
+centre, x along the box's ``size_x`` side and y along its ``size_y`` side; half sizes (a, b).
 
-An action is ``[direction_x, direction_y, contact]`` in the box frame (msg_docs/PushCommand.md):
+**The general point push.** A push is a straight stroke of a round pusher against one face of
+the box. An action is ``u = [s, alpha, L]`` (msg_docs/PushCommand.md, msg_docs/conventions.md):
 
-* The pushed face is the one that the ray from the box centre along ``-direction`` leaves the
-  box through, i.e. the face the pusher comes from. For a direction along +x that is the face
-  ``x = -size_x / 2``.
-* ``contact`` runs along that face from one corner (0) to the other (1) in the counter-clockwise
-  sense of the box outline seen from above: on the face ``x = -a`` contact 0 is ``(-a, +b)`` and
-  contact 1 is ``(-a, -b)``; on ``y = -b`` it runs from ``(-a, -b)`` to ``(+a, -b)``; on ``x = +a``
-  from ``(+a, -b)`` to ``(+a, +b)``; on ``y = +b`` from ``(+a, +b)`` to ``(-a, +b)``.
+* ``s``, the perimeter coordinate: ``s = face + contact`` with ``face`` in 0..3 (FACE_MINUS_X,
+  FACE_MINUS_Y, FACE_PLUS_X, FACE_PLUS_Y) and ``contact`` in [0, 1) along that face in the
+  counter-clockwise sense of the outline seen from above. s runs once round the box from corner
+  C3 (-a, +b): face -x from C3 to C0 (-a, -b), face -y from C0 to C1 (+a, -b), face +x from C1 to
+  C2 (+a, +b), face +y from C2 back to C3. Any real s is taken modulo 4.
+* ``alpha``, the push direction's angle from the face's **inward** normal, counter-clockwise
+  positive (rad). The pusher can push into the face for |alpha| < pi / 2; the executor takes
+  |alpha| <= MAX_PUSH_ANGLE (85 deg).
+* ``L``, the push length: how far the pusher's centre travels after it touches the face (m > 0).
+
+The paper's action ``[px, py, a]`` (a direction and a contact position, the face implied by the
+direction) is the special case that the old PushCommand convention wrote:
+:func:`action_from_command` turns such a command (``face = FACE_IMPLIED``) into ``u``, and
+:func:`command_from_action` gives a command's fields for any ``u``.
+
+**Where the pusher is** (:func:`push_stroke`, the one geometry function that the executor, the
+Box2D, pybullet and analytic models all use): a pusher of radius r touches the face at the
+contact point when its centre is r outside it along the face normal (a round tip on a flat face
+touches at the projection of its centre). The centre starts ``standoff`` / max(cos alpha, 0.25)
+before that touch position along the direction (``standoff`` clear of the face for |alpha| up
+to 75 deg), touches, and travels L further along the direction.
+
+**Learned models' features** (:func:`action_features`): ``[cx, cy, dx, dy, L]``, the contact
+point (box frame, m), the unit push direction (box frame) and the length: continuous round the
+whole outline, which s is not at its wrap.
 
 Shapes: N rows; states [N, 3], actions [N, 3].
 """
@@ -25,6 +44,18 @@ import numpy as np
 # Face indices, counter-clockwise from the -x face.
 FACE_MINUS_X, FACE_MINUS_Y, FACE_PLUS_X, FACE_PLUS_Y = 0, 1, 2, 3
 FACE_NAMES = ("-x", "-y", "+x", "+y")
+#: The face index meaning "the face the direction implies" (the first PushCommand convention,
+#: :func:`select_face`). In the message, ``PushCommand.face`` is the face index + 1 and 0
+#: (FACE_IMPLIED there) is implied: :func:`face_to_msg`, :func:`face_from_msg`.
+FACE_IMPLIED = -1
+#: The largest angle between a push and the face's inward normal the executor accepts (rad).
+MAX_PUSH_ANGLE = math.radians(85.0)
+#: Inward normals of the faces (box frame): the direction of a push at alpha = 0.
+INWARD_NORMALS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+#: Perimeter coordinate length (4 faces of length 1 each).
+PERIMETER = 4.0
+#: The largest contact an action holds (contact 1.0 is stored as this, on the same face).
+CONTACT_MAX = 1.0 - 1e-9
 
 
 def wrap_angle(theta):
@@ -69,42 +100,6 @@ def face_corners(face, half_extents):
     return c0[face], c1[face]
 
 
-def contact_point_box(actions, half_extents):
-    """Contact points on the box outline, in the box frame.
-
-    Args:
-        actions: [N, 3] rows (direction_x, direction_y, contact).
-        half_extents: (a, b) metres.
-    Returns:
-        points [N, 2] metres (box frame), faces [N].
-    """
-    u = np.atleast_2d(np.asarray(actions, dtype=float))
-    face = select_face(u[:, :2], half_extents)
-    c0, c1 = face_corners(face, half_extents)
-    t = np.clip(u[:, 2:3], 0.0, 1.0)
-    return c0 + t * (c1 - c0), face
-
-
-def centre_contact(direction, half_extents) -> np.ndarray:
-    """Contact parameters [N] whose push line passes through the box centre.
-
-    The pusher moving along box-frame ``direction`` [N, 2] (or [2]) touches the face that the
-    ray from the centre along ``-direction`` leaves through (:func:`select_face`), at the point
-    where that ray leaves: the push then points at the centre of the box, its nominal centre of
-    rotation, and a box on uniform friction does not turn.
-    """
-    d = np.atleast_2d(np.asarray(direction, dtype=float))
-    a, b = half_extents
-    with np.errstate(divide="ignore"):
-        scale = np.minimum(np.where(d[:, 0] != 0, a / np.abs(d[:, 0]), np.inf),
-                           np.where(d[:, 1] != 0, b / np.abs(d[:, 1]), np.inf))
-    point = -d * scale[:, None]
-    c0, c1 = face_corners(select_face(d, half_extents), half_extents)
-    edge = c1 - c0
-    t = np.einsum("ij,ij->i", point - c0, edge) / np.einsum("ij,ij->i", edge, edge)
-    return np.clip(t, 0.0, 1.0)
-
-
 def box_to_world(states, points_box):
     """Transform points [N, 2] from the box frame of ``states`` [N, 3] to the world frame."""
     s = np.atleast_2d(np.asarray(states, dtype=float))
@@ -118,31 +113,6 @@ def direction_to_world(states, direction_box):
     s = np.atleast_2d(np.asarray(states, dtype=float))
     R = rotation(s[:, 2])
     return np.einsum("nij,nj->ni", R, np.atleast_2d(direction_box))
-
-
-def push_stroke_world(states, actions, half_extents, push_length, standoff=0.02):
-    """Where the pusher starts, touches and ends, in the world frame.
-
-    The pusher (a point) approaches along the push direction: it starts ``standoff`` metres
-    before the contact point, touches the box at the contact point and moves ``push_length``
-    metres further along the direction.
-
-    Returns:
-        dict of [N, 2] arrays ``start``, ``contact``, ``end`` and [N, 2] unit ``direction``
-        (all world frame, metres) and [N] ``face``.
-    """
-    u = np.atleast_2d(np.asarray(actions, dtype=float))
-    d = u[:, :2] / np.linalg.norm(u[:, :2], axis=1, keepdims=True)
-    p_box, face = contact_point_box(np.column_stack([d, u[:, 2]]), half_extents)
-    contact = box_to_world(states, p_box)
-    d_world = direction_to_world(states, d)
-    return {
-        "start": contact - standoff * d_world,
-        "contact": contact,
-        "end": contact + push_length * d_world,
-        "direction": d_world,
-        "face": face,
-    }
 
 
 def state_delta_box(before, after):
@@ -170,3 +140,174 @@ def yaw_from_quaternion(q) -> float:
     """Yaw (rad, about +z) of an (x, y, z, w) quaternion, wrapped to (-pi, pi]."""
     x, y, z, w = (float(v) for v in q)
     return float(wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
+
+
+# --- the general point push ------------------------------------------------------------------
+def _rows(actions) -> np.ndarray:
+    u = np.atleast_2d(np.asarray(actions, dtype=float))
+    if u.shape[-1] != 3:
+        raise ValueError(f"actions must be [N, 3] rows (s, alpha, L), got shape {u.shape}")
+    return u
+
+
+def face_to_msg(face) -> int:
+    """A face index (0..3, or FACE_IMPLIED) -> PushCommand.face (1..4, or 0)."""
+    return int(face) + 1
+
+
+def face_from_msg(face) -> int:
+    """PushCommand.face (0: implied, 1..4) -> a face index (FACE_IMPLIED, 0..3); ValueError
+    for any other value."""
+    f = int(face)
+    if not 0 <= f <= 4:
+        raise ValueError(f"PushCommand.face must be 0 (implied) or 1..4, got {f}")
+    return f - 1
+
+
+def split_perimeter(s):
+    """Perimeter coordinates [N] (any real, taken modulo 4) -> (face [N] int, contact [N] in
+    [0, 1))."""
+    s4 = np.mod(np.asarray(s, dtype=float), PERIMETER)
+    face = np.minimum(np.floor(s4), 3.0)
+    return face.astype(int), s4 - face
+
+
+def perimeter(face, contact) -> np.ndarray:
+    """(face [N] in 0..3, contact [N] in [0, 1]) -> perimeter coordinate s [N] in [0, 4)."""
+    return np.mod(np.asarray(face, dtype=float) + np.asarray(contact, dtype=float), PERIMETER)
+
+
+def push_direction(face, alpha) -> np.ndarray:
+    """Box-frame unit directions [N, 2] of pushes at ``alpha`` [N] from ``face``'s inward
+    normal (counter-clockwise positive)."""
+    n = INWARD_NORMALS[np.asarray(face, dtype=int)]
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.stack([c * n[..., 0] - s * n[..., 1], s * n[..., 0] + c * n[..., 1]], -1)
+
+
+def push_angle(face, direction) -> np.ndarray:
+    """The angle [N] (rad, in (-pi, pi]) of box-frame ``direction`` [N, 2] (any length > 0) from
+    ``face``'s inward normal, counter-clockwise positive."""
+    d = np.atleast_2d(np.asarray(direction, dtype=float))
+    n = INWARD_NORMALS[np.asarray(face, dtype=int)].reshape(-1, 2)
+    return np.arctan2(n[:, 0] * d[:, 1] - n[:, 1] * d[:, 0], n[:, 0] * d[:, 0] + n[:, 1] * d[:, 1])
+
+
+def face_point(face, contact, half_extents) -> np.ndarray:
+    """Points [N, 2] (box frame, m) at ``contact`` along ``face`` (0: its first corner)."""
+    c0, c1 = face_corners(np.asarray(face, dtype=int), half_extents)
+    t = np.asarray(contact, dtype=float)[..., None]
+    return c0 + t * (c1 - c0)
+
+
+def action_from_command(direction, contact, push_length, face=FACE_IMPLIED,
+                        half_extents=None) -> np.ndarray:
+    """A PushCommand's fields -> actions [N, 3] (s, alpha, L).
+
+    Args:
+        direction: [N, 2] box-frame push directions (length > 0; not normalised in place).
+        contact: [N] in [0, 1] along the face.
+        push_length: [N] (or scalar) metres.
+        face: [N] (or scalar) face index, or FACE_IMPLIED (-1): the face the direction implies
+            (:func:`select_face`, which needs ``half_extents``), the old convention.
+        half_extents: (a, b) of the box, m; needed only for implied faces.
+    """
+    d = np.atleast_2d(np.asarray(direction, dtype=float))
+    n = len(d)
+    face = np.broadcast_to(np.asarray(face, dtype=int), (n,)).copy()
+    implied = face == FACE_IMPLIED
+    if implied.any():
+        if half_extents is None:
+            raise ValueError("a command with an implied face (-1) needs the box's half extents")
+        face[implied] = select_face(d[implied], half_extents)
+    if ((face < 0) | (face > 3)).any():
+        raise ValueError(f"face must be -1 (implied) or 0..3, got {sorted(set(face.tolist()))}")
+    contact = np.broadcast_to(np.asarray(contact, dtype=float), (n,))
+    length = np.broadcast_to(np.asarray(push_length, dtype=float), (n,))
+    # contact 1.0 is the face's last corner (the next face's contact 0); it stays on its own
+    # face, whose normal alpha is measured from
+    s = face + np.minimum(contact, CONTACT_MAX)
+    return np.column_stack([s, push_angle(face, d), length])
+
+
+def paper_actions(rows, push_length, half_extents) -> np.ndarray:
+    """The paper's actions ``[px, py, a]`` [N, 3] (a direction and a contact position on the
+    face the direction implies: the first PushCommand convention) of length ``push_length``
+    [N] (or a scalar) -> general pushes [N, 3] (s, alpha, L)."""
+    u = _rows(rows)
+    return action_from_command(u[:, :2], u[:, 2], push_length, FACE_IMPLIED, half_extents)
+
+
+def command_from_action(actions) -> dict:
+    """Actions [N, 3] (s, alpha, L) -> a PushCommand's fields: ``face`` [N] int, ``contact``
+    [N], ``direction`` [N, 2] unit (box frame), ``push_length`` [N]."""
+    u = _rows(actions)
+    face, contact = split_perimeter(u[:, 0])
+    return {"face": face, "contact": contact, "direction": push_direction(face, u[:, 1]),
+            "push_length": u[:, 2].copy()}
+
+
+def push_contact(actions, half_extents) -> dict:
+    """Where each push touches the box, in the box frame: ``point`` [N, 2] (m) on the face,
+    ``normal`` [N, 2] (inward unit normal of the face), ``direction`` [N, 2] (unit), ``face``
+    [N], ``contact`` [N], ``alpha`` [N], ``length`` [N]."""
+    u = _rows(actions)
+    face, contact = split_perimeter(u[:, 0])
+    return {"point": face_point(face, contact, half_extents), "normal": INWARD_NORMALS[face],
+            "direction": push_direction(face, u[:, 1]), "face": face, "contact": contact,
+            "alpha": u[:, 1].copy(), "length": u[:, 2].copy()}
+
+
+def action_features(actions, half_extents) -> np.ndarray:
+    """[N, 5] learned models' action features ``[cx, cy, dx, dy, L]`` (module docstring)."""
+    c = push_contact(actions, half_extents)
+    return np.column_stack([c["point"], c["direction"], c["length"]])
+
+
+def centre_angle(s, half_extents) -> np.ndarray:
+    """alpha [N] of the push from perimeter coordinate ``s`` [N] whose line passes through the
+    box centre (its nominal centre of rotation: a box on uniform friction does not turn)."""
+    face, contact = split_perimeter(s)
+    p = face_point(face, contact, half_extents)
+    return push_angle(face, -p)
+
+
+def through_centre(actions, half_extents) -> np.ndarray:
+    """A copy of ``actions`` [N, 3] with each alpha replaced by :func:`centre_angle` of its s."""
+    u = _rows(actions).copy()
+    u[:, 1] = centre_angle(u[:, 0], half_extents)
+    return u
+
+
+def push_stroke(states, actions, half_extents, pusher_radius: float = 0.0,
+                standoff: float = 0.02) -> dict:
+    """Where the pusher's centre starts, touches and ends, in the world frame (module
+    docstring): the one geometry function of every push.
+
+    Args:
+        states: [N, 3] box poses (world). actions: [N, 3] (s, alpha, L).
+        half_extents: (a, b) m. pusher_radius: m (>= 0). standoff: m, the clearance before
+            the touch.
+    Returns:
+        dict of world-frame [N, 2] arrays ``start``, ``touch`` (the pusher centre when it
+        touches), ``end``, ``contact`` (the touched point on the face), ``direction`` (unit),
+        ``normal`` (inward), and [N] ``face``, ``contact_param``, ``alpha``, ``length``.
+    """
+    s = np.atleast_2d(np.asarray(states, dtype=float))
+    c = push_contact(actions, half_extents)
+    touch_box = c["point"] - float(pusher_radius) * c["normal"]
+    back = float(standoff) / np.maximum(np.cos(c["alpha"]), 0.25)
+    touch = box_to_world(s, touch_box)
+    d_world = direction_to_world(s, c["direction"])
+    return {
+        "start": touch - back[:, None] * d_world,
+        "touch": touch,
+        "end": touch + c["length"][:, None] * d_world,
+        "contact": box_to_world(s, c["point"]),
+        "direction": d_world,
+        "normal": direction_to_world(s, c["normal"]),
+        "face": c["face"],
+        "contact_param": c["contact"],
+        "alpha": c["alpha"],
+        "length": c["length"],
+    }

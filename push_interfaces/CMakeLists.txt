@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PushCommand.msg"
   "msg/PushResult.msg"
   "msg/PlannerStatus.msg"
+  "msg/BoxInfo.msg"
   "srv/PredictPush.srv"
   "srv/ResetBox.srv"
   "srv/ExecuteTrajectory.srv"

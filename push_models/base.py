@@ -267,6 +267,17 @@ class ForwardModel(abc.ABC):
         return d
 
 
+def box_half_extents(model, default=(0.08, 0.05)) -> tuple[float, float]:
+    """(a, b) of the box a model was built for (its config's ``box_size``, or its own
+    ``box_size``), else ``default`` (the simulated worlds' box)."""
+    size = getattr(getattr(model, "config", None), "box_size", None)
+    if size is None:
+        size = getattr(model, "box_size", None)
+    if size is None:
+        return tuple(default)
+    return (float(size[0]) / 2.0, float(size[1]) / 2.0)
+
+
 def check_config(config, checks) -> None:
     """Raise ValueError for the first failed ``(field, ok, expected)`` check of a config
     dataclass, naming the class, the field, its value and what was expected."""
@@ -310,7 +321,9 @@ def check_predict_rows(states, actions) -> None:
 @dataclasses.dataclass
 class EngineConfig:
     """What the physics-engine models (push_models.box2d_model, push_models.physics) share: the
-    nominal box, friction numbers, pusher and stroke, and the engine's stepping.
+    nominal box, friction numbers, pusher and stroke, and the engine's stepping. Each row's push
+    length is its action's L (at most ``max_push_length``, which bounds how far a simulated box
+    can travel).
 
     Lengths in metres, masses kg, times s, friction coefficients dimensionless. Subclasses add
     their engine's own fields and checks (:meth:`checks`) and may change the defaults.
@@ -321,7 +334,7 @@ class EngineConfig:
     box_friction: float = 0.4
     pusher_friction: float = 0.3
     pusher_radius: float = 0.01
-    push_length: float = 0.05
+    max_push_length: float = 0.08
     standoff: float = 0.02
     pusher_speed: float = 0.05
     time_step: float = 1.0 / 240.0
@@ -344,7 +357,7 @@ class EngineConfig:
             ("pusher_friction", self.pusher_friction >= 0, ">= 0"),
             ("pusher_radius", 0 < self.pusher_radius < min(self.box_size[:2]) / 2,
              "> 0 and below half the smaller box side"),
-            ("push_length", self.push_length > 0, "> 0"),
+            ("max_push_length", self.max_push_length > 0, "> 0 (the longest push asked of it)"),
             ("standoff", self.standoff >= 0, ">= 0"),
             ("pusher_speed", self.pusher_speed > 0, "> 0"),
             ("time_step", 0 < self.time_step <= 0.05, "in (0, 0.05]"),

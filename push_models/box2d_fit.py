@@ -73,15 +73,16 @@ def fit_box2d(inputs, targets, config: Optional[Box2DConfig] = None,
     Nelder-Mead (at most ``max_evals`` more simulations of all rows) refines it, minimising the
     mean of dx^2 + dy^2 + (angle_length_scale * dtheta)^2 (box frame, m^2). ``residual_sigma``
     becomes the per-output RMS residual at the optimum. Only the actions matter (a push is
-    invariant under planar motions); the states are checked and otherwise unused, and
-    ``config.push_length`` must be the data's push length.
+    invariant under planar motions); the states are checked and otherwise unused. The config's
+    box must be the data's (its ``box_size``); ``max_push_length`` is raised to the data's
+    longest push when it is shorter.
 
     At quasi-static pushing speeds the box-table friction barely changes a push (it scales the
     force and the torque limit together, so only the short slide after the pusher stops
     depends on it): the default fits pusher_friction and torque_scale only.
 
     Args:
-        inputs: [n, 6] rows [x, y, theta, direction_x, direction_y, contact] (push_models.dataset).
+        inputs: [n, 6] rows [x, y, theta, s, alpha, L] (push_models.dataset).
         targets: [n, 3] box-frame deltas (dx, dy, dtheta).
         config: starting config (default :meth:`Box2DConfig.from_world_config`).
         parameters: names from :data:`FIT_PARAMETERS`.
@@ -116,7 +117,10 @@ def fit_box2d(inputs, targets, config: Optional[Box2DConfig] = None,
             and np.all(lo >= floor)):
         raise ValueError(f"fit_box2d: bounds {dict((p, bounds[p]) for p in names)}: expected "
                          f"finite low < high, low >= 0 (> 0 for box_friction, torque_scale)")
-    model = Box2DModel(dataclasses.replace(base, residual_sigma=(0.0, 0.0, 0.0)))
+    longest = float(X[:, 5].max()) if len(X) else 0.0
+    model = Box2DModel(dataclasses.replace(
+        base, residual_sigma=(0.0, 0.0, 0.0),
+        max_push_length=max(base.max_push_length, longest)))
     L = model.angle_length_scale
     actions = X[:, 3:6]
     w = np.array([1.0, 1.0, L * L])

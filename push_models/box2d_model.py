@@ -25,10 +25,10 @@ Model of a push, top-down, zero gravity (Box2D 2.3, pybox2d 2.3.10):
   n = 1 is the single-joint model;
 * the pusher is a kinematic circle of ``pusher_radius``; box-pusher friction ``pusher_friction``
   (Box2D mixes sqrt(f_a f_b), and both fixtures carry it); no restitution;
-* the pusher's surface starts ``standoff`` before the contact point given by
-  push_common.geometry (its centre ``standoff + pusher_radius`` before it), moves
-  ``standoff + push_length`` along the push direction at (at most) ``pusher_speed`` in a whole
-  number of steps, stops, and the box settles for ``settle_time``.
+* the pusher's centre follows push_common.geometry.push_stroke (the same stroke as the
+  executor's rod: one radius outside the face at the touch, ``standoff`` clear of it before),
+  from the stroke's start to its end (the action's length L after the touch) at (at most)
+  ``pusher_speed`` in a whole number of steps, stops, and the box settles for ``settle_time``.
 
 Units: Box2D's collision tolerances are fixed lengths tuned for metre-sized bodies (polygon skin
 0.01, linear slop 0.005, fat-AABB margin 0.1). A 0.16 m box would then be pushed from 1 cm away.
@@ -38,15 +38,16 @@ torques by ``length_scale**2``.
 
 Batching: N rows are N (box, pusher) pairs in ONE b2World, laid out on a grid ``spacing`` metres
 apart (they never touch), stepped together, one ``world.Step`` per time step for all rows. The
-pushers' velocities are set once at the start and zeroed once at the end of the stroke (all
-strokes have the same length and speed). Bodies are created once and reused (the pool grows);
-unused slots are put to sleep (they cost nothing) and bodies never fall asleep by themselves, so
-no sleep timer carries over. Before each call every used pusher is moved clear of its box and a
-zero-length step is taken, which destroys all box-pusher contacts; the first real step is taken
+pushers' velocities are set once at the start and each is zeroed at the end of its own stroke
+(rows push for their own lengths; each box is read ``settle_time`` after its own pusher stopped).
+Bodies are created once and reused (the pool grows); unused slots are put to sleep (they cost
+nothing) and bodies never fall asleep by themselves, so no sleep timer carries over. Before
+each call every used pusher is moved clear of its box and a zero-length step is taken, which
+destroys all box-pusher contacts; the first real step is taken
 with warm starting off, which zeroes the friction joints' accumulated impulses. So no call
 depends on the previous one (test/unit/test_models_box2d.py). The grid lies inside [1024, 2048)^2
 Box2D units, one float32 binade, so a row gives bit-for-bit the same answer in every slot for up
-to floor(1024 / (spacing * length_scale))^2 = 400 rows at the defaults; further slots continue
+to floor(1024 / (spacing * length_scale))^2 = 289 rows at the defaults; further slots continue
 beyond it, where answers agree to float32 rounding. A push is invariant under planar rigid
 motions (the table is uniform), so every row is simulated with the box at its slot's origin and
 yaw 0 and the resulting box-frame change is applied to the given state
@@ -81,7 +82,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from push_common.geometry import push_stroke_world, wrap_angle
+from push_common.geometry import push_stroke, wrap_angle
 from push_models.base import EngineConfig, EngineModel
 
 _LOG = logging.getLogger(__name__)
@@ -129,7 +130,7 @@ class Box2DConfig(EngineConfig):
     velocity_iterations: int = 8
     position_iterations: int = 3
     length_scale: float = 100.0
-    spacing: float = 0.5
+    spacing: float = 0.6
     residual_sigma: tuple = (0.0, 0.0, 0.0)
 
     def reach(self, box_friction: Optional[float] = None) -> float:
@@ -139,14 +140,14 @@ class Box2DConfig(EngineConfig):
         a, b = self.box_size[0] / 2, self.box_size[1] / 2
         mu = self.box_friction if box_friction is None else box_friction
         slide = self.pusher_speed ** 2 / (2 * mu * self.gravity)
-        return math.hypot(a, b) + 2 * self.pusher_radius + self.standoff + self.push_length \
-            + slide
+        return math.hypot(a, b) + 2 * self.pusher_radius + 4 * self.standoff \
+            + self.max_push_length + slide
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field and value; non-finite numbers first."""
         finite = all(math.isfinite(float(v)) for v in
                      (*self.box_size, self.box_mass, self.box_friction, self.pusher_friction,
-                      self.torque_scale, self.pusher_radius, self.push_length, self.standoff,
+                      self.torque_scale, self.pusher_radius, self.max_push_length, self.standoff,
                       self.pusher_speed, self.gravity, self.time_step, self.settle_time,
                       self.length_scale, self.spacing, *self.residual_sigma,
                       self.angle_length_scale))
@@ -313,14 +314,14 @@ class Box2DModel(EngineModel):
         """Simulate one push per row from a box at yaw 0; box-frame deltas [R, 3].
 
         Args:
-            actions: [R, 3] (direction_x, direction_y, contact), box frame; the direction need
-                not be unit, must not be zero; contact is clipped to [0, 1].
+            actions: [R, 3] (s, alpha, L) (push_common.geometry), L in (0, max_push_length].
             box_friction, pusher_friction, torque_scale: optional scalars replacing the
                 config's for this call (used by :func:`push_models.box2d_fit.fit_box2d`).
         Returns:
             [R, 3] (dx, dy metres along the start box's axes, dtheta rad, wrapped), float64.
         Raises:
-            ValueError: actions not finite [R, 3] or a zero direction (the values are named).
+            ValueError: actions not finite [R, 3] or a length out of range (the values are
+                named).
         """
         c = self.config
         u = np.atleast_2d(np.asarray(actions, dtype=float))
@@ -331,10 +332,11 @@ class Box2DModel(EngineModel):
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"actions must be finite: row {i} is {u[i].tolist()} "
                              f"({int(bad.sum())} such rows)")
-        zero = np.linalg.norm(u[:, :2], axis=1) < 1e-9
-        if zero.any():
-            i = int(np.flatnonzero(zero)[0])
-            raise ValueError(f"actions: a push direction is zero: row {i} is {u[i].tolist()}")
+        long = (u[:, 2] <= 0) | (u[:, 2] > c.max_push_length + 1e-12)
+        if long.any():
+            i = int(np.flatnonzero(long)[0])
+            raise ValueError(f"actions: push length must be in (0, max_push_length = "
+                             f"{c.max_push_length:g}] m: row {i} is {u[i].tolist()}")
         R = u.shape[0]
         if R == 0:
             return np.zeros((0, 3))
@@ -354,14 +356,13 @@ class Box2DModel(EngineModel):
         boxes, pushers = self._boxes, self._pushers
         origins = self._origins[:R]
         half = (c.box_size[0] / 2, c.box_size[1] / 2)
-        stroke = push_stroke_world(np.column_stack([np.zeros((R, 2)), np.zeros(R)]), u, half,
-                                   c.push_length, c.standoff)
+        stroke = push_stroke(np.zeros((R, 3)), u, half, c.pusher_radius, c.standoff)
         d = stroke["direction"]
-        start = origins + s * (stroke["start"] - c.pusher_radius * d)   # pusher centre, units
-        travel = c.standoff + c.push_length
-        n_push = int(math.ceil(travel / (c.pusher_speed * c.time_step) - 1e-9))
-        speed = travel / (n_push * c.time_step)                         # <= pusher_speed
-        vel = (s * speed) * d
+        start = origins + s * stroke["start"]                           # pusher centre, units
+        travel = np.linalg.norm(stroke["end"] - stroke["start"], axis=1)
+        n_stop = np.ceil(travel / (c.pusher_speed * c.time_step) - 1e-9).astype(int)
+        speed = travel / (n_stop * c.time_step)                         # <= pusher_speed
+        vel = (s * speed)[:, None] * d
         n_settle = int(round(c.settle_time / c.time_step))
         dt, vi, pi = c.time_step, int(c.velocity_iterations), int(c.position_iterations)
 
@@ -393,17 +394,24 @@ class Box2DModel(EngineModel):
         w.Step(dt, vi, pi)
         w.warmStarting = True
         step = w.Step
-        for _ in range(n_push - 1):
-            step(dt, vi, pi)
+        # Row i's pusher stops after its own stroke (n_stop[i] steps) and its box is read
+        # n_settle steps later, as if it had been simulated alone: a batch gives the answers of
+        # single calls whatever the other rows' lengths.
+        stops, reads = {}, {}
         for i in range(R):
-            pushers[i].linearVelocity = (0.0, 0.0)
-        for _ in range(n_settle):
-            step(dt, vi, pi)
+            stops.setdefault(int(n_stop[i]), []).append(i)
+            reads.setdefault(int(n_stop[i]) + n_settle, []).append(i)
+        total = int(n_stop.max()) + n_settle
         out = np.empty((R, 3))
-        for i in range(R):
-            b = boxes[i]
-            pos = b.position
-            out[i, 0], out[i, 1], out[i, 2] = pos.x, pos.y, b.angle
+        for k in range(1, total + 1):
+            for i in stops.get(k, ()):
+                pushers[i].linearVelocity = (0.0, 0.0)
+            for i in reads.get(k, ()):
+                b = boxes[i]
+                pos = b.position
+                out[i, 0], out[i, 1], out[i, 2] = pos.x, pos.y, b.angle
+            if k < total:
+                step(dt, vi, pi)
         out[:, :2] = (out[:, :2] - origins) / s
         out[:, 2] = wrap_angle(out[:, 2])
         return out

@@ -5,10 +5,16 @@ held-out pushes (before this module: E-MDN 57 % of outcomes within 1 sigma and 7
 GP 67 % / 87 %, against 68 % / 95 % for a calibrated Gaussian). A calibration keeps the model
 and its mean and rescales its predictive variance: one variance scale ``c_d`` per dimension d
 of the box-frame change (dx, dy, dtheta, the models' own target), fitted on transitions that
-training did not see (push_train's validation part, push_models.train_cli.SPLIT), stored in the
-model file (push_models.io, format 2) and applied by the model's predictions to the aleatoric
+training did not see, stored in the model file (push_models.io) and applied by the model's
+predictions to the aleatoric
 and the epistemic variance alike (push_models.base), so sigma, sigma_epistemic and the scalar
 sigma-hat all follow and their ratios stay as trained.
+
+Which transitions (push_models.training.train_model): the validation part when it has at
+least ``training.HOLDOUT_MIN`` rows; with fewer (a few dozen real pushes), k-fold
+cross-validation over the training and validation rows together: k models each trained without
+one fold give every row an out-of-fold error, the scales are fitted on all of them
+(:func:`calibrate_on_errors`), and the model kept is trained on every row.
 
 Fitting rule (``method="coverage"``, the default). With ``z = (y - mu) / sigma`` the raw
 standardised errors of one dimension on the validation rows and ``F(t)`` the fraction of them
@@ -39,7 +45,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-from typing import Iterator
+from typing import Iterator, Optional
 
 import numpy as np
 import torch
@@ -156,19 +162,35 @@ def calibrate(model: ForwardModel, val_states, val_actions, val_next_states,
     """
     if not getattr(model, "supports_calibration", False):
         raise TypeError(f"{type(model).__name__} ({model.model_type}) takes no calibration")
-    if method not in METHODS:
-        raise ValueError(f"unknown calibration method {method!r}; the methods are {METHODS}")
     n = len(np.asarray(val_states))
     if n < MIN_ROWS:
         raise ValueError(f"calibrate needs >= {MIN_ROWS} validation transitions, got {n}")
     with uncalibrated(model):
         z = standardised_errors(model, val_states, val_actions, val_next_states)
+    return calibrate_on_errors(model, z, method, {"how": "held-out validation transitions"})
+
+
+def calibrate_on_errors(model: ForwardModel, z, method: str = "coverage",
+                        how: Optional[dict] = None) -> dict:
+    """Set the model's variance scales from raw standardised errors ``z`` [n, 3] (box frame,
+    :func:`standardised_errors` of held-out rows: a validation part, or the out-of-fold errors
+    of cross-validation, push_models.training). Returns the record :func:`calibrate`
+    describes, with ``how`` merged in."""
+    if not getattr(model, "supports_calibration", False):
+        raise TypeError(f"{type(model).__name__} ({model.model_type}) takes no calibration")
+    if method not in METHODS:
+        raise ValueError(f"unknown calibration method {method!r}; the methods are {METHODS}")
+    z = np.asarray(z, dtype=float).reshape(-1, 3)
+    n = len(z)
+    if n < MIN_ROWS:
+        raise ValueError(f"calibration needs >= {MIN_ROWS} held-out errors, got {n}")
     sigma_scale = np.array([fit_sigma_scale(z[:, d], method) for d in range(3)])
     sigma_scale = np.clip(sigma_scale, 1e-6, 1e6)
     model.set_calibration(sigma_scale ** 2)
     record = {"method": method, "n": int(n), "dimensions": list(DIMENSIONS),
               "sigma_scale": sigma_scale.tolist(), "var_scale": (sigma_scale ** 2).tolist(),
               "raw": coverage(z), "calibrated": coverage(z / sigma_scale)}
+    record.update(how or {})
     meta = getattr(model, "metadata", None)
     if isinstance(meta, dict):
         meta["calibration"] = record

@@ -4,6 +4,8 @@
     push_dataset lesion BAG... --region XMIN,XMAX,YMIN,YMAX [--region ...] --out FILE.npz
     push_dataset export BAG... --out FILE.npz|FILE.csv
     push_dataset plot   BAG... --out coverage.png [--region ...] [--table ...]
+    push_dataset import-mit DIR_OR_FILE... --out BAG [--box-size SX SY] [--pusher-radius R]
+                 (MIT Push trials into a bag of this project's PushResults: push_models.mit_push)
 
 BAG is a bag directory, a .mcap/.db3 file, or a folder of bags (scripts/collect.sh --workers K).
 A bad bag gives one error line naming it; the others are still used and the exit status is 1.
@@ -62,6 +64,10 @@ def _parser() -> argparse.ArgumentParser:
     bags(export)
     export.add_argument("--out", required=True, help="output .npz or .csv")
 
+    mit = sub.add_parser("import-mit", help="MIT Push trials (JSON) into a rosbag2 bag; "
+                         "`push_dataset import-mit --help` for its options", add_help=False)
+    mit.add_argument("rest", nargs=argparse.REMAINDER)
+
     plot = sub.add_parser("plot", help="start (green) and end (red) positions on the table")
     bags(plot)
     plot.add_argument("--out", required=True, help="output image (.png, .pdf, .svg)")
@@ -111,9 +117,13 @@ def _info(args, t: Transitions, report) -> None:
     print(f"  start cells of {cells['cell']:g} m over x [{b[0]:.3f}, {b[1]:.3f}] y [{b[2]:.3f}, "
           f"{b[3]:.3f}]: {cells['occupied']}/{cells['total']} occupied "
           f"({100 * cells['fraction']:.0f}%)")
-    print(f"  direction sectors (45 deg, from +x ccw): {cov['direction_sectors']}")
-    print(f"  contact quarters: {cov['contact_quarters']}")
-    print(f"  push lengths: {cov['push_length']}")
+    print(f"  box {cov['box_size'][0]:g} x {cov['box_size'][1]:g} m")
+    print(f"  pushes per face (-x, -y, +x, +y): {cov['faces']}; contact quarters: "
+          f"{cov['contact_quarters']}")
+    a, L = cov["angle_deg"], cov["push_length"]
+    print(f"  angle off the face normal: {a['min']:.0f} to {a['max']:.0f} deg (mean |angle| "
+          f"{a['abs_mean']:.0f}); push lengths {100 * L['min']:.1f}-{100 * L['max']:.1f} cm "
+          f"(mean {100 * L['mean']:.1f})")
 
 
 def _plot(args, t: Transitions) -> None:
@@ -147,6 +157,10 @@ def _plot(args, t: Transitions) -> None:
 
 
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["import-mit"]:
+        from push_models.mit_push import import_main
+        return import_main(argv[1:])
     args = _parser().parse_args(argv)
     # The report carries every problem and is printed below; the library's warnings would
     # repeat them.

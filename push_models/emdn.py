@@ -1,7 +1,11 @@
 """Ensemble of mixture density networks (E-MDN), the paper's learned forward model (pure).
 
-Each of the M members is an MLP on ``h = [x_t, u_t]`` (6 inputs: state x, y, theta in the world
-frame and action direction_x, direction_y, contact in the box frame) with tanh hidden layers and
+Each of the M members is an MLP on ``h = [x_t, phi(u_t)]`` (8 inputs: state x, y, theta in the
+world frame and the action's features cx, cy, dx, dy, L in the box frame: the contact point,
+the unit push direction and the push length of the general push ``u = [s, alpha, L]``,
+push_common.geometry.action_features; the paper's 6 inputs ``[x, u]`` with ``u = [px, py, a]``
+are the special case of a direction and a contact position on an implied face, which the
+features hold as well, continuously round the whole outline) with tanh hidden layers and
 a Bishop mixture-density head: per row, K diagonal Gaussian components over the 3-d target,
 softmax mixing weights ``pi_k`` (shared by the three output dimensions, as in the paper's
 Eq. mixture) and exponential standard deviations. The target is the change of state expressed
@@ -27,7 +31,7 @@ beta > 0 (default 1)::
 
     mu_mk(h) = f_mk(h) + beta * p_m(h)        for every component k of member m
 
-with p_m a fixed, untrained random network per member (6 -> ``prior_width`` ReLU units -> 3,
+with p_m a fixed, untrained random network per member (8 -> ``prior_width`` ReLU units -> 3,
 in normalised units, about unit variance on the data), drawn from the seed after the member
 weights and stored in the model file. Why: the tanh members saturate to near-constant outputs
 away from the data and so agree with each other there, which keeps the epistemic part flat (a
@@ -60,7 +64,8 @@ out as well (its exp grows without limit) and they are not the paper's network.
 
 All members are trained and evaluated in one batched computation: weights are stacked as
 ``[M, in, out]`` tensors inside one flat parameter buffer and every layer is one
-``torch.bmm``/``baddbmm``. Training (``fit``, push_models.emdn_trainer) uses hand-written
+``torch.bmm``/``baddbmm``. Training (push_models.emdn_trainer.fit_emdn: the trainer depends on
+the model, never the model on its trainer) uses hand-written
 gradients (checked against autograd in test/unit/test_models_emdn.py), Adam on the flat buffer
 and no autograd graph, because at the paper's setting (326 transitions, batch 5, 3000
 epochs) it takes about 200 000 sequential optimiser steps of tiny tensors, where per-op
@@ -77,7 +82,7 @@ Performance (bench/bench_emdn_step.py and bench/bench_models.py print the figure
 is shared, so they vary with its load):
 
 * Training: one optimiser step of all M members is about 70 small torch ops and no autograd
-  graph; the Python loop is over steps only, never over members or rows. ``fit`` runs on one
+  graph; the Python loop is over steps only, never over members or rows. ``fit_emdn`` runs on one
   thread: two OpenMP threads on these tiny tensors are slower, and several times slower when
   another process holds the other core.
 * Inference: the normalisation is folded into the first and last layers, activations are kept
@@ -85,16 +90,16 @@ is shared, so they vary with its load):
   ops), the first layer of all members is one matmul with the bias as a column, large N runs in
   blocks of 1024 rows (cache), and the world-frame conversion works on rows.
 
-Shapes: N rows, M members, K components, B batch, nx = nu = 3.
+Shapes: N rows, M members, K components, B batch, nx = nu = 3; the network's inputs are the
+N_INPUTS = 8 features (:func:`push_models.features.model_inputs_t`).
 """
 from __future__ import annotations
 
 import dataclasses
 import logging
 import math
-import time
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 import torch
@@ -109,13 +114,13 @@ from push_models.base import (
     check_var_scale,
     config_from_dict,
     scalar_uncertainty,
-    training_tensors,
     wrap_angle_t,
 )
+from push_models.features import action_features_t, model_inputs_t
 
 _LOG = logging.getLogger(__name__)
 
-N_INPUTS = 6
+N_INPUTS = 8   # [x, y, theta] + the action's features [cx, cy, dx, dy, L]
 N_OUTPUTS = 3
 _ACTIVATIONS = ("tanh", "relu")
 _CHUNK_ROWS = 1024  # rows per block of the inference path for large N
@@ -145,6 +150,8 @@ class EMDNConfig:
             the target's training std; 0 turns them off, the paper's plain ensemble (>= 0).
             Model files from before this option load with 0.
         prior_width: hidden ReLU units of each member's prior network (>= 1).
+        box_size: (size_x, size_y) of the pushed box, m: where the action's contact point lies
+            (set by the trainer from the data's box).
     """
 
     n_members: int = 10
@@ -161,10 +168,16 @@ class EMDNConfig:
     angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
     prior_scale: float = 1.0
     prior_width: int = 20
+    box_size: tuple = (0.16, 0.10)
 
     def __post_init__(self):
         self.hidden = tuple(int(h) for h in self.hidden)
+        self.box_size = tuple(float(v) for v in self.box_size)
         self.validate()
+
+    @property
+    def half_extents(self) -> tuple[float, float]:
+        return (self.box_size[0] / 2.0, self.box_size[1] / 2.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field and value."""
@@ -183,12 +196,15 @@ class EMDNConfig:
             ("prior_scale", self.prior_scale >= 0 and math.isfinite(self.prior_scale),
              "a finite number >= 0"),
             ("prior_width", self.prior_width >= 1, ">= 1"),
+            ("box_size", len(self.box_size) == 2 and all(v > 0 for v in self.box_size),
+             "two sizes > 0 (m)"),
         ]
         check_config(self, checks)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
+        d["box_size"] = list(self.box_size)
         return d
 
     @classmethod
@@ -251,7 +267,7 @@ class EnsembleMDN(ForwardModel):
     def to(self, device) -> "EnsembleMDN":
         """Move the weights, the prior networks, the normalisation and the inference copies to
         ``device`` (e.g. a GPU) in place; returns self. Predictions then take inputs on any
-        device, compute there and return tensors there. Training runs on the CPU (``fit``
+        device, compute there and return tensors there. Training runs on the CPU (``fit_emdn``
         moves the model there and back)."""
         device = torch.device(device)
         if device == self.device:
@@ -280,9 +296,9 @@ class EnsembleMDN(ForwardModel):
         return weights, biases
 
     def _draw_prior(self, generator: torch.Generator) -> torch.Tensor:
-        """Fixed random prior networks, flat: W1 [M, 6, P] ~ N(0, 2/6) (He), b1 [M, 1, P] ~
+        """Fixed random prior networks, flat: W1 [M, 8, P] ~ N(0, 2/8) (He), b1 [M, 1, P] ~
         N(0, PRIOR_BIAS_STD^2), W2 [M, P, 3] ~ N(0, 2 / (P (2 + PRIOR_BIAS_STD^2))): on
-        normalised data (|h|^2 ~ 6, so w.h ~ N(0, 2)) each output has about unit variance, and
+        normalised data (|h|^2 ~ 8, so w.h ~ N(0, 2)) each output has about unit variance, and
         ``prior_scale`` is in target stds. The wide biases put most ReLU kinks outside the
         data (module docstring)."""
         M, P = self.config.n_members, self.config.prior_width
@@ -293,7 +309,7 @@ class EnsembleMDN(ForwardModel):
         return torch.cat((W1.reshape(-1), b1.reshape(-1), W2.reshape(-1)))
 
     def prior_views(self):
-        """(W1 [M, 6, P], b1 [M, 1, P], W2 [M, P, 3]) views of the prior networks, or None."""
+        """(W1 [M, 8, P], b1 [M, 1, P], W2 [M, P, 3]) views of the prior networks, or None."""
         if self.prior_flat is None:
             return None
         M, P = self.config.n_members, self.config.prior_width
@@ -303,7 +319,7 @@ class EnsembleMDN(ForwardModel):
                 f[n1 + nb:].view(M, P, N_OUTPUTS))
 
     def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
-        """Set input [6] and target [3] normalisation (mean, std > 0) and refresh caches."""
+        """Set input [8] and target [3] normalisation (mean, std > 0) and refresh caches."""
         vals = [torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(-1).clone()
                 for v in (x_mean, x_std, y_mean, y_std)]
         for name, v, n in zip(("x_mean", "x_std", "y_mean", "y_std"), vals,
@@ -318,12 +334,13 @@ class EnsembleMDN(ForwardModel):
 
     def refresh_inference(self) -> None:
         """Build the inference copies of the weights, in feature-major layout. Called by
-        ``__init__``, ``fit`` and ``set_normalisation``; call it after editing ``flat`` by hand.
+        ``__init__``, ``fit_emdn`` and ``set_normalisation``; call it after editing ``flat`` by
+        hand.
 
         Activations run as [M, H, N] (features x rows per member), which makes every bias add
         broadcast along contiguous memory. The input normalisation is folded into the first
-        layer, which is one matmul for all members side by side (``[M*H1, 7] @ [h, 1]^T``, the
-        bias as a seventh column); the target de-normalisation is folded into the last layer
+        layer, which is one matmul for all members side by side (``[M*H1, 9] @ [h, 1]^T``, the
+        bias as a ninth column); the target de-normalisation is folded into the last layer
         (mean rows scaled by y_std and shifted by y_mean, log-sigma rows shifted by log y_std),
         so the network emits raw-unit moments.
         """
@@ -331,8 +348,8 @@ class EnsembleMDN(ForwardModel):
         M, K = c.n_members, c.n_mixtures
         with torch.no_grad():
             def fold_first(W0, b0):
-                """Normalisation folded into a first layer: [M*H, 7] rows (weights, bias)."""
-                Wn = W0 / self.x_std.view(1, -1, 1)                          # [M, 6, H]
+                """Normalisation folded into a first layer: [M*H, 9] rows (weights, bias)."""
+                Wn = W0 / self.x_std.view(1, -1, 1)                          # [M, 8, H]
                 bn = b0 - torch.bmm((self.x_mean / self.x_std).expand(M, 1, -1), W0)
                 return torch.cat((Wn.transpose(1, 2).reshape(-1, N_INPUTS), bn.reshape(-1, 1)), 1)
 
@@ -347,7 +364,7 @@ class EnsembleMDN(ForwardModel):
                 self._prior_rows = M * c.prior_width
                 scale = (float(c.prior_scale) * self.y_std).view(1, 1, 3)
                 self._prior_w2 = (W2 * scale).transpose(1, 2).repeat(1, K, 1).contiguous()
-            self._w_first = torch.cat(first, 0).contiguous()   # [M*H1 (+ M*P), 7]
+            self._w_first = torch.cat(first, 0).contiguous()   # [M*H1 (+ M*P), 9]
             self._ones = {}                                   # N -> [N, 1] ones (read-only)
             self._w_mid = [w.transpose(1, 2).contiguous() for w in self.weights[1:-1]]
             self._b_mid = [b.transpose(1, 2).contiguous() for b in self.biases[1:-1]]
@@ -374,7 +391,7 @@ class EnsembleMDN(ForwardModel):
         """Differentiable member outputs in normalised target units (reference path).
 
         Args:
-            h_norm: [M, N, 6] (or [N, 6], shared by all members) normalised inputs.
+            h_norm: [M, N, 8] (or [N, 8], shared by all members) normalised inputs.
         Returns:
             log_pi [M, N, K], mu [M, N, K, 3] (with the prior's beta p_m(h), if any), sigma
             [M, N, K, 3].
@@ -407,7 +424,7 @@ class EnsembleMDN(ForwardModel):
     def member_nll(self, h_norm: torch.Tensor, y_norm: torch.Tensor) -> torch.Tensor:
         """Differentiable mean NLL per member (normalised units, no 2*pi constant): [M].
 
-        Args: h_norm [M, B, 6] or [B, 6]; y_norm [M, B, 3] or [B, 3].
+        Args: h_norm [M, B, 8] or [B, 8]; y_norm [M, B, 3] or [B, 3].
         """
         log_pi, mu, sigma = self.member_outputs(h_norm)
         y = y_norm if y_norm.dim() == 3 else y_norm.unsqueeze(0).expand(mu.shape[0], -1, -1)
@@ -416,8 +433,14 @@ class EnsembleMDN(ForwardModel):
         return -torch.logsumexp(log_pi + log_n, -1).mean(-1)
 
     def normalise_inputs(self, h: torch.Tensor) -> torch.Tensor:
-        """[..., 6] raw inputs -> normalised."""
+        """[..., 8] raw network inputs (:meth:`network_inputs`) -> normalised."""
         return (h - self.x_mean) / self.x_std
+
+    def network_inputs(self, inputs) -> torch.Tensor:
+        """Raw inputs [n, 6] ``[x, y, theta, s, alpha, L]`` (states then actions) -> the
+        network's [n, 8] ``[x, y, theta, cx, cy, dx, dy, L]`` (float32)."""
+        h = torch.as_tensor(inputs, dtype=torch.float32)
+        return model_inputs_t(h[:, :3], h[:, 3:], self.config.half_extents)
 
     def normalise_targets(self, y: torch.Tensor) -> torch.Tensor:
         """[..., 3] raw box-frame deltas -> normalised."""
@@ -435,8 +458,9 @@ class EnsembleMDN(ForwardModel):
             ones = torch.ones(N, 1, device=self.device)
             if len(self._ones) < 8:
                 self._ones[N] = ones
-        # first layer of all members at once, bias folded in as a column: [M*H1, 7] @ [7, N]
-        h_t = torch.cat((states, actions, ones), 1).t()
+        # first layer of all members at once, bias folded in as a column: [M*H1, 9] @ [9, N]
+        h_t = torch.cat((states, action_features_t(actions, self.config.half_extents), ones),
+                        1).t()
         first = torch.mm(self._w_first, h_t)
         n_main = M * self.widths[1]
         a = act_(first[:n_main].view(M, self.widths[1], N))
@@ -531,53 +555,6 @@ class EnsembleMDN(ForwardModel):
             unc = scalar_uncertainty(sig, self.angle_length_scale)
             dt = states.dtype
             return Prediction(nxt.to(dt), sig.to(dt), sig_e.to(dt), unc.to(dt))
-
-    # ------------------------------------------------------------------ training
-    def fit(self, inputs, targets, progress: Optional[Callable[[int, float], None]] = None,
-            generator: Optional[torch.Generator] = None, num_threads: Optional[int] = 1) -> dict:
-        """Train all members together on raw inputs [n, 6] and box-frame deltas [n, 3].
-
-        Sets the normalisation from the data, then runs ``config.epochs`` epochs of Adam on
-        ``NLL + NLL_adv`` per member (module docstring).
-
-        Args:
-            inputs: [n, 6] array-like ``[x, y, theta, direction_x, direction_y, contact]``.
-            targets: [n, 3] box-frame deltas (push_common.geometry.state_delta_box).
-            progress: called as ``progress(epoch, mean_nll)`` after every epoch (1-based).
-            generator: torch.Generator for the shuffling; default seeded by ``config.seed + 1``.
-            num_threads: torch intra-op threads during training (1 is fastest for these tiny
-                tensors; restored afterwards); None leaves the setting alone.
-        Returns:
-            history dict: ``epoch_nll`` (list, mean over members of the clean full-data NLL per
-            row in normalised units with the 0.5 log(2 pi) constant per dimension),
-            ``train_seconds``, ``steps``.
-        """
-        X, Y = training_tensors(inputs, targets, np.float32)
-        device = self.device
-        self.to(CPU)  # training runs on the CPU (tiny tensors: per-op overhead dominates)
-        if self.calibration is not None:
-            _LOG.info("E-MDN fit: the calibration of the previous weights is removed")
-            self.calibration = None
-        x_std, y_std = X.std(0), Y.std(0)
-        x_std = torch.where(x_std > 1e-8, x_std, torch.ones_like(x_std))
-        y_std = torch.where(y_std > 1e-8, y_std, torch.ones_like(y_std))
-        self.set_normalisation(X.mean(0), x_std, Y.mean(0), y_std)
-        Xn, Yn = self.normalise_inputs(X), self.normalise_targets(Y)
-        if generator is None:
-            generator = torch.Generator().manual_seed(int(self.config.seed) + 1)
-        old_threads = torch.get_num_threads()
-        if num_threads is not None:
-            torch.set_num_threads(int(num_threads))
-        t0 = time.perf_counter()
-        try:
-            from push_models.emdn_trainer import EMDNTrainer
-            history = EMDNTrainer(self).run(Xn, Yn, generator, progress)
-        finally:
-            torch.set_num_threads(old_threads)
-            self.to(device)
-        history["train_seconds"] = time.perf_counter() - t0
-        self.refresh_inference()
-        return history
 
     # ------------------------------------------------------------------ persistence
     def state_for_save(self):

@@ -1,11 +1,21 @@
 """Training of the E-MDN (push_models.emdn) with hand-derived gradients and no autograd graph.
 
-One optimiser step updates all M members of the ensemble at once, on the flat parameter buffer:
-the loss per member is NLL(h) + NLL(h_adv) with the fast-gradient-sign adversarial input, its
-gradient written out layer by layer (checked against autograd in test/unit/test_models_emdn.py).
-Why by hand: at the paper's setting (326 transitions, batch 5, 3000 epochs) training is about
-200 000 sequential steps on tiny tensors, where autograd's per-op overhead dominates
-(bench/bench_emdn_step.py; bench/RESULTS.md).
+:func:`fit_emdn` is how an :class:`~push_models.emdn.EnsembleMDN` is trained (the trainer
+depends on the model; the model does not know its trainer). One optimiser step updates all M
+members of the ensemble at once, on the flat parameter buffer: the loss per member is
+NLL(h) + NLL(h_adv) with the fast-gradient-sign adversarial input, its gradient written out
+layer by layer (checked against autograd in test/unit/test_models_emdn.py). Why by hand: at the
+paper's setting (326 transitions, batch 5, 3000 epochs) training is about 200 000 sequential
+steps on tiny tensors, where autograd's per-op overhead dominates (bench/bench_emdn_step.py;
+bench/RESULTS.md).
+
+**Residual targets (the hybrid model, push_models.hybrid).** When the ensemble learns what a
+differentiable base model ``a(h)`` misses, its target is ``r = y - a(h)``, which moves with the
+input. The adversarial example is then the whole model's: with ``J = d a / d h`` per training
+row (normalised units, [n, 3, 8]) the input gradient of ``NLL(y - a(h) | h)`` is
+``g_h + (d NLL / d mu) J`` (d NLL / d r = -d NLL / d mu), and the adversarial row's target is
+``r - J (h_adv - h)``, first order in the FGSM step as FGSM itself is
+(test/unit/test_models_hybrid.py checks both against autograd through the base model).
 """
 from __future__ import annotations
 
@@ -13,12 +23,14 @@ import contextlib
 import functools
 import logging
 import math
-from typing import TYPE_CHECKING, Optional
+import time
+from typing import Callable, Optional
 
+import numpy as np
 import torch
 
-if TYPE_CHECKING:
-    from push_models.emdn import EnsembleMDN
+from push_models.base import CPU, training_tensors
+from push_models.emdn import EnsembleMDN
 
 _LOG = logging.getLogger(__name__)
 
@@ -26,10 +38,11 @@ _LOG = logging.getLogger(__name__)
 class EMDNTrainer:
     """Hand-differentiated, all-members-at-once training loop of an :class:`EnsembleMDN`.
 
-    Per step, with ``a_0 = h`` [M, B, 6] and ``out`` the last layer:
+    Per step, with ``a_0 = h`` [M, B, 8] and ``out`` the last layer:
 
-    1. (adversarial) forward on h, backward to the input only, ``h_adv = h + eps*sign(g_h)``;
-    2. forward on ``[h; h_adv]`` [M, 2B, 6], backward into the flat gradient buffer, each half
+    1. (adversarial) forward on h, backward to the input only, ``h_adv = h + eps*sign(g_h)``
+       (with a base model's Jacobian J [M, B, 3, 8], the residual form of the module docstring);
+    2. forward on ``[h; h_adv]`` [M, 2B, 8], backward into the flat gradient buffer, each half
        weighted by 1/B (the loss is the sum of the two batch means);
     3. one Adam update of the flat parameter buffer: torch.optim.Adam(fused=True)'s kernel.
 
@@ -99,7 +112,7 @@ class EMDNTrainer:
 
     def forward(self, h):
         """Activations [a_0 .. a_{L-1}] (and, with the prior, its hidden ReLU activation
-        [M, R, P] last) and output; h [M, R, 6]. The prior's beta p(h) [M, R, 3] is added to
+        [M, R, P] last) and output; h [M, R, 8]. The prior's beta p(h) [M, R, 3] is added to
         every component's mean: d out / d (network output) stays the identity."""
         acts = [h]
         a = h
@@ -151,17 +164,33 @@ class EMDNTrainer:
             if i:
                 g = self.act_backward(torch.bmm(g, WT[i]), acts[i])
 
-    def adversarial(self, h, y):
-        """h_adv = h + eps * sign(d NLL_m / d h) per member; h [M, B, 6], y [M, B, 3]."""
-        acts, out = self.forward(h)
-        g = self.input_grad(acts, self.head_grad(out, y, self.one))
-        return torch.addcmul(h, torch.sign(g), self.eps)
+    def mean_grad(self, g_out):
+        """d NLL / d mu [M, R, 3] (the mixture's components summed) from an output gradient."""
+        g_mu = g_out[..., self.mean_slice]
+        if self.K > 1:
+            g_mu = g_mu.reshape(g_mu.shape[0], g_mu.shape[1], self.K, 3).sum(2)
+        return g_mu
 
-    def step(self, h, y, scale):
-        """One optimiser step on h [M, B, 6], y [M, B, 3]; scale: 0-dim tensor 1/B."""
+    def adversarial(self, h, y, jac=None):
+        """(h_adv, y_adv): h_adv = h + eps * sign(d NLL_m / d h) per member; h [M, B, 8],
+        y [M, B, 3]. With ``jac`` [M, B, 3, 8] (a base model's Jacobian, module docstring) the
+        gradient and the target are the residual model's; without, y_adv is y."""
+        acts, out = self.forward(h)
+        g_out = self.head_grad(out, y, self.one)
+        g = self.input_grad(acts, g_out)
+        if jac is None:
+            return torch.addcmul(h, torch.sign(g), self.eps), y
+        g = g + torch.einsum("mbk,mbkd->mbd", self.mean_grad(g_out), jac)
+        step = torch.sign(g).mul_(self.eps)
+        return h + step, y - torch.einsum("mbkd,mbd->mbk", jac, step)
+
+    def step(self, h, y, scale, jac=None):
+        """One optimiser step on h [M, B, 8], y [M, B, 3]; scale: 0-dim tensor 1/B; jac: an
+        optional base model's Jacobian [M, B, 3, 8] (module docstring)."""
         if self.c.adversarial:
-            h = torch.cat((h, self.adversarial(h, y)), 1)
-            y = torch.cat((y, y), 1)
+            h_adv, y_adv = self.adversarial(h, y, jac)
+            h = torch.cat((h, h_adv), 1)
+            y = torch.cat((y, y_adv), 1)
         acts, out = self.forward(h)
         self.param_grad(acts, self.head_grad(out, y, scale))
         if self.direct_adam:
@@ -177,7 +206,9 @@ class EMDNTrainer:
             nll = self.m.member_nll(Xn, Yn)
         return float(nll.mean()) + 1.5 * math.log(2 * math.pi)
 
-    def run(self, Xn, Yn, generator, progress):
+    def run(self, Xn, Yn, generator, progress, jac=None):
+        """``config.epochs`` epochs on normalised inputs Xn [n, 8] and targets Yn [n, 3]
+        (``jac``: an optional base model's Jacobian [n, 3, 8], normalised units)."""
         c = self.c
         M, n = c.n_members, Xn.shape[0]
         history = {"epoch_nll": [], "steps": 0}
@@ -186,12 +217,15 @@ class EMDNTrainer:
         with torch.no_grad(), _detach_grad_after(self.m.flat):
             for epoch in range(1, c.epochs + 1):
                 perm = torch.argsort(torch.rand(M, n, generator=generator), dim=1)
-                for h, y in zip(Xn[perm].split(c.batch_size, 1), Yn[perm].split(c.batch_size, 1)):
+                jacs = (jac[perm].split(c.batch_size, 1) if jac is not None
+                        else [None] * ((n + c.batch_size - 1) // c.batch_size))
+                for h, y, j in zip(Xn[perm].split(c.batch_size, 1),
+                                   Yn[perm].split(c.batch_size, 1), jacs):
                     B = h.shape[1]
                     scale = scales.get(B)
                     if scale is None:
                         scale = scales[B] = torch.tensor(1.0 / B)
-                    self.step(h, y, scale)
+                    self.step(h, y, scale, j)
                     steps += 1
                 nll = self.full_nll(Xn, Yn)
                 if not math.isfinite(nll):
@@ -262,3 +296,65 @@ def _detach_grad_after(param: torch.Tensor):
         yield
     finally:
         param.grad = None
+
+
+def fit_emdn(model: EnsembleMDN, inputs, targets,
+             progress: Optional[Callable[[int, float], None]] = None,
+             generator: Optional[torch.Generator] = None, num_threads: Optional[int] = 1,
+             jacobian: Optional[Callable[[torch.Tensor], torch.Tensor]] = None) -> dict:
+    """Train all members of ``model`` together on inputs [n, 6] and box-frame deltas [n, 3].
+
+    Sets the normalisation from the data, then runs ``config.epochs`` epochs of Adam on
+    ``NLL + NLL_adv`` per member (push_models.emdn module docstring).
+
+    Args:
+        model: the ensemble, trained in place (a previous calibration is removed).
+        inputs: [n, 6] array-like ``[x, y, theta, s, alpha, L]`` (the network sees their
+            features, :meth:`EnsembleMDN.network_inputs`).
+        targets: [n, 3] box-frame deltas (push_common.geometry.state_delta_box), or residuals
+            of a base model.
+        progress: called as ``progress(epoch, mean_nll)`` after every epoch (1-based).
+        generator: torch.Generator for the shuffling; default seeded by ``config.seed + 1``.
+        num_threads: torch intra-op threads during training (1 is fastest for these tiny
+            tensors; restored afterwards); None leaves the setting alone.
+        jacobian: for residual targets, ``jacobian(features [n, 8]) -> [n, 3, 8]``, the base
+            model's d a / d features in raw units (module docstring); None: plain targets.
+    Returns:
+        history dict: ``epoch_nll`` (list, mean over members of the clean full-data NLL per
+        row in normalised units with the 0.5 log(2 pi) constant per dimension),
+        ``train_seconds``, ``steps``.
+    """
+    X, Y = training_tensors(inputs, targets, np.float32)
+    X = model.network_inputs(X)
+    device = model.device
+    model.to(CPU)  # training runs on the CPU (tiny tensors: per-op overhead dominates)
+    if model.calibration is not None:
+        _LOG.info("E-MDN fit: the calibration of the previous weights is removed")
+        model.calibration = None
+    x_std, y_std = X.std(0), Y.std(0)
+    x_std = torch.where(x_std > 1e-8, x_std, torch.ones_like(x_std))
+    y_std = torch.where(y_std > 1e-8, y_std, torch.ones_like(y_std))
+    model.set_normalisation(X.mean(0), x_std, Y.mean(0), y_std)
+    Xn, Yn = model.normalise_inputs(X), model.normalise_targets(Y)
+    jac = None
+    if jacobian is not None:
+        # raw d a / d h [n, 3, 8] -> normalised units: diag(1 / y_std) J diag(x_std)
+        jac = (jacobian(X).to(torch.float32) * x_std.view(1, 1, -1)
+               / y_std.view(1, -1, 1)).contiguous()
+        if jac.shape != (X.shape[0], 3, X.shape[1]) or not torch.isfinite(jac).all():
+            raise ValueError(f"fit_emdn: jacobian must give finite [n, 3, {X.shape[1]}], got "
+                             f"{tuple(jac.shape)}")
+    if generator is None:
+        generator = torch.Generator().manual_seed(int(model.config.seed) + 1)
+    old_threads = torch.get_num_threads()
+    if num_threads is not None:
+        torch.set_num_threads(int(num_threads))
+    t0 = time.perf_counter()
+    try:
+        history = EMDNTrainer(model).run(Xn, Yn, generator, progress, jac)
+    finally:
+        torch.set_num_threads(old_threads)
+        model.to(device)
+    history["train_seconds"] = time.perf_counter() - t0
+    model.refresh_inference()
+    return history

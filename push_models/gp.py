@@ -2,8 +2,9 @@
 
 Three independent GPs (a gpytorch batch of 3, "batch-independent multitask"), one per target
 dimension of the box-frame state change (dx, dy, dtheta; push_common.geometry.state_delta_box), on
-the normalised input ``h = [x, y, theta, direction_x, direction_y, contact]``. Each has a
-constant mean, a scaled ARD kernel (RBF or Matern 5/2 / 3/2 over the 6 inputs) and Gaussian
+the normalised input ``h = [x, y, theta, cx, cy, dx, dy, L]`` (the state and the push's
+features, push_common.geometry.action_features, as the E-MDN takes them). Each has a
+constant mean, a scaled ARD kernel (RBF or Matern 5/2 / 3/2 over the 8 inputs) and Gaussian
 noise; hyperparameters maximise the exact marginal likelihood (Adam or L-BFGS).
 
 Predictive variance per dimension = latent variance (epistemic: lack of data) + likelihood
@@ -51,10 +52,11 @@ from push_models.base import (
     scalar_uncertainty,
     training_tensors,
 )
+from push_models.features import model_inputs_t
 
 _LOG = logging.getLogger(__name__)
 
-N_INPUTS = 6
+N_INPUTS = 8   # [x, y, theta] + the action's features [cx, cy, dx, dy, L]
 N_OUTPUTS = 3
 _KERNELS = ("rbf", "matern52", "matern32")
 _OPTIMIZERS = ("adam", "lbfgs")
@@ -67,7 +69,7 @@ class GPConfig:
     """Hyper-parameters of a :class:`GaussianProcessModel`.
 
     Attributes:
-        kernel: "rbf", "matern52" or "matern32" (ARD over the 6 inputs, with an output scale).
+        kernel: "rbf", "matern52" or "matern32" (ARD over the 8 inputs, with an output scale).
         training_iters: optimiser iterations on the marginal likelihood (exact GP) (>= 0).
         optimizer: "adam" or "lbfgs" (exact GP).
         lr: learning rate (Adam: step size; L-BFGS: its lr) (> 0).
@@ -80,6 +82,8 @@ class GPConfig:
         seed: seeds the SVGP's inducing point choice and minibatches.
         predict_dtype: "float32" (default, fast) or "float64" for the cached predictive path.
         angle_length_scale: metres per radian in the scalar uncertainty (base module).
+        box_size: (size_x, size_y) of the pushed box, m (where the contact point lies; set by
+            the trainer from the data's box).
     """
 
     kernel: str = "rbf"
@@ -95,9 +99,15 @@ class GPConfig:
     seed: int = 0
     predict_dtype: str = "float32"
     angle_length_scale: float = DEFAULT_ANGLE_LENGTH_SCALE
+    box_size: tuple = (0.16, 0.10)
 
     def __post_init__(self):
+        self.box_size = tuple(float(v) for v in self.box_size)
         self.validate()
+
+    @property
+    def half_extents(self) -> tuple[float, float]:
+        return (self.box_size[0] / 2.0, self.box_size[1] / 2.0)
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field and value."""
@@ -114,11 +124,15 @@ class GPConfig:
             ("svgp_lr", self.svgp_lr > 0, "> 0"),
             ("predict_dtype", self.predict_dtype in _DTYPES, f"one of {tuple(_DTYPES)}"),
             ("angle_length_scale", self.angle_length_scale > 0, "> 0"),
+            ("box_size", len(self.box_size) == 2 and all(v > 0 for v in self.box_size),
+             "two sizes > 0 (m)"),
         ]
         check_config(self, checks)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        d["box_size"] = list(self.box_size)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "GPConfig":
@@ -205,7 +219,9 @@ class GaussianProcessModel(ForwardModel):
     # ------------------------------------------------------------------ fitting
     def fit(self, inputs, targets, progress: Optional[Callable[[int, float], None]] = None,
             num_threads: Optional[int] = 1) -> dict:
-        """Fit on raw inputs [n, 6] and box-frame deltas [n, 3].
+        """Fit on inputs [n, 6] ``[x, y, theta, s, alpha, L]`` (the GP sees the state and the
+        action's features, :func:`push_models.features.model_inputs_t`) and box-frame deltas
+        [n, 3].
 
         Exact GP for n <= ``sparse_threshold``, SVGP above (module docstring).
 
@@ -218,10 +234,11 @@ class GaussianProcessModel(ForwardModel):
                 326-point fit 6-8x slower (bench/bench_models.py).
         Returns:
             history dict: ``loss`` (list), ``sparse`` (bool), ``train_seconds``, and the fitted
-            ``hyperparameters`` (lengthscale [3, 6], outputscale [3], noise [3], normalised
+            ``hyperparameters`` (lengthscale [3, 8], outputscale [3], noise [3], normalised
             units).
         """
         X, Y = training_tensors(inputs, targets, np.float64)
+        X = model_inputs_t(X[:, :3], X[:, 3:], self.config.half_extents)
         if self.calibration is not None:
             _LOG.info("GP fit: the calibration of the previous fit is removed")
             self.calibration = None
@@ -430,8 +447,9 @@ class GaussianProcessModel(ForwardModel):
     def _predict_exact_t(self, states, actions):
         c = self._cache
         dt = c["xs"].dtype
-        h = (torch.cat((states, actions), -1).to(dt) - c["x_mean"]) / c["x_std"]
-        hs = h.unsqueeze(0) * c["inv_ls"]                                  # [3, N, 6]
+        h = (model_inputs_t(states, actions, self.config.half_extents).to(dt)
+             - c["x_mean"]) / c["x_std"]
+        hs = h.unsqueeze(0) * c["inv_ls"]                                  # [3, N, 8]
         # squared distances via the expansion |a|^2 + |b|^2 - 2 a.b (one batched matmul)
         r2 = torch.baddbmm(c["xs_sq"], hs, c["xs"].transpose(1, 2), alpha=-2.0)
         r2.add_(hs.square().sum(-1, keepdim=True)).clamp_min_(0.0)
@@ -443,7 +461,8 @@ class GaussianProcessModel(ForwardModel):
 
     def _predict_svgp_t(self, states, actions):
         dt = _DTYPES[self.config.predict_dtype]
-        h = (torch.cat((states, actions), -1).double() - self.x_mean) / self.x_std
+        h = (model_inputs_t(states, actions, self.config.half_extents).double()
+             - self.x_mean) / self.x_std
         with gpytorch.settings.fast_pred_var():
             f = self.gp(h.unsqueeze(0).expand(N_OUTPUTS, -1, -1))
             latent = f.variance
@@ -479,7 +498,8 @@ class GaussianProcessModel(ForwardModel):
     def posterior_gpytorch(self, states: torch.Tensor, actions: torch.Tensor):
         """Reference: gpytorch's own posterior (float64), box-frame latent mean/var [3, N] raw
         units. Slow; for tests."""
-        h = (torch.cat((states, actions), -1).double() - self.x_mean) / self.x_std
+        h = (model_inputs_t(states, actions, self.config.half_extents).double()
+             - self.x_mean) / self.x_std
         with torch.no_grad(), self._exact_settings():
             f = self.gp(h.unsqueeze(0).expand(N_OUTPUTS, -1, -1))
             ys = self.y_std.view(-1, 1)

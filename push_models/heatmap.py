@@ -1,8 +1,9 @@
 """The paper's uncertainty heat-map: mean predicted uncertainty per box position (pure).
 
 For each cell of a grid of box positions, the scalar uncertainty (base module) is averaged
-over ``n_actions`` Monte-Carlo random actions (direction uniform on the unit circle, contact
-~ U[0, 1]), i.e. the action is marginalised out, as for the paper's Fig. "ensembleResults".
+over ``n_actions`` Monte-Carlo random pushes (push_common.geometry ``[s, alpha, L]``: s ~ U[0, 4),
+alpha ~ U[-max_angle, max_angle], L ~ U[length_range]; or pushes through the centre), i.e. the
+action is marginalised out, as for the paper's Fig. "ensembleResults".
 By default every cell uses the same action (and yaw) samples, common random numbers: the
 differences between cells are then the model's, not the Monte-Carlo draw's (with a fresh draw
 per cell, 32 actions leave a cell-to-cell noise of several per cent of the mean).
@@ -18,8 +19,13 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
-from push_common.geometry import centre_contact
-from push_models.base import DEFAULT_ANGLE_LENGTH_SCALE, ForwardModel, scalar_uncertainty
+from push_common.geometry import centre_angle
+from push_models.base import (
+    DEFAULT_ANGLE_LENGTH_SCALE,
+    ForwardModel,
+    box_half_extents,
+    scalar_uncertainty,
+)
 from push_models.dataset import in_regions
 
 
@@ -27,7 +33,8 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
                         theta: Optional[float] = 0.0, n_actions: int = 32,
                         rng: Optional[np.random.Generator] = None, max_rows: int = 1 << 17,
                         common_samples: bool = True, component: str = "total",
-                        through_centre: bool = False, half_extents=(0.08, 0.05)):
+                        through_centre: bool = False, half_extents=None,
+                        max_angle: float = 1.2217, length_range=(0.01, 0.07)):
     """Mean scalar uncertainty over random actions on a grid of box positions.
 
     Args:
@@ -42,9 +49,12 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
         common_samples: the same ``n_actions`` (action, yaw) samples in every cell (default);
             False draws them afresh per cell.
         component: "total" (sigma-hat, the paper's) or "epistemic" (lack-of-data part only).
-        through_centre: each sampled push's line passes through the box centre (contact from
-            push_common.geometry.centre_contact with ``half_extents`` (a, b), m), the actions of
-            data collected that way; default: contact ~ U[0, 1].
+        through_centre: each sampled push's line passes through the box centre (its angle
+            from push_common.geometry.centre_angle with ``half_extents`` (a, b), m; default
+            the model's box), the actions of data collected that way; default: alpha ~
+            U[-max_angle, max_angle].
+        max_angle: rad; length_range: (low, high) m of the sampled pushes (the collection's
+            defaults).
     Returns:
         grid [H, W] float64 (row i is y = ys[i], column j is x = xs[j]; metres), xs [W], ys [H]
         (cell centres).
@@ -69,10 +79,12 @@ def uncertainty_heatmap(model: ForwardModel, x_range, y_range, resolution: Union
     cell_xy = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), n_actions, axis=0)
     n_draw = n_actions if common_samples else n_rows
     th = rng.uniform(-np.pi, np.pi, n_draw) if theta is None else np.full(n_draw, float(theta))
-    phi = rng.uniform(-np.pi, np.pi, n_draw)
-    actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n_draw)])
+    actions = np.column_stack([rng.uniform(0.0, 4.0, n_draw),
+                               rng.uniform(-max_angle, max_angle, n_draw),
+                               rng.uniform(length_range[0], length_range[1], n_draw)])
     if through_centre:
-        actions[:, 2] = centre_contact(actions[:, :2], half_extents)
+        half = box_half_extents(model) if half_extents is None else half_extents
+        actions[:, 1] = centre_angle(actions[:, 0], half)
     if common_samples:
         th, actions = np.tile(th, nx * ny), np.tile(actions, (nx * ny, 1))
     states = torch.as_tensor(np.column_stack([cell_xy, th]), dtype=torch.float32)

@@ -1,20 +1,23 @@
 """One self-describing file per forward model, loaded without executing its code.
 
-File format (``FORMAT_VERSION`` 2): ``torch.save`` of a plain dict that holds only tensors, str,
+File format (``FORMAT_VERSION`` 3): ``torch.save`` of a plain dict that holds only tensors, str,
 int, float, bool, list and dict::
 
     {"format": "push_model",            # marks a push model file
-     "format_version": 2,               # int; files from a newer version are refused
-     "type": "emdn" | "gp" | "physics" | "box2d",  # dispatch key of the factory below
+     "format_version": 3,               # int; files from a newer version are refused
+     "type": "emdn" | "gp" | "physics" | "box2d" | "analytic" | "hybrid",  # the factory's key
      "config": "<JSON of the model's config dataclass>",
      "metadata": "<JSON of the trainer's metadata dict: bags, hashes, counts, losses, ...>",
      "tensors": {name: torch.Tensor}}   # weights and normalisation statistics, and
                                         # "calibration.var_scale" [3] float64 when calibrated
 
-Version 2 adds the optional calibration (push_models.calibration; the variance scale per
-box-frame dimension that the model's predictions apply). Version-1 files (written before it)
-load uncalibrated, scale 1; software that reads only version 1 refuses version-2 files rather
-than serve a calibrated model's raw sigma.
+Version 3 is the general point push: a model takes actions ``[s, alpha, L]``
+(push_common.geometry) and its config holds the pushed box's size. Files of versions 1 and 2
+were written for the first action convention (``[direction_x, direction_y, contact]`` with the
+face implied and one push length per model) and are refused with that reason: a model trained
+on such pushes is trained again from its bags (which still load, with their meaning). Version 2
+added the optional calibration (push_models.calibration; the variance scale per box-frame
+dimension that the model's predictions apply).
 
 and is read with ``torch.load(path, weights_only=True)``, which refuses anything but tensors and
 primitive containers (a pickle with a code object raises instead of running). The file is
@@ -36,7 +39,9 @@ import torch
 from push_models.base import ForwardModel
 
 FORMAT_NAME = "push_model"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+#: The first version of the general push (older files hold models of the first convention).
+FIRST_GENERAL_PUSH_VERSION = 3
 CALIBRATION_KEY = "calibration.var_scale"
 
 
@@ -48,9 +53,11 @@ def _model_classes() -> dict:
     from push_models.box2d_model import Box2DModel
     from push_models.emdn import EnsembleMDN
     from push_models.gp import GaussianProcessModel
+    from push_models.hybrid import HybridModel
     from push_models.physics import PhysicsModel
+    from push_models.quasistatic import QuasiStaticPushModel
     return {"emdn": EnsembleMDN, "gp": GaussianProcessModel, "physics": PhysicsModel,
-            "box2d": Box2DModel}
+            "box2d": Box2DModel, "analytic": QuasiStaticPushModel, "hybrid": HybridModel}
 
 
 def model_types() -> tuple:
@@ -74,7 +81,8 @@ def save_model(model: ForwardModel, path, metadata: Optional[dict] = None) -> Pa
     """Write ``model`` to ``path`` (one file, atomically).
 
     Args:
-        model: an EnsembleMDN, GaussianProcessModel, PhysicsModel or Box2DModel.
+        model: an EnsembleMDN, GaussianProcessModel, PhysicsModel, Box2DModel,
+            QuasiStaticPushModel or HybridModel.
         path: destination file (its folder must exist).
         metadata: JSON-serialisable dict (bag files and hashes, transition counts, epochs, seed,
             final losses, held-out metrics, ...); merged over ``model.metadata``.
@@ -163,6 +171,11 @@ def read_model_file(path) -> dict:
     if version > FORMAT_VERSION:
         raise ModelFileError(f"model file {path}: format version {version} is newer than this "
                              f"software reads ({FORMAT_VERSION}); update push_models")
+    if version < FIRST_GENERAL_PUSH_VERSION:
+        raise ModelFileError(
+            f"model file {path}: format version {version} holds a model of the first action "
+            f"convention (direction_x, direction_y, contact; one push length), which this "
+            f"software's planners do not use: train it again from its bags (push_train)")
     mtype = payload.get("type")
     if mtype not in _model_classes():
         raise ModelFileError(f"model file {path}: unknown model type {mtype!r} "

@@ -1,10 +1,11 @@
 """Physics-simulation forward model: the paper's Box2D baseline, here in pybullet (pure).
 
 Each prediction simulates the push of the box alone on a plane (no arm): a kinematic pusher (a
-vertical cylinder held by a fixed constraint whose pivot is moved every step) starts
-``standoff`` before the contact point given by push_common.geometry.push_stroke_world, moves
-``standoff + push_length`` along the push direction at ``pusher_speed``, stops, and the box
-settles for ``settle_time``. The box's end pose gives the next state.
+vertical cylinder held by a fixed constraint whose pivot is moved every step) follows
+push_common.geometry.push_stroke (the executor's stroke: its centre one radius outside the face
+at the touch, ``standoff`` clear before it), from the stroke's start to its end (the action's
+length L after the touch) at ``pusher_speed``, stops, and the box settles for ``settle_time``
+after its own stroke. The box's pose then gives the next state.
 
 Batching: N rows are N (box, pusher) pairs in ONE DIRECT pybullet client, laid out on a grid
 ``spacing`` metres apart so that they never touch, stepped together. Bodies are created once
@@ -26,7 +27,7 @@ the box ``box_friction`` (so box-table mu = box_friction) and the pusher
 Uncertainty: by default the model is deterministic and reports sigma = 0. With
 ``uncertainty_samples = K > 1`` every row is simulated K times with the box-table and
 pusher-box friction each multiplied by a factor ~ U[1 - friction_spread, 1 + friction_spread]
-and the contact parameter shifted by N(0, contact_sigma^2) (clipped to [0, 1]); mean and
+and the contact along its face shifted by N(0, contact_sigma^2) (clipped to [0, 1]); mean and
 standard deviation over the K results (box frame, rotated to the world as in
 base.delta_box_to_world) are returned. That spread comes from not knowing the physical
 parameters, so it is reported as epistemic (sigma_epistemic = sigma).
@@ -48,7 +49,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from push_common.geometry import push_stroke_world, wrap_angle
+from push_common.geometry import CONTACT_MAX, push_stroke, split_perimeter, wrap_angle
 from push_common.quiet import quiet_c
 from push_models.base import EngineConfig, EngineModel
 
@@ -77,8 +78,8 @@ class PhysicsConfig(EngineConfig):
         return super().checks() + [
             ("solver_iterations", self.solver_iterations >= 1, ">= 1"),
             ("pusher_max_force", self.pusher_max_force > 0, "> 0"),
-            ("spacing", self.spacing > 2 * (max(self.box_size[:2]) + self.push_length
-                                            + self.standoff), "larger than two push reaches"),
+            ("spacing", self.spacing > 2 * (max(self.box_size[:2]) + self.max_push_length
+                                            + 4 * self.standoff), "larger than two push reaches"),
             ("uncertainty_samples", self.uncertainty_samples >= 0, ">= 0"),
             ("friction_spread", 0 <= self.friction_spread < 1, "in [0, 1)"),
             ("contact_sigma", self.contact_sigma >= 0, ">= 0"),
@@ -189,8 +190,7 @@ class PhysicsModel(EngineModel):
         """Simulate one push per row from a box at yaw 0; box-frame deltas [R, 3].
 
         Args:
-            actions: [R, 3] (direction_x, direction_y, contact), box frame; direction need not
-                be unit, must not be zero.
+            actions: [R, 3] (s, alpha, L) (push_common.geometry), L in (0, max_push_length].
             box_friction, pusher_friction: optional [R] per-row friction coefficients
                 (default the config's).
         Returns:
@@ -201,8 +201,10 @@ class PhysicsModel(EngineModel):
         R = u.shape[0]
         if u.shape[1] != 3 or not np.all(np.isfinite(u)):
             raise ValueError(f"actions must be finite [R, 3], got shape {u.shape}")
-        if np.any(np.linalg.norm(u[:, :2], axis=1) < 1e-9):
-            raise ValueError("actions: a push direction is zero")
+        if np.any(u[:, 2] <= 0) or np.any(u[:, 2] > c.max_push_length + 1e-12):
+            raise ValueError(f"actions: push lengths must be in (0, max_push_length = "
+                             f"{c.max_push_length:g}] m, got {u[:, 2].min():g}-"
+                             f"{u[:, 2].max():g}")
         if R > len(self._boxes):
             self._grow(R)
         cl = self._client
@@ -210,11 +212,11 @@ class PhysicsModel(EngineModel):
         z = c.box_size[2] / 2
         half = (c.box_size[0] / 2, c.box_size[1] / 2)
         slot_states = np.column_stack([origins, np.zeros(R)])
-        stroke = push_stroke_world(slot_states, u, half, c.push_length, c.standoff)
+        stroke = push_stroke(slot_states, u, half, c.pusher_radius, c.standoff)
         d = stroke["direction"]
-        start = stroke["start"] - c.pusher_radius * d                    # pusher centre
-        travel = c.standoff + c.push_length
-        n_push = int(math.ceil(travel / (c.pusher_speed * c.time_step) - 1e-9))
+        start = stroke["start"]                                          # pusher centre
+        travel = np.linalg.norm(stroke["end"] - start, axis=1)          # [R], each its own
+        n_push = int(math.ceil(travel.max() / (c.pusher_speed * c.time_step) - 1e-9))
         n_settle = int(round(c.settle_time / c.time_step))
         perturbed = box_friction is not None or pusher_friction is not None
         bf = np.full(R, c.box_friction) if box_friction is None else np.asarray(box_friction, float)
@@ -244,19 +246,24 @@ class PhysicsModel(EngineModel):
         change, step = cl.changeConstraint, cl.stepSimulation
         cids = self._constraints[:R]
         fmax = c.pusher_max_force
-        for k in range(1, n_push + 1):
-            s = min(k * c.pusher_speed * c.time_step, travel)
-            targets = (start + s * d).tolist()
-            for cid, t in zip(cids, targets):
-                change(cid, [t[0], t[1], z], maxForce=fmax)
-            step()
-        for _ in range(n_settle):
-            step()
-        out = np.empty((R, 3))
+        # Row i's pusher reaches its stroke's end after its own number of steps and its box is
+        # read n_settle steps later, as if simulated alone (a batch gives single calls' answers).
+        own = np.ceil(travel / (c.pusher_speed * c.time_step) - 1e-9).astype(int)
+        reads = {}
         for i in range(R):
-            pos, orn = cl.getBasePositionAndOrientation(self._boxes[i])
-            out[i, 0], out[i, 1] = pos[0] - origins[i, 0], pos[1] - origins[i, 1]
-            out[i, 2] = cl.getEulerFromQuaternion(orn)[2]
+            reads.setdefault(int(own[i]) + n_settle, []).append(i)
+        out = np.empty((R, 3))
+        for k in range(1, n_push + n_settle + 1):
+            if k <= n_push:
+                s = np.minimum(k * c.pusher_speed * c.time_step, travel)
+                targets = (start + s[:, None] * d).tolist()
+                for cid, t in zip(cids, targets):
+                    change(cid, [t[0], t[1], z], maxForce=fmax)
+            step()
+            for i in reads.get(k, ()):
+                pos, orn = cl.getBasePositionAndOrientation(self._boxes[i])
+                out[i, 0], out[i, 1] = pos[0] - origins[i, 0], pos[1] - origins[i, 1]
+                out[i, 2] = cl.getEulerFromQuaternion(orn)[2]
         # park the pushers again so that the next call starts from free boxes
         for i in range(R):
             park = self._park(i)
@@ -274,7 +281,9 @@ class PhysicsModel(EngineModel):
         if K <= 1:
             return self.simulate_delta(u), np.zeros((N, 3))
         uu = np.repeat(u, K, axis=0)
-        uu[:, 2] = np.clip(uu[:, 2] + self.rng.normal(0.0, c.contact_sigma, N * K), 0.0, 1.0)
+        face, contact = split_perimeter(uu[:, 0])       # the contact moves along its own face
+        uu[:, 0] = face + np.clip(contact + self.rng.normal(0.0, c.contact_sigma, N * K), 0.0,
+                                  CONTACT_MAX)
         lo, hi = 1.0 - c.friction_spread, 1.0 + c.friction_spread
         bf = c.box_friction * self.rng.uniform(lo, hi, N * K)
         pf = c.pusher_friction * self.rng.uniform(lo, hi, N * K)

@@ -25,7 +25,8 @@ def parse_request(states, actions, max_rows: int = MAX_ROWS):
     """Turn flat row-major arrays into ``([N, 3], [N, 3])`` float64 arrays or raise RequestError.
 
     Refused: lengths that are not a multiple of 3, unequal N, N = 0, N > ``max_rows``, any
-    non-finite value (NaN or infinity), and any value beyond +-``MAX_ABS``.
+    non-finite value (NaN or infinity), any value beyond +-``MAX_ABS``, and a push length (the
+    action's third column, push_common.geometry's L) that is not > 0.
     """
     s = _as_flat(states)
     a = _as_flat(actions)
@@ -55,6 +56,12 @@ def parse_request(states, actions, max_rows: int = MAX_ROWS):
             f"values beyond +-{MAX_ABS:g} in {rows.size} row(s), first at row {int(rows[0])}: "
             f"state {s.reshape(n, 3)[rows[0]].tolist()}, "
             f"action {a.reshape(n, 3)[rows[0]].tolist()}")
+    short = a.reshape(n, 3)[:, 2] <= 0.0
+    if short.any():
+        rows = np.flatnonzero(short)
+        raise RequestError(
+            f"push length (the action's third value, m) must be > 0: {rows.size} row(s), first "
+            f"at row {int(rows[0])}: action {a.reshape(n, 3)[rows[0]].tolist()}")
     return s.reshape(n, 3), a.reshape(n, 3)
 
 

@@ -46,7 +46,7 @@ class RecorderConfig:
     """Settings of ``recorder_node``: each field is one of its ROS parameters."""
 
     #: Topics to record (a string array, declared by the node: settings hold numbers only).
-    topics: tuple = ("/push_command", "/push_result", "/box/pose")
+    topics: tuple = ("/push_command", "/push_result", "/box/pose", "/box/info")
     output: str = setting("", "bag directory to create (must not exist); empty: "
                               "bags/push_<date>_<time> in the working directory")
     storage: str = setting("mcap", "storage plugin: mcap (Jazzy's default) or sqlite3",

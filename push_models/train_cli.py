@@ -1,21 +1,24 @@
 """push_train and push_eval: forward models from bags, and their held-out evaluation.
 
-    push_train --bags data/run1 data/run2 --model emdn --out models/emdn.pt [--epochs 3000]
-               [--no-calibrate] [--calibration-method coverage|mle]
+    push_train --bags data/run1 data/run2 --model emdn|gp|box2d|analytic|hybrid
+               --out models/emdn.pt [--epochs 3000] [--no-calibrate]
+               [--calibration-method coverage|mle] [--box-size SX SY]
     push_eval --model models/emdn.pt models/gp.pt --bags data/run3 [--json eval.json]
 
-Transitions come from the bags' /push_result messages (push_models.dataset). The split into
-training, validation and test rows is seeded and stable (a row's part depends on the row only).
-Training uses the training part; an E-MDN's or GP's sigma is then calibrated on the validation
-part (push_models.calibration: one variance scale per box-frame dimension, stored in the model
-file; ``--no-calibrate`` keeps the raw sigma); the held-out metrics in the model file and
-printed at the end use the test part, raw and calibrated. A saved model records its bags with
-their SHA-256, the counts, the calibration and the metrics.
+Transitions come from the bags' /push_result messages (push_models.dataset; the pushed box's
+size from the bags' /box/info, or ``--box-size``). The split into training, validation and test
+rows is seeded and stable (a row's part depends on the row only). Training goes through the one
+training path (push_models.training.train_model): the training part, and the learned models'
+sigma calibrated on the validation part, or by cross-validation when it is too small (a few
+dozen real pushes; push_models.calibration; ``--no-calibrate`` keeps the raw sigma); the
+held-out metrics in the model file and printed at the end use the test part, raw and
+calibrated. A saved model records its bags with their SHA-256, the counts, the calibration and
+the metrics. push_eval's JSON gives per model the position error (RMS of the box centre's
+error, m) and the yaw error (RMS, rad) beside the per-dimension figures.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import sys
@@ -36,10 +39,10 @@ class CliError(Exception):
 
 
 def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
-              quiet: bool = False):
+              quiet: bool = False, box_size: Optional[Sequence[float]] = None):
     """Read, lesion and split the transitions of ``bags``; returns (train, val, test, info)."""
     try:
-        data, report = read_transitions(list(bags))
+        data, report = read_transitions(list(bags), box_size=box_size)
     except DatasetError as exc:
         raise CliError(str(exc)) from None
     if not quiet:
@@ -62,9 +65,10 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
         test, held_out = Transitions.concat([val, test]), "validation+test"
         if len(test) < 2:
             test, held_out = train, "training (too few transitions to hold any out)"
+    from push_common.provenance import relative
     from push_models.io import sha256_of  # torch-heavy: after the cheap checks
     info = {
-        "bags": [{"path": str(Path(b).resolve()), "sha256": sha256_of(b)}
+        "bags": [{"path": relative(Path(b).resolve()), "sha256": sha256_of(b)}
                  for b in bags if Path(b).exists()],
         "left_out": report.left_out,
         "transitions": len(data), "lesioned": removed, "lesion_regions": [list(r) for r in
@@ -72,18 +76,35 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
         "split": {"fractions": list(SPLIT), "seed": seed, "train": len(train),
                   "validation": len(val), "test": len(test), "evaluated_on": held_out},
         "skipped": dict(report.skipped),
-        "push_length": float(np.median(data.push_length)) if len(data) else None,
+        "box_size": list(data.box_size), "pusher_radius": data.pusher_radius,
+        "push_length": {"min": float(data.push_length.min()),
+                        "max": float(data.push_length.max())} if len(data) else None,
     }
     return train, val, test, info
 
 
-def _with_progress(train_fn, train: Transitions, config, total: int, desc: str, progress: bool):
-    """``train_fn(states, actions, next_states, config, progress=...)`` with a tqdm bar of
-    ``total`` epochs (when ``progress``), closed also when training raises."""
-    if not progress:
-        return train_fn(train.states, train.actions, train.next_states, config, progress=None)
+def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
+                members: Optional[int] = None, hidden: Optional[Sequence[int]] = None,
+                batch_size: Optional[int] = None, adversarial: bool = True,
+                progress: bool = True, validation: Optional[Transitions] = None,
+                calibration_method: str = "coverage", prior_scale: Optional[float] = None,
+                calibrate: bool = True):
+    """push_models.training.train_model with these settings and, with ``progress``, a tqdm bar
+    of the epochs; returns (model, history)."""
+    from push_models.training import KINDS, TrainingConfig
+    from push_models.training import train_model as train_one
+    if kind not in KINDS:
+        raise CliError(f"unknown model type {kind!r}: use one of {', '.join(KINDS)}")
+    cfg = TrainingConfig(epochs=epochs, seed=seed, members=members,
+                         hidden=tuple(hidden) if hidden else None, batch_size=batch_size,
+                         adversarial=adversarial, prior_scale=prior_scale,
+                         calibrate=calibrate and validation is not None,
+                         calibration_method=calibration_method)
+    if not progress or kind in ("box2d", "analytic"):
+        return train_one(kind, train, cfg, validation)
     from tqdm import tqdm
-    bar = tqdm(total=total, desc=desc, unit="epoch", dynamic_ncols=True,
+    total = epochs if epochs is not None else (150 if kind == "gp" else 3000)
+    bar = tqdm(total=total, desc=kind, unit="epoch", dynamic_ncols=True,
                disable=not sys.stderr.isatty() and total < 1)
 
     def update(epoch, loss):
@@ -91,76 +112,9 @@ def _with_progress(train_fn, train: Transitions, config, total: int, desc: str, 
         if epoch % 10 == 0 or epoch == total:
             bar.set_postfix(loss=f"{loss:.4f}")
     try:
-        return train_fn(train.states, train.actions, train.next_states, config, progress=update)
+        return train_one(kind, train, cfg, validation, progress=update)
     finally:
         bar.close()
-
-
-def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
-                members: Optional[int] = None, hidden: Optional[Sequence[int]] = None,
-                batch_size: Optional[int] = None, adversarial: bool = True,
-                progress: bool = True, validation: Optional[Transitions] = None,
-                calibration_method: str = "coverage", prior_scale: Optional[float] = None):
-    """Train an ``emdn`` or ``gp``, or fit a ``box2d`` model's friction and torque factor, on
-    ``train``; returns (model, history). For box2d, ``epochs`` caps the Nelder-Mead
-    simulations after the grid (default 40), the push length is the data's median and the
-    history is the fit record (push_models.box2d_fit.fit_box2d).
-
-    With ``validation`` transitions, an emdn's or gp's sigma is calibrated on them
-    (push_models.calibration.calibrate with ``calibration_method``; skipped, with the reason in
-    ``history["calibration"]``, when there are fewer than calibration.MIN_ROWS of them).
-    ``prior_scale`` sets an emdn's randomized prior (EMDNConfig.prior_scale; 0 = the paper's
-    network; None = the default)."""
-    model, history = _train_model(kind, train, epochs, seed, members, hidden, batch_size,
-                                  adversarial, progress, prior_scale)
-    if validation is not None and getattr(model, "supports_calibration", False):
-        from push_models.calibration import MIN_ROWS, calibrate
-        if len(validation) < MIN_ROWS:
-            history["calibration"] = {"skipped": f"only {len(validation)} validation "
-                                                 f"transitions (need >= {MIN_ROWS})"}
-        else:
-            history["calibration"] = calibrate(model, validation.states, validation.actions,
-                                               validation.next_states, calibration_method)
-    return model, history
-
-
-def _train_model(kind, train, epochs, seed, members, hidden, batch_size, adversarial, progress,
-                 prior_scale=None):
-    from push_models import training
-    if kind == "emdn":
-        from push_models.emdn import EMDNConfig
-        kw = {"seed": seed, "adversarial": adversarial}
-        if epochs is not None:
-            kw["epochs"] = epochs
-        if members is not None:
-            kw["n_members"] = members
-        if hidden is not None:
-            kw["hidden"] = tuple(hidden)
-        if batch_size is not None:
-            kw["batch_size"] = batch_size
-        if prior_scale is not None:
-            kw["prior_scale"] = float(prior_scale)
-        config = EMDNConfig(**kw)
-        return _with_progress(training.train_emdn, train, config, config.epochs, "E-MDN",
-                              progress)
-    if kind == "gp":
-        from push_models.gp import GPConfig
-        kw = {"seed": seed}
-        if epochs is not None:
-            kw["training_iters"] = epochs
-        config = GPConfig(**kw)
-        return _with_progress(training.train_gp, train, config, config.training_iters, "GP",
-                              progress)
-    if kind == "box2d":
-        from push_models.box2d_fit import fit_box2d
-        from push_models.box2d_model import Box2DConfig
-        if len(train) < 2:
-            raise CliError(f"box2d: only {len(train)} training transitions, need >= 2")
-        config = Box2DConfig.from_world_config(push_length=float(np.median(train.push_length)))
-        kw = {} if epochs is None else {"max_evals": epochs}
-        model = fit_box2d(train.inputs(), train.targets(), config, **kw)
-        return model, model.metadata["fit"]
-    raise CliError(f"unknown model type {kind!r}: use emdn, gp or box2d")
 
 
 def coverage_text(m: dict) -> str:
@@ -181,6 +135,13 @@ def evaluate_both(model, data: Transitions) -> tuple[dict, Optional[dict]]:
     return metrics, raw
 
 
+def error_summary(m: dict) -> dict:
+    """The position error (RMS of the box centre's distance from where it went, m) and the yaw
+    error (RMS, rad) of evaluate()'s world-frame metrics."""
+    r = m["world"]["rmse"]
+    return {"position_rmse": float(math.hypot(r[0], r[1])), "yaw_rmse": float(r[2])}
+
+
 def format_metrics(name: str, m: dict) -> str:
     w = m["world"]
     r = w["rmse"]
@@ -199,7 +160,9 @@ def train_main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="push_train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--bags", nargs="+", required=True, help="bag directories or files")
-    p.add_argument("--model", choices=("emdn", "gp", "box2d"), required=True)
+    p.add_argument("--model", choices=("emdn", "gp", "box2d", "analytic", "hybrid"),
+                   required=True, help="emdn, gp; box2d (its frictions fitted); analytic (the "
+                   "quasi-static model, its two parameters fitted); hybrid (analytic + E-MDN)")
     p.add_argument("--out", required=True, help="model file to write")
     p.add_argument("--lesion", nargs="*", default=[], metavar="XMIN,XMAX,YMIN,YMAX",
                    help="drop transitions that start in these rectangles (m, world)")
@@ -213,6 +176,8 @@ def train_main(argv=None) -> int:
                    help="keep the raw sigma (default: calibrate it on the validation part)")
     p.add_argument("--calibration-method", choices=("coverage", "mle"), default="coverage",
                    help="variance-scale rule (push_models.calibration; default coverage)")
+    p.add_argument("--box-size", nargs=2, type=float, metavar=("SX", "SY"),
+                   help="the pushed box's size (m) instead of the bags' /box/info")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -228,16 +193,17 @@ def train_main(argv=None) -> int:
         out = Path(args.out)
         if not out.parent.exists():
             raise CliError(f"--out {out}: folder {out.parent} does not exist")
-        train, val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet)
+        train, val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet,
+                                           args.box_size)
         use = "unused: --no-calibrate" if args.no_calibrate else "for calibration"
         print(f"training {args.model} on {len(train)} transitions ({len(val)} validation, "
               f"{use}; {len(test)} held out for testing)")
         t0 = time.perf_counter()
         model, history = train_model(args.model, train, args.epochs, args.seed, args.members,
                                      hidden, args.batch_size, not args.no_adversarial,
-                                     progress=not args.quiet,
-                                     validation=None if args.no_calibrate else val,
-                                     calibration_method=args.calibration_method)
+                                     progress=not args.quiet, validation=val,
+                                     calibration_method=args.calibration_method,
+                                     calibrate=not args.no_calibrate)
         seconds = time.perf_counter() - t0
         meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
@@ -246,13 +212,27 @@ def train_main(argv=None) -> int:
             print(f"not calibrated: {record['skipped']}")
             meta["calibration"] = record
         elif record is not None:
-            val_cal, val_raw = evaluate_both(model, val)
-            record["validation_world"] = {"raw": val_raw["world"], "calibrated": val_cal["world"]}
             s = record["sigma_scale"]
-            print(f"calibrated sigma on {len(val)} validation transitions ({record['method']}): "
-                  f"x {s[0]:.3f} (dx), {s[1]:.3f} (dy), {s[2]:.3f} (dtheta); validation "
-                  f"within 1 / 2 sigma raw {coverage_text(val_raw)}, calibrated "
-                  f"{coverage_text(val_cal)} (ideal 68.3 / 95.4 %)")
+            scales = f"x {s[0]:.3f} (dx), {s[1]:.3f} (dy), {s[2]:.3f} (dtheta)"
+            if "cross-validation" in record.get("how", ""):
+                raw_c, cal_c = record["raw"], record["calibrated"]
+                print(f"calibrated sigma by {record['how']} ({record['method']}): {scales}; "
+                      f"out-of-fold within 1 / 2 sigma raw "
+                      f"{100 * raw_c['within_1sigma_all']:.1f} / "
+                      f"{100 * raw_c['within_2sigma_all']:.1f} %, calibrated "
+                      f"{100 * cal_c['within_1sigma_all']:.1f} / "
+                      f"{100 * cal_c['within_2sigma_all']:.1f} % (ideal 68.3 / 95.4 %)")
+            else:
+                val_cal, val_raw = evaluate_both(model, val)
+                record["validation_world"] = {"raw": val_raw["world"],
+                                              "calibrated": val_cal["world"]}
+                print(f"calibrated sigma on {len(val)} validation transitions "
+                      f"({record['method']}): {scales}; validation within 1 / 2 sigma raw "
+                      f"{coverage_text(val_raw)}, calibrated {coverage_text(val_cal)} "
+                      f"(ideal 68.3 / 95.4 %)")
+        if history.get("trained_on") == "training + validation":
+            print(f"trained on the training and validation parts ({history['n_transitions']} "
+                  "transitions: too few validation pushes to hold out for calibration)")
         metrics, raw = evaluate_both(model, test)
         meta["held_out"] = metrics
         if raw is not None:
@@ -284,10 +264,13 @@ def eval_main(argv=None) -> int:
                    help="evaluate on the seeded test part (default) or on every transition")
     p.add_argument("--seed", type=int, default=0, help="split seed (as used for training)")
     p.add_argument("--json", help="also write the metrics as JSON here")
+    p.add_argument("--box-size", nargs=2, type=float, metavar=("SX", "SY"),
+                   help="the pushed box's size (m) instead of the bags' /box/info")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
     try:
-        train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True)
+        train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True,
+                                           box_size=args.box_size)
         data = test if args.split == "test" else Transitions.concat([train, val, test])
         from push_models.io import load_forward_model
         results = {}
@@ -299,6 +282,7 @@ def eval_main(argv=None) -> int:
             except (ValueError, OSError) as exc:
                 raise CliError(str(exc)) from None
             m, raw = evaluate_both(model, data)
+            m.update(error_summary(m))
             results[path] = m
             if raw is None:
                 print(format_metrics(Path(path).name, m))
@@ -308,8 +292,12 @@ def eval_main(argv=None) -> int:
             print(format_metrics(Path(path).name + " (raw)", raw))
             print(format_metrics(Path(path).name + " (calibrated)", m))
         if args.json:
-            Path(args.json).write_text(json.dumps({"data": info, "split": args.split,
-                                                   "models": results}, indent=2, default=float))
+            from push_common import provenance
+            run = provenance.current()
+            run.add_data(b for b in args.bags if Path(b).exists())
+            run.add_seeds(split_seed=args.seed)
+            provenance.write_json(args.json, {"data": info, "split": args.split,
+                                              "models": results}, run.record())
             print(f"wrote {args.json}")
         return 0
     except (CliError, DatasetError, ValueError) as exc:

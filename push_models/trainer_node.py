@@ -1,7 +1,9 @@
 """trainer_node: learns a forward model from a stream of push results.
 
 Subscribes ``/push_result`` (live collection, or a bag replayed by ``bag_player``) and keeps
-every successful transition (the data set's rules, push_models.dataset). On ``/trainer/train``
+every successful transition (the data set's rules, push_models.dataset), and the latched
+``/box/info`` for the pushed box's size (without one: the simulated worlds' box, as for a bag
+without it). On ``/trainer/train``
 (std_srvs/Trigger), or every ``train_every`` new transitions, it trains the model in a worker
 thread, writes the model file atomically, and tells ``model_server`` to load it by setting its
 ``model_path`` parameter. The Trigger answer says where the file is and how it scored.
@@ -27,20 +29,30 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from push_common.commands import command_action
+from push_common.qos import LATCHED
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node
 from push_common.settings import setting
-from push_interfaces.msg import PushResult
+from push_interfaces.msg import BoxInfo, PushResult
 from push_models.base import set_torch_threads
-from push_models.dataset import Transitions, skip_reason
+from push_models.dataset import (
+    DEFAULT_BOX_SIZE,
+    DEFAULT_PUSHER_RADIUS,
+    DatasetError,
+    Transitions,
+    check_box_size,
+    skip_reason,
+)
 
 
 @dataclass(frozen=True)
 class TrainerSettings:
     """trainer_node's parameters (and ``hidden``, a list of any length: HIDDEN)."""
 
-    model_type: str = setting("emdn", "Which model to train: 'emdn' or 'gp'.",
-                              choices=("emdn", "gp"))
+    model_type: str = setting("emdn", "Which model to train: 'emdn', 'gp', 'hybrid' (analytic "
+                              "+ E-MDN), 'analytic' or 'box2d' (push_models.training.KINDS).",
+                              choices=("emdn", "gp", "hybrid", "analytic", "box2d"))
     output: str = setting("model.pt", "Model file to write.")
     train_every: int = setting(0, "Train after this many new transitions (0: only on "
                                   "/trainer/train).", lo=0, hi=10**9)
@@ -80,8 +92,12 @@ class TrainerNode(Node):
         self._last_message = ""
         cb = ReentrantCallbackGroup()
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self._box_size, self._pusher_radius = DEFAULT_BOX_SIZE, DEFAULT_PUSHER_RADIUS
+        group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(PushResult, "/push_result", self._on_result, qos,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+                                 callback_group=group)
+        self.create_subscription(BoxInfo, "/box/info", self._on_box, LATCHED,
+                                 callback_group=group)
         self.create_service(Trigger, "/trainer/train", self._on_train, callback_group=cb)
         server = self.settings.model_server
         self._param_client = self.create_client(
@@ -102,8 +118,26 @@ class TrainerNode(Node):
         self.settings, self.hidden = settings, hidden
         return SetParametersResult(successful=True)
 
+    def _on_box(self, msg: BoxInfo) -> None:
+        try:
+            size = check_box_size((msg.size_x, msg.size_y))
+        except DatasetError as exc:
+            self.get_logger().error(f"/box/info refused: {exc}")
+            return
+        with self._lock:
+            if self._rows and size != self._box_size:
+                self.get_logger().error(
+                    f"/box/info says {size} after {len(self._rows)} transitions of a "
+                    f"{self._box_size} box: ignored (train one model per object)")
+                return
+            self._box_size, self._pusher_radius = size, float(msg.pusher_radius)
+        self.get_logger().info(f"box {size[0]:g} x {size[1]:g} m, pusher radius "
+                               f"{msg.pusher_radius:g} m ({msg.name}, {msg.source})")
+
     def _on_result(self, msg: PushResult) -> None:
-        reason = skip_reason(msg, None)
+        with self._lock:
+            half = (self._box_size[0] / 2.0, self._box_size[1] / 2.0)
+        reason = skip_reason(msg, None, half)
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec, int(msg.command.id))
         with self._lock:
             if not reason and key in self._seen:
@@ -112,11 +146,8 @@ class TrainerNode(Node):
                 self._skipped[reason] = self._skipped.get(reason, 0) + 1
                 return
             self._seen.add(key)
-            d = np.array([msg.command.direction_x, msg.command.direction_y])
-            d = d / np.linalg.norm(d)
-            self._rows.append((list(msg.pose_before), [d[0], d[1], msg.command.contact],
-                               list(msg.pose_after), msg.command.push_length,
-                               key[0] * 10**9 + key[1], key[2]))
+            self._rows.append((list(msg.pose_before), command_action(msg.command, half),
+                               list(msg.pose_after), key[0] * 10**9 + key[1], key[2]))
             self._since_training += 1
             every = self.settings.train_every
             due = every > 0 and self._since_training >= every
@@ -126,11 +157,12 @@ class TrainerNode(Node):
     def transitions(self) -> Transitions:
         with self._lock:
             rows = list(self._rows)
+            box, radius = self._box_size, self._pusher_radius
         if not rows:
-            return Transitions.empty()
-        s, a, n, pl, stamp, cid = zip(*rows)
-        return Transitions(np.array(s), np.array(a), np.array(n), np.array(pl),
-                           np.full(len(rows), "stream"), np.array(stamp), np.array(cid))
+            return Transitions.empty(box, radius)
+        s, a, n, stamp, cid = zip(*rows)
+        return Transitions(np.array(s), np.array(a), np.array(n), np.full(len(rows), "stream"),
+                           np.array(stamp), np.array(cid), box_size=box, pusher_radius=radius)
 
     def _on_train(self, request, response):
         response.success, response.message = self._train()
@@ -149,8 +181,8 @@ class TrainerNode(Node):
             with self._lock:
                 self._since_training = 0
             from push_models.io import save_model
-            from push_models.train_cli import SPLIT, train_model
-            from push_models.training import evaluate
+            from push_models.train_cli import SPLIT
+            from push_models.training import TrainingConfig, evaluate, train_model
             seed = cfg.seed
             train, val, test = data.split(SPLIT, seed=seed)
             if len(test) == 0:
@@ -158,11 +190,11 @@ class TrainerNode(Node):
             kind = cfg.model_type
             t0 = time.perf_counter()
             self.get_logger().info(f"training {kind} on {len(train)} transitions")
-            # calibrated on the validation part as push_train does (skipped, and said so in
-            # the file's metadata, while there are too few validation transitions)
+            # the one training path, as push_train: calibrated on the validation part, or by
+            # cross-validation while it is small (the file's metadata says which)
             model, history = train_model(
-                kind, train, cfg.epochs, seed, cfg.members, hidden, progress=False,
-                validation=val)
+                kind, train, TrainingConfig(epochs=cfg.epochs, seed=seed, members=cfg.members,
+                                            hidden=tuple(hidden)), validation=val)
             metrics = evaluate(model, test.states, test.actions, test.next_states)
             out = Path(cfg.output).resolve()
             out.parent.mkdir(parents=True, exist_ok=True)

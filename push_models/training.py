@@ -1,14 +1,21 @@
-"""Training and evaluation of the learned forward models on transition arrays (pure).
+"""Training and evaluation of the forward models: the one training path (pure).
+
+:func:`train_model` ``(kind, transitions, TrainingConfig, validation)`` trains every kind of
+model (E-MDN, GP, Box2D's fitted frictions, the analytic model, the hybrid) and calibrates the
+learned ones; push_train, trainer_node, the experiments, the study and the demo all call it.
 
 Inputs everywhere are transitions ``(states [n, 3], actions [n, 3], next_states [n, 3])``
-(world-frame states ``[x, y, theta]``, box-frame actions ``[direction_x, direction_y,
-contact]``), as numpy arrays or tensors. The models learn the box-frame change
+(world-frame states ``[x, y, theta]``, box-frame actions ``[s, alpha, L]``,
+push_common.geometry), as numpy arrays or tensors. The models learn the box-frame change
 ``push_common.geometry.state_delta_box(states, next_states)``.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
+import time
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
@@ -17,6 +24,7 @@ import torch
 from push_common.geometry import state_delta_box, wrap_angle
 from push_models.base import ForwardModel
 from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.emdn_trainer import fit_emdn
 
 # push_models.gp (gpytorch) is imported by train_gp only: E-MDN users do not pay its import.
 
@@ -45,58 +53,297 @@ def transitions_to_xy(states, actions, next_states):
                          f"{len(s)}, {len(a)}, {len(n)}")
     if len(s) < 2:
         raise ValueError(f"need at least 2 transitions, got {len(s)}")
-    if np.any(np.linalg.norm(a[:, :2], axis=1) < 1e-9):
-        raise ValueError("actions: a push direction is zero")
+    if np.any(a[:, 2] <= 0):
+        raise ValueError(f"actions: a push length (column 3) is <= 0: {a[a[:, 2] <= 0][0]}")
     return np.column_stack([s, a]), state_delta_box(s, n)
 
 
+# --- the one training path ---------------------------------------------------------------------
+#: The kinds of model :func:`train_model` trains.
+KINDS = ("emdn", "gp", "box2d", "analytic", "hybrid")
+#: Validation rows needed to calibrate on them; with fewer, cross-validation (calibration module).
+HOLDOUT_MIN = 30
+
+
+@dataclass
+class TrainingConfig:
+    """How :func:`train_model` trains a model of any kind (None: the kind's default).
+
+    Attributes:
+        epochs: E-MDN epochs (emdn, hybrid's residual; the paper's 3000), GP iterations (gp),
+            fit simulations after the grid (box2d), optimiser steps (analytic).
+        seed: seeds initialisation, shuffling, the cross-validation folds.
+        members, hidden, batch_size, adversarial, prior_scale: the E-MDN's (emdn, hybrid).
+        calibrate: fit the sigma scales (learned models: emdn, gp, hybrid).
+        calibration_method: "coverage" or "mle" (push_models.calibration).
+        cv_folds: folds of the cross-validated calibration (>= 2).
+        model_config: a whole EMDNConfig / GPConfig / Box2DConfig / QuasiStaticConfig to start
+            from instead of the fields above (its box size is replaced by the data's).
+    """
+
+    epochs: Optional[int] = None
+    seed: int = 0
+    members: Optional[int] = None
+    hidden: Optional[tuple] = None
+    batch_size: Optional[int] = None
+    adversarial: bool = True
+    prior_scale: Optional[float] = None
+    calibrate: bool = True
+    calibration_method: str = "coverage"
+    cv_folds: int = 5
+    model_config: Optional[object] = None
+
+    def __post_init__(self):
+        if self.cv_folds < 2:
+            raise ValueError(f"TrainingConfig.cv_folds must be >= 2, got {self.cv_folds}")
+        if self.hidden is not None:
+            self.hidden = tuple(int(h) for h in self.hidden)
+
+
+def _emdn_config(cfg: TrainingConfig, data, **extra) -> EMDNConfig:
+    base = cfg.model_config if isinstance(cfg.model_config, EMDNConfig) else EMDNConfig()
+    kw = {"seed": cfg.seed, "adversarial": cfg.adversarial, "box_size": data.box_size}
+    for name, field_name in (("epochs", "epochs"), ("members", "n_members"),
+                             ("hidden", "hidden"), ("batch_size", "batch_size"),
+                             ("prior_scale", "prior_scale")):
+        value = getattr(cfg, name)
+        if value is not None:
+            kw[field_name] = value
+    kw.update(extra)
+    return dataclasses.replace(base, **kw)
+
+
+def _fit(kind: str, data, cfg: TrainingConfig, progress: Progress = None):
+    """(model, history) of ``kind`` fitted on transitions ``data``, uncalibrated."""
+    inputs, targets = data.inputs(), data.targets()
+    if kind == "emdn":
+        model = EnsembleMDN(_emdn_config(cfg, data))
+        history = fit_emdn(model, inputs, targets, progress=progress)
+        model.metadata = {"epochs": model.config.epochs, "seed": cfg.seed,
+                          "steps": history["steps"],
+                          "final_train_nll": (history["epoch_nll"][-1]
+                                              if history["epoch_nll"] else None)}
+    elif kind == "gp":
+        from push_models.gp import GaussianProcessModel, GPConfig
+        base = cfg.model_config if isinstance(cfg.model_config, GPConfig) else GPConfig()
+        kw = {"seed": cfg.seed, "box_size": data.box_size}
+        if cfg.epochs is not None:
+            kw["training_iters"] = cfg.epochs
+        model = GaussianProcessModel(dataclasses.replace(base, **kw))
+        history = model.fit(inputs, targets, progress=progress)
+        model.metadata = {"sparse": history["sparse"], "seed": cfg.seed,
+                          "final_loss": history["loss"][-1] if history["loss"] else None,
+                          "hyperparameters": history["hyperparameters"]}
+    elif kind == "box2d":
+        from push_models.box2d_fit import fit_box2d
+        from push_models.box2d_model import Box2DConfig
+        base = (cfg.model_config if isinstance(cfg.model_config, Box2DConfig)
+                else Box2DConfig.from_world_config())
+        base = dataclasses.replace(base, box_size=(*data.box_size, base.box_size[2]),
+                                   pusher_radius=data.pusher_radius)
+        kw = {} if cfg.epochs is None else {"max_evals": cfg.epochs}
+        model = fit_box2d(inputs, targets, base, **kw)
+        history = model.metadata["fit"]
+    elif kind in ("analytic", "hybrid"):
+        from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
+        base = (cfg.model_config if isinstance(cfg.model_config, QuasiStaticConfig)
+                else QuasiStaticConfig())
+        analytic = QuasiStaticPushModel(dataclasses.replace(
+            base, box_size=tuple(data.box_size), pusher_radius=data.pusher_radius))
+        fit = analytic.fit(inputs, targets, **({} if cfg.epochs is None or kind == "hybrid"
+                                               else {"steps": cfg.epochs}))
+        analytic.metadata = {"fit": fit}
+        if kind == "analytic":
+            model, history = analytic, fit
+        else:
+            from push_models.hybrid import HybridModel
+            model = HybridModel(analytic, EnsembleMDN(_emdn_config(cfg, data)))
+            with torch.no_grad():
+                a = analytic.delta(torch.as_tensor(data.actions, dtype=torch.float64)).numpy()
+            residual = targets - a
+            residual[:, 2] = wrap_angle(residual[:, 2])
+            history = fit_emdn(model.residual, inputs, residual, progress=progress,
+                               jacobian=model.feature_jacobian if cfg.adversarial else None)
+            history["analytic"] = fit
+            model.metadata = {"analytic_fit": fit, "epochs": model.config.epochs,
+                              "seed": cfg.seed}
+    else:
+        raise ValueError(f"unknown model kind {kind!r}: one of {KINDS}")
+    return model, history
+
+
+@dataclass
+class HeldOut:
+    """Predictions of rows a model did not train on (box frame, [n, 3] each): the target, the
+    mean, the variance and, for a hybrid, the analytic part and the unweighted residual."""
+
+    target: np.ndarray
+    mean: np.ndarray
+    var: np.ndarray
+    base: Optional[np.ndarray] = None
+    residual: Optional[np.ndarray] = None
+
+    @classmethod
+    def of(cls, model, rows) -> "HeldOut":
+        s = torch.as_tensor(rows.states, dtype=torch.float32)
+        a = torch.as_tensor(rows.actions, dtype=torch.float32)
+        y = rows.targets()
+        with torch.no_grad():
+            if getattr(model, "model_type", "") == "hybrid":
+                base, m, v, _ = model.parts(s, a)
+                base, m = base.double().numpy(), m.double().numpy()
+                return cls(y, base + model.residual_weight.double().numpy() * m,
+                           v.double().numpy(), base, m)
+            mean, var, _ = model.predict_delta(s, a)
+        return cls(y, mean.double().numpy(), var.double().numpy())
+
+    @classmethod
+    def concat(cls, parts) -> "HeldOut":
+        parts = list(parts)
+        cat = (lambda name: None if getattr(parts[0], name) is None
+               else np.concatenate([getattr(p, name) for p in parts]))
+        return cls(*(cat(f) for f in ("target", "mean", "var", "base", "residual")))
+
+    def weighted(self, weight) -> "HeldOut":
+        """The hybrid's predictions with the residual's ``weight`` [3] instead."""
+        return HeldOut(self.target, self.base + np.asarray(weight) * self.residual, self.var,
+                       self.base, self.residual)
+
+    def errors(self) -> np.ndarray:
+        """[n, 3] raw standardised errors (y - mean) / sigma, the angle wrapped."""
+        err = self.target - self.mean
+        err[:, 2] = wrap_angle(err[:, 2])
+        return err / np.sqrt(np.clip(self.var, 1e-30, None))
+
+
+def residual_weight(held: HeldOut, z: float = 2.0) -> np.ndarray:
+    """[3] the weight of a hybrid's residual per dimension (push_models.hybrid): the
+    least-squares weight of its held-out predictions against the analytic model's held-out
+    error, clipped to [0, 1], kept only where it lowers the held-out squared error by more than
+    ``z`` standard errors of that improvement (rows paired), else 0: with a few dozen pushes a
+    correction that merely fits noise is dropped, and physics alone carries the mean."""
+    need = held.target - held.base
+    need[:, 2] = wrap_angle(need[:, 2])
+    r = held.residual
+    n = len(r)
+    den = np.sum(r * r, axis=0)
+    w = np.clip(np.where(den > 0, np.sum(need * r, axis=0) / np.where(den > 0, den, 1.0), 0.0),
+                0.0, 1.0)
+    gain = need ** 2 - (need - w * r) ** 2                      # [n, 3] per-row improvement
+    se = gain.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.full(3, np.inf)
+    return np.where(gain.mean(axis=0) > z * se, w, 0.0)
+
+
+def out_of_fold(kind: str, data, cfg: TrainingConfig) -> HeldOut:
+    """Every row's prediction by a model trained without its fold: ``cfg.cv_folds`` folds,
+    seeded and stable (Transitions.split_index), each model uncalibrated."""
+    k = min(cfg.cv_folds, len(data))
+    part = data.split_index(tuple([1.0 / k] * k), seed=cfg.seed + 7919)
+    held = []
+    for i in range(k):
+        rows, kept = data.select(part == i), data.select(part != i)
+        if not len(rows) or len(kept) < 2:
+            continue
+        model, _ = _fit(kind, kept, cfg)
+        held.append(HeldOut.of(model, rows))
+    return HeldOut.concat(held) if held else HeldOut(*(np.zeros((0, 3)),) * 3)
+
+
+def train_model(kind: str, data, config: Optional[TrainingConfig] = None, validation=None,
+                progress: Progress = None):
+    """Train a model of ``kind`` (:data:`KINDS`) on transitions ``data``
+    (push_models.dataset.Transitions: its box size and pusher radius are the model's): the
+    one path push_train, trainer_node, the experiments, the study and the demo take.
+
+    A learned model (emdn, gp, hybrid) with ``config.calibrate`` has its sigma calibrated
+    (push_models.calibration): on ``validation`` when it has at least HOLDOUT_MIN rows; else
+    (a few dozen real pushes) by k-fold cross-validation over ``data`` and ``validation``
+    together, and the model kept is trained on all of them. ``history["calibration"]`` says
+    which, or why none (too few rows).
+
+    Returns:
+        (model, history): ``history`` of the fit, plus ``n_transitions``, ``trained_on`` and
+        ``calibration``; the model's ``metadata`` holds the counts, the kind's fit record and
+        the calibration.
+    """
+    from push_models.calibration import MIN_ROWS, calibrate_on_errors
+    cfg = config if config is not None else TrainingConfig()
+    if kind not in KINDS:
+        raise ValueError(f"unknown model kind {kind!r}: one of {KINDS}")
+    learned = kind in ("emdn", "gp", "hybrid")
+    n_val = 0 if validation is None else len(validation)
+    # rows the model did not see: the validation part, or cross-validation while it is small
+    use_cv = learned and (cfg.calibrate or kind == "hybrid") and n_val < HOLDOUT_MIN
+    train = data + validation if use_cv and n_val else data
+    if len(train) < 2:
+        raise ValueError(f"{kind}: only {len(train)} training transitions, need >= 2")
+    t0 = time.perf_counter()
+    model, history = _fit(kind, train, cfg, progress)
+    record, weight = None, None
+    held, how = None, {}
+    if use_cv:
+        held = out_of_fold(kind, train, cfg)
+        how = {"how": f"{cfg.cv_folds}-fold cross-validation over {len(train)} transitions "
+                      f"({n_val} validation rows: fewer than {HOLDOUT_MIN})",
+               "folds": cfg.cv_folds}
+    elif learned and n_val:
+        held = HeldOut.of(model, validation)
+        how = {"how": f"{n_val} held-out validation transitions"}
+    if kind == "hybrid" and held is not None and len(held.target):
+        weight = residual_weight(held)
+        model.set_residual_weight(weight)
+        held = held.weighted(weight)
+        history["residual_weight"] = weight.tolist()
+    if learned and cfg.calibrate:
+        if held is not None and len(held.target) >= MIN_ROWS:
+            record = calibrate_on_errors(model, held.errors(), cfg.calibration_method, how)
+        else:
+            n = 0 if held is None else len(held.target)
+            record = {"skipped": f"only {n} held-out transitions (need >= {MIN_ROWS})"}
+    history = dict(history) if isinstance(history, dict) else {"fit": history}
+    history.update(n_transitions=len(train), trained_on="training + validation" if use_cv and
+                   n_val else "training", calibration=record,
+                   train_seconds=time.perf_counter() - t0)
+    model.metadata = dict(getattr(model, "metadata", {}) or {}, n_transitions=len(train),
+                          kind=kind, box_size=list(data.box_size), calibration=record)
+    if weight is not None:
+        model.metadata["residual_weight"] = {"weight": weight.tolist(), **how}
+    return model, history
+
+
 def train_emdn(states, actions, next_states, config: Optional[EMDNConfig] = None,
-               progress: Progress = None, generator: Optional[torch.Generator] = None):
-    """Train an :class:`EnsembleMDN` on transitions.
-
-    Args:
-        states, actions, next_states: [n, 3] each.
-        config: hyper-parameters (default: the paper's Experiment 1).
-        progress: ``progress(epoch, mean_nll)`` after each epoch.
-        generator: torch.Generator for the shuffling (default seeded by config.seed).
-    Returns:
-        (model, history); history as :meth:`EnsembleMDN.fit` plus ``n_transitions``. The
-        model's ``metadata`` holds the counts, epochs, seed and final loss.
-    """
+               progress: Progress = None, box_size=None):
+    """:func:`train_model` of an E-MDN with ``config`` on arrays [n, 3] each (tests and
+    benches), uncalibrated; ``box_size`` (default the config's)."""
     config = config if config is not None else EMDNConfig()
-    h, y = transitions_to_xy(states, actions, next_states)
-    model = EnsembleMDN(config)
-    history = model.fit(h, y, progress=progress, generator=generator)
-    history["n_transitions"] = len(h)
-    model.metadata = {
-        "n_transitions": len(h), "epochs": config.epochs, "seed": config.seed,
-        "steps": history["steps"], "train_seconds": history["train_seconds"],
-        "final_train_nll": history["epoch_nll"][-1] if history["epoch_nll"] else None,
-    }
-    return model, history
+    data = _arrays(states, actions, next_states, box_size or config.box_size)
+    return train_model("emdn", data, TrainingConfig(seed=config.seed, model_config=config,
+                                                    calibrate=False, epochs=config.epochs,
+                                                    adversarial=config.adversarial),
+                       progress=progress)
 
 
-def train_gp(states, actions, next_states, config=None, progress: Progress = None):
-    """Fit a push_models.gp.GaussianProcessModel on transitions (exact or SVGP by size).
-
-    Args:
-        config: a push_models.gp.GPConfig (default GPConfig()).
-    Returns:
-        (model, history); history as GaussianProcessModel.fit plus ``n_transitions``.
-    """
-    from push_models.gp import GaussianProcessModel, GPConfig
+def train_gp(states, actions, next_states, config=None, progress: Progress = None,
+             box_size=None):
+    """:func:`train_model` of a GP (a push_models.gp.GPConfig, default GPConfig()) on arrays
+    [n, 3] each, uncalibrated."""
+    from push_models.gp import GPConfig
     config = config if config is not None else GPConfig()
-    h, y = transitions_to_xy(states, actions, next_states)
-    model = GaussianProcessModel(config)
-    history = model.fit(h, y, progress=progress)
-    history["n_transitions"] = len(h)
-    model.metadata = {
-        "n_transitions": len(h), "sparse": history["sparse"], "seed": config.seed,
-        "train_seconds": history["train_seconds"],
-        "final_loss": history["loss"][-1] if history["loss"] else None,
-        "hyperparameters": history["hyperparameters"],
-    }
-    return model, history
+    data = _arrays(states, actions, next_states, box_size or config.box_size)
+    return train_model("gp", data, TrainingConfig(seed=config.seed, model_config=config,
+                                                  calibrate=False,
+                                                  epochs=config.training_iters),
+                       progress=progress)
+
+
+def _arrays(states, actions, next_states, box_size):
+    from push_models.dataset import Transitions
+    s, a, n = (_as_rows(k, v) for k, v in
+               (("states", states), ("actions", actions), ("next_states", next_states)))
+    transitions_to_xy(s, a, n)   # the checks
+    k = len(s)
+    return Transitions(s, a, n, np.full(k, "arrays"), np.arange(k), np.arange(k, dtype=np.uint64),
+                       box_size=tuple(box_size)[:2])
 
 
 def _metrics(err: np.ndarray, sigma: np.ndarray) -> dict:

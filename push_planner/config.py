@@ -18,6 +18,7 @@ from typing import Optional
 import numpy as np
 import yaml
 
+from push_common.geometry import MAX_PUSH_ANGLE
 from push_common.settings import check_settings, setting
 
 TEMPERATURE_MODES = ("normalised", "softmax")
@@ -26,7 +27,6 @@ CONTACT_MODES = ("free", "centre")
 SCALINGS = ("mean", "sum")
 WEIGHTINGS = ("path", "cost_to_go")
 DEVICES = ("cpu", "cuda")
-MIN_DIRECTION_NORM = 1e-6
 MAX_SEED = 2**31 - 1
 
 
@@ -34,15 +34,19 @@ MAX_SEED = 2**31 - 1
 class MPPIConfig:
     """Parameters of :class:`push_planner.mppi.MPPI`; the defaults are the paper's Experiment 2.
 
-    ``u_init`` is stored projected (unit direction). ``contact_mode="centre"`` is how the paper's
-    simulation pushed ("at its CoR") and how the planar experiments' data were collected: a model
-    that has only seen such pushes is asked about no other.
+    An action is the general point push ``u = [s, alpha, L]`` (push_common.geometry): the
+    contact's perimeter coordinate, the angle off the face's inward normal and the push length.
+    Its sampled perturbations are the paper's ``eta eps / (sqrt(rho) sqrt(dt))`` (Eq. del_u)
+    times ``action_scale``, the unit of each action dimension (the paper's actions were a unit
+    direction and a contact in [0, 1], all of unit scale). ``contact_mode="centre"`` is how the
+    paper's simulation pushed ("at its CoR"): every push's line through the box centre, for
+    models that have only seen such pushes.
     """
 
     q_diag: tuple = setting((1.5, 1.5, 0.01), "Diagonal of Q, the state cost weights for (x, y, "
                             "theta).", lo=0.0)
     r_diag: tuple = setting((0.0, 0.0, 0.0), "Diagonal of R, the action cost weights for "
-                            "(direction_x, direction_y, contact).", lo=0.0)
+                            "(s, alpha, L).", lo=0.0)
     gamma: float = setting(0.0, "Weight of the predicted uncertainty sigma-hat (m) in the running "
                            "cost, 1/m; a gamma schedule (gamma_pushes) overrides it.", lo=0.0)
     horizon: int = setting(2, "T: actions per rollout.", lo=1, hi=100)
@@ -55,25 +59,37 @@ class MPPIConfig:
                                     "(S_max - S_min)); 'softmax': exp(-S / h).",
                                     choices=TEMPERATURE_MODES)
     rho: float = setting(1.0, "Exploration scale rho: perturbations eta eps / (sqrt(rho) "
-                         "sqrt(dt)).", lo=0.0, lo_open=True)
+                         "sqrt(dt)) (times action_scale).", lo=0.0, lo_open=True)
     dt: float = setting(0.05, "Delta t of the perturbation formula (Eq. del_u), s.", lo=0.0,
                         lo_open=True)
     eta_init: float = setting(1.0, "Exploration eta at the first iteration of every control "
                               "step.", lo=0.0, lo_open=True)
     eta_decay: float = setting(0.99, "Factor applied to eta after each iteration.", lo=0.0,
                                lo_open=True, hi=1.0)
-    u_init: tuple = setting((1.0, 0.0, 0.5), "The action (direction_x, direction_y, contact) "
-                            "that fills new sequence slots; the direction must not be zero, the "
-                            "contact in [0, 1].")
-    exclusion_radius: float = setting(0.1, "Radius around actions excluded after a failed push "
-                                      "(action-space units).", lo=0.0, lo_open=True)
+    action_scale: tuple = setting((0.335, 0.1, 0.0034), "Unit of each action dimension (s, "
+                                  "alpha rad, L m) in the perturbations: their standard "
+                                  "deviation at eta = 1 is action_scale / sqrt(rho dt) (1.5 "
+                                  "faces, 0.45 rad, 1.5 cm at the paper's rho = 1, "
+                                  "dt = 0.05).", lo=0.0, lo_open=True)
+    max_push_angle: float = setting(math.radians(70.0), "Largest |alpha| planned, rad (the "
+                                    "executor takes up to 85 deg).", lo=0.0,
+                                    hi=MAX_PUSH_ANGLE)
+    push_length_range: tuple = setting((0.01, 0.07), "[shortest, longest] push length planned "
+                                       "(m); equal values: a fixed length.", lo=0.001, hi=0.5)
+    u_init: tuple = setting((0.5, 0.0, 0.05), "The action (s, alpha, L) that fills new "
+                            "sequence slots (s: face -x, centre; alpha 0; 5 cm), stored "
+                            "projected (alpha and L clipped into their ranges).")
+    exclusion_radius: float = setting(0.1, "Radius around actions excluded after a failed push, "
+                                      "in (s, alpha rad, L / 5 cm) units.", lo=0.0,
+                                      lo_open=True)
     seed: Optional[int] = setting(0, "Seed of the planner's random generator (also re-seeded "
                                   "at every new goal).", lo=0, hi=MAX_SEED, none_as=-1)
     dtype: str = setting("float32", "dtype of the states and actions given to the model.",
                          choices=DTYPES)
-    contact_mode: str = setting("free", "'free': the contact point is planned; 'centre': every "
-                                "push passes through the box centre (the paper's simulation; "
-                                "for models trained on such pushes).", choices=CONTACT_MODES)
+    contact_mode: str = setting("free", "'free': the contact point and the angle are planned; "
+                                "'centre': every push's line passes through the box centre "
+                                "(the paper's simulation; for models trained on such pushes).",
+                                choices=CONTACT_MODES)
     box_half_extents: tuple = setting((0.08, 0.05), "(a, b) of the box, m, for contact_mode "
                                       "'centre'.", lo=0.0, lo_open=True)
 
@@ -83,17 +99,24 @@ class MPPIConfig:
     def validate(self) -> "MPPIConfig":
         """Check every field; raise ValueError/TypeError naming the bad value. Returns self."""
         check_settings(self)
-        direction = math.hypot(self.u_init[0], self.u_init[1])
-        if direction < MIN_DIRECTION_NORM:
-            raise ValueError(f"u_init's direction must not be zero, got {self.u_init}")
-        if not 0.0 <= self.u_init[2] <= 1.0:
-            raise ValueError(f"u_init's contact must be in [0, 1], got {self.u_init[2]}")
-        self.u_init = (self.u_init[0] / direction, self.u_init[1] / direction, self.u_init[2])
+        lo, hi = self.push_length_range
+        if not lo <= hi:
+            raise ValueError(f"push_length_range must be [shortest, longest], got "
+                             f"{self.push_length_range}")
+        s, alpha, length = self.u_init
+        if not all(math.isfinite(v) for v in self.u_init):
+            raise ValueError(f"u_init must be three finite numbers (s, alpha, L), got "
+                             f"{self.u_init}")
+        # stored projected, as every sampled action is: s modulo 4, alpha and L clipped
+        self.u_init = (float(np.mod(s, 4.0)),
+                       float(np.clip(alpha, -self.max_push_angle, self.max_push_angle)),
+                       float(np.clip(length, lo, hi)))
         return self
 
     @property
     def noise_scale(self) -> float:
-        """1 / (sqrt(rho) sqrt(dt)): the perturbation's standard deviation at eta = 1."""
+        """1 / (sqrt(rho) sqrt(dt)): the perturbation's standard deviation at eta = 1, in units
+        of ``action_scale``."""
         return 1.0 / (math.sqrt(self.rho) * math.sqrt(self.dt))
 
     def eta_schedule(self) -> np.ndarray:
@@ -196,8 +219,6 @@ class ModelSettings:
 class MPPINodeSettings(ModelSettings):
     """mppi_node's own settings: the goal rules (push_planner.goal_tracker) and the pushes."""
 
-    push_length: float = setting(0.05, "Push length sent with every command, m (the model's "
-                                 "training push length).", lo=0.001, hi=0.5)
     position_tolerance: float = setting(0.02, "Goal reached when the position error is at most "
                                         "this, m ...", lo=0.0, hi=10.0)
     angle_tolerance: float = setting(0.2, "... and the orientation error at most this, rad.",

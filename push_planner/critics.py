@@ -99,7 +99,7 @@ class ActionCost(Critic):
     """``v^T R v``, the action part of Eq. mppi_cost, for every sampled action.
 
     Args:
-        r_diag: the diagonal of R (dir_x, dir_y, contact), each >= 0.
+        r_diag: the diagonal of R (s, alpha, L), each >= 0.
         dtype, device: those of the actions it will score (torch).
     Reads ``r.actions`` [T, ..., 3] (torch).
     """

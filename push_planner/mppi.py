@@ -1,14 +1,15 @@
 """Model predictive path integral control with exploration decay: the paper's Algorithm 1 (pure).
 
 Shapes: N samples, T horizon, nx = 3 state ``[x, y, theta]`` (world frame, m, m, rad),
-nu = 3 action ``[direction_x, direction_y, contact]`` (box frame, push_common.geometry).
+nu = 3 action ``[s, alpha, L]`` (the general point push of push_common.geometry: the contact's
+perimeter coordinate, the angle off the face's inward normal, the push length; box frame).
 
 One control step (:meth:`MPPI.step`), with the paper's symbols::
 
     eta = eta_init
     for l in 0..L:                                   # L + 1 iterations; L = 0 is one, no decay
         eps[n, t] ~ N(0, I_3)
-        du[n, t]  = eta * eps[n, t] / (sqrt(rho) * sqrt(dt))                       Eq. del_u
+        du[n, t]  = eta * eps[n, t] / (sqrt(rho) * sqrt(dt)) * action_scale        Eq. del_u
         v[n, t]   = proj(u[t] + du[n, t])            # the sampled, valid action
         x[n, 0]   = x_init
         for t in 0..T-1:                             # one model call on all N rows per t
@@ -34,15 +35,21 @@ Index mapping and the sigma that enters r
     The running state cost of ``x[0]`` is the same for every sample too; it is added to the
     reported costs (:attr:`MPPI.last_costs`) but plays no part in the weights.
 
-Projection ``proj`` (actions stay valid)
-    The direction is re-normalised to unit length and the contact clipped to [0, 1], for every
-    sampled action and again for the updated sequence. The update uses the *effective*
-    perturbation ``v - u`` (after projection), so it averages actions the model actually
-    evaluated; since the weights sum to one it equals the weighted mean of the sampled actions.
-    That mean's direction can be shorter than one (directions that disagree) and is re-normalised;
-    a tie-breaker of 1e-12 times the previous direction is added first, so an exactly vanishing
-    mean keeps the previous direction (and no NaN appears). The mean contact is a convex
-    combination of values in [0, 1] and stays there (clipped against rounding).
+Projection ``proj`` (actions stay valid) and the update of s
+    Every sampled action and the updated sequence are projected: alpha clipped to
+    [-max_push_angle, max_push_angle], L to ``push_length_range``; s is a coordinate round the
+    box's outline (the models take it modulo 4) and needs no clipping. alpha and L are updated
+    as the paper's Eq. pi_delta_u says, ``u + sum_n w_n (v_n - u)`` with the *effective*
+    perturbations ``v - u`` (after projection), so the update averages actions the model
+    actually evaluated (since the weights sum to one it is the weighted mean of the samples,
+    inside the clipped ranges). s lives on a circle: its update is the weighted *circular*
+    mean of the samples, ``s = (2 / pi) atan2(sum_n w_n sin(pi s_n / 2), sum_n w_n cos(pi s_n /
+    2))`` modulo 4, which agrees with the linear mean for samples close together and, for
+    samples spread round the box (the perturbation of s is wide: the planner must be able to
+    reach any face from its warm start in one control step, as the paper's unit directions
+    reached any direction), picks the side the weights favour instead of averaging opposite
+    faces into the one in between. A vanishing resultant keeps the previous s. With
+    ``contact_mode "centre"`` every alpha is set to push_common.geometry.centre_angle of its s.
 
 Temperature (the paper's h and lambda)
     Eq. pi_weight is a softmax with temperature lambda; the experiments give ``h`` (1 and 2) and
@@ -66,12 +73,12 @@ Cost terms
 
 Excluded actions
     :meth:`MPPI.exclude_action` registers an action that failed (e.g. no IK solution). Samples
-    whose *first* action lies within ``exclusion_radius`` (Euclidean, in the [dir_x, dir_y,
-    contact] space) of an excluded action get weight zero; if every sample is excluded the
-    exclusion is ignored for that iteration. If the chosen ``u[0]`` still lies within the radius
-    (a weighted mean can), the lowest-cost non-excluded sample's first action of the last
-    iteration is sent instead. Exclusions hold until :meth:`MPPI.clear_excluded_actions` or
-    :meth:`MPPI.reset`.
+    whose *first* action lies within ``exclusion_radius`` of an excluded action get weight
+    zero; the distance is :func:`action_distance` (s compared round the outline, alpha in rad,
+    L in units of 5 cm). If every sample is excluded the exclusion is ignored for that
+    iteration. If the chosen ``u[0]`` still lies within the radius (a weighted mean can), the
+    lowest-cost non-excluded sample's first action of the last iteration is sent instead.
+    Exclusions hold until :meth:`MPPI.clear_excluded_actions` or :meth:`MPPI.reset`.
 
 Vectorisation
     All N samples go through the model in one call per horizon step. The perturbations of all
@@ -90,9 +97,7 @@ Device
     CPU and its answers copied back at every call, and a plain callable is given tensors on the
     device and must answer there. The inputs and outputs of :meth:`step` and :meth:`plan` stay
     numpy on the host. The same seed draws other numbers on a GPU than on the CPU, so plans
-    agree across devices in distribution, not number for number. With ``contact_mode
-    "centre"`` the through-centre contact is computed on the host (one copy each way per
-    iteration).
+    agree across devices in distribution, not number for number.
 """
 from __future__ import annotations
 
@@ -103,8 +108,8 @@ from typing import Callable, Optional, Sequence, Union
 import numpy as np
 import torch
 
-from push_common.geometry import centre_contact
 from push_models.base import ForwardModel, resolve_device
+from push_models.features import push_contact_t
 from push_planner.config import GammaSchedule, MPPIConfig
 from push_planner.critics import ActionCost, Critic, GoalCost, Rollouts, UncertaintyCost, total_cost
 from push_planner.path_integral import path_integral_weights
@@ -115,7 +120,30 @@ logger = logging.getLogger(__name__)
 DynamicsFn = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
-_TIE_BREAK = 1e-12
+#: Metres of push length that count as one unit in :func:`action_distance`.
+LENGTH_UNIT = 0.05
+#: Radians per unit of s: the outline's perimeter coordinate as an angle (4 faces = 2 pi).
+_QUARTER = math.pi / 2.0
+
+
+def action_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Distances [N, K] between actions a [N, 3] and b [K, 3] (s, alpha, L): s compared round
+    the outline (the shorter way, in faces), alpha in rad, L in units of LENGTH_UNIT."""
+    ds = torch.remainder(a[:, None, 0] - b[None, :, 0] + 2.0, 4.0) - 2.0
+    da = a[:, None, 1] - b[None, :, 1]
+    dl = (a[:, None, 2] - b[None, :, 2]) / LENGTH_UNIT
+    return torch.sqrt(ds * ds + da * da + dl * dl)
+
+
+def centre_angles_(actions: torch.Tensor, half_extents) -> None:
+    """In place on [..., 3]: alpha := the angle whose push line passes through the box centre
+    from each action's contact (push_common.geometry.centre_angle, in torch)."""
+    flat = actions.view(-1, 3)
+    c = push_contact_t(flat, half_extents)
+    p, n = c.point, c.normal
+    # the angle from the inward normal n to the direction -p (towards the centre)
+    flat[:, 1] = torch.atan2(-(n[:, 0] * p[:, 1] - n[:, 1] * p[:, 0]),
+                             -(n[:, 0] * p[:, 0] + n[:, 1] * p[:, 1]))
 
 
 def as_dynamics(model: Union[ForwardModel, DynamicsFn],
@@ -231,6 +259,11 @@ class MPPI:
             self._action_cost = (ActionCost(config.r_diag, dt, dev)
                                  if any(v != 0.0 for v in config.r_diag) else None)
             self._scales = [float(e) * config.noise_scale for e in config.eta_schedule()]
+            self._unit = torch.tensor(config.action_scale, dtype=dt, device=dev)   # [3]
+            self._lo = torch.tensor([-math.inf, -config.max_push_angle,
+                                     config.push_length_range[0]], dtype=dt, device=dev)
+            self._hi = torch.tensor([math.inf, config.max_push_angle,
+                                     config.push_length_range[1]], dtype=dt, device=dev)
             # Time-major layouts: every model call gets contiguous [N, 3] rows.
             self._noise = torch.empty((L + 1, T, N, 3), dtype=dt, device=dev)
             self._v = torch.empty((T, N, 3), dtype=dt, device=dev)
@@ -322,8 +355,8 @@ class MPPI:
     def step(self, state: Sequence[float], goal: Sequence[float]) -> np.ndarray:
         """One control step: :meth:`plan`, take ``u[0]``, shift the sequence and append u_init.
 
-        Returns the action to send [3] (float64: unit direction, contact in [0, 1]); counts one
-        push in :attr:`push_count` (the gamma schedule's clock).
+        Returns the action to send [3] (float64: s in [0, 4), alpha and L in their ranges);
+        counts one push in :attr:`push_count` (the gamma schedule's clock).
         """
         self.plan(state, goal)
         with torch.inference_mode():
@@ -343,10 +376,10 @@ class MPPI:
 
     def _avoid_excluded(self, u0: torch.Tensor) -> torch.Tensor:
         r = self._config.exclusion_radius
-        if float(torch.cdist(u0.view(1, 3), self._excluded).min()) >= r:
+        if float(action_distance(u0.view(1, 3), self._excluded).min()) >= r:
             return u0
         first = self._v[0]                                               # [N, 3]
-        ok = torch.cdist(first, self._excluded).min(1).values >= r
+        ok = action_distance(first, self._excluded).min(1).values >= r
         if not bool(ok.any()):
             logger.warning("every sample is within %.3g of an excluded action; sending u[0]", r)
             return u0
@@ -354,17 +387,6 @@ class MPPI:
         logger.info("u[0] %s is within %.3g of an excluded action; sending sample %d instead",
                     u0.tolist(), r, idx)
         return first[idx].clone()
-
-    def _centre_contact_(self, actions: torch.Tensor) -> None:
-        """In place on [..., 3] with unit directions: contact := the through-centre one (on the
-        CPU in place through numpy; from another device, one copy each way)."""
-        if actions.device.type == "cpu":
-            flat = actions.numpy().reshape(-1, 3)
-            flat[:, 2] = centre_contact(flat[:, :2], self._config.box_half_extents)
-            return
-        flat = actions.view(-1, 3)
-        contact = centre_contact(flat[:, :2].cpu().numpy(), self._config.box_half_extents)
-        flat[:, 2].copy_(torch.from_numpy(contact))
 
     def _optimise(self, x0: torch.Tensor, goal: torch.Tensor, gamma: float) -> None:
         """The L + 1 iterations (module docstring); leaves the last iteration's samples,
@@ -378,17 +400,19 @@ class MPPI:
         self._c0 = float(self._goal_cost.terms(Rollouts(states=x0.view(1, 3), goal=goal))[0])
         critics = self.critics(gamma)
         samples = Rollouts(states=traj[1:], actions=v, sigma=unc, goal=goal)
-        v_dir, v_con = v[..., :2], v[..., 2]
         u_view = u.unsqueeze(1)                                           # [T, 1, 3]
+        unit, lo, hi = self._unit, self._lo, self._hi
+        half = cfg.box_half_extents
         excluded = self._excluded
         centre = cfg.contact_mode == "centre"
         for it, scale in enumerate(self._scales):           # eta_l / (sqrt(rho) sqrt(dt))
-            # Samples v = proj(u + du): unit direction, contact in [0, 1].  [T, N, 3]
-            torch.add(u_view, noise[it], alpha=scale, out=v)
-            v_dir.div_(torch.linalg.vector_norm(v_dir, dim=-1, keepdim=True).clamp_min_(1e-12))
-            v_con.clamp_(0.0, 1.0)
+            # Samples v = proj(u + du): du per dimension in units of action_scale; alpha and L
+            # clipped, s left unwrapped round u.                          [T, N, 3]
+            torch.addcmul(u_view, noise[it], unit, value=scale, out=v)
+            torch.maximum(v, lo, out=v)
+            torch.minimum(v, hi, out=v)
             if centre:
-                self._centre_contact_(v)
+                centre_angles_(v, half)
             # Rollouts through the model's mean, one call per horizon step on all N rows.
             for t in range(cfg.horizon):
                 mean, sig = f(traj[t], v[t])
@@ -396,19 +420,23 @@ class MPPI:
                 unc[t].copy_(sig)
             costs = total_cost(critics, samples)                          # S less x_0's cost
             mask = (None if excluded is None
-                    else torch.cdist(v[0], excluded).min(1).values < cfg.exclusion_radius)
+                    else action_distance(v[0], excluded).min(1).values < cfg.exclusion_radius)
             w = path_integral_weights(costs, cfg.temperature, cfg.temperature_mode, mask)
             self._costs = costs
             self._weights = w
-            # u = proj(u + sum_n w_n (v_n - u)) = proj(sum_n w_n v_n); a vanishing mean
-            # direction falls back to the previous one (the tie-breaker term).
+            # alpha, L: u = proj(u + sum_n w_n (v_n - u)) = proj(sum_n w_n v_n); s: the
+            # weighted circular mean round the outline (module docstring).
             new = torch.matmul(w, v)                                      # [T, 3]
-            nd = new[:, :2].add_(u[:, :2], alpha=_TIE_BREAK)
-            nd.div_(torch.linalg.vector_norm(nd, dim=-1, keepdim=True))
-            new[:, 2].clamp_(0.0, 1.0)
+            phi = v[..., 0] * _QUARTER                                    # [T, N]
+            c, sn = torch.matmul(torch.cos(phi), w), torch.matmul(torch.sin(phi), w)
+            resultant = torch.hypot(c, sn)
+            s_new = torch.remainder(torch.atan2(sn, c) / _QUARTER, 4.0)
+            new[:, 0] = torch.where(resultant > 1e-9, s_new, u[:, 0])
+            torch.maximum(new, lo, out=new)
+            torch.minimum(new, hi, out=new)
             u.copy_(new)
             if centre:
-                self._centre_contact_(u)
+                centre_angles_(u, half)
 
     # -- what the last step computed (copies, for visualisation and logging) -------------------
     @property

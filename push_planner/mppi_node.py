@@ -34,6 +34,8 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
+from push_common.commands import fill_command
+from push_common.geometry import FACE_NAMES
 from push_common.graph import executor_missing
 from push_common.qos import LATCHED
 from push_common.ros_params import changes, declare, read
@@ -406,15 +408,14 @@ class MPPINode(Node):
 
         command_id = self._next_id
         self._next_id += 1
-        cmd = PushCommand(id=command_id, direction_x=float(action[0]),
-                          direction_y=float(action[1]), contact=float(action[2]),
-                          push_length=float(settings.push_length))
+        cmd = fill_command(PushCommand(id=command_id), action)
         cmd.header.stamp = self.get_clock().now().to_msg()
         cmd.header.frame_id = "box"
         number = self._tracker.push_sent(task)
         self._set_status(PlannerStatus.PHASE_PUSHING,
-                         f"push {number}: direction ({action[0]:.3f}, {action[1]:.3f}), "
-                         f"contact {action[2]:.3f}, planned in {plan_time * 1e3:.1f} ms",
+                         f"push {number}: face {FACE_NAMES[cmd.face - 1]} at contact "
+                         f"{cmd.contact:.3f}, {math.degrees(action[1]):.0f} deg off its normal, "
+                         f"{100 * action[2]:.1f} cm, planned in {plan_time * 1e3:.1f} ms",
                          last_uncertainty=float(sigma), model=model_label,
                          plan_time=float(plan_time), **dict(common, pushes=number))
         self._cmd_pub.publish(cmd)

@@ -4,13 +4,14 @@ The paper's data collection: the robot applies random pushes to the box and peri
 back to a start location. :class:`CollectionPlan` decides, and ``collector_node`` carries it out
 over ``/push_command``, ``/push_result`` and ``/sim/reset_box``.
 
-* **Push**: direction angle uniform over the *feasible* directions (rejection sampling of a uniform
-  angle, so the accepted angles stay uniform over the feasible set), contact uniform in [0, 1]
-  (or, with ``through_centre``, the contact whose push line passes through the box centre, so
-  that the nominal box does not turn, as in the paper's simulation), fixed ``push_length``.
-  Feasible: the box centre moved by ``push_length`` along the push direction (an upper bound of
-  where it goes) stays inside ``workspace`` shrunk by ``margin`` and outside every ``avoid``
-  region.
+* **Push** (a general point push, push_common.geometry: ``[s, alpha, L]``): the perimeter
+  coordinate s uniform in [0, 4) (each face equally often, the contact uniform along it), the
+  angle alpha uniform in [-max_push_angle, max_push_angle] (or, with ``through_centre``, the
+  angle whose push line passes through the box centre, so that the nominal box does not turn,
+  as in the paper's simulation), the length L uniform in ``push_length_range``; drawn again
+  until feasible (rejection sampling, so the accepted pushes stay uniform over the feasible
+  set). Feasible: the box centre moved by L along the push direction (an upper bound of where
+  it goes) stays inside ``workspace`` shrunk by ``margin`` and outside every ``avoid`` region.
 * **Reset** (``/sim/reset_box``): to a pose drawn uniformly in ``start_region`` (or, with
   ``cover_evenly``, anywhere in ``workspace``), yaw uniform in ``theta_range``, never with the
   centre in an ``avoid`` region and always with the box entirely on ``table``. When: at the start,
@@ -39,7 +40,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from push_common.geometry import centre_contact, wrap_angle
+from push_common.geometry import MAX_PUSH_ANGLE, centre_angle, push_direction, wrap_angle
 from push_common.region import Region, check_region
 from push_common.settings import setting
 from push_common.status import (  # noqa: F401 (the collector's codes)
@@ -90,7 +91,12 @@ class CollectionConfig:
     (m, world frame)."""
 
     pushes: int = setting(300, "Successful pushes to collect.", lo=1, hi=10**7)
-    push_length: float = setting(0.05, "Pusher travel after contact (m).", lo=0.001, hi=0.5)
+    push_length_range: tuple = setting((0.01, 0.07), "[shortest, longest] pusher travel after "
+                                       "contact (m), drawn uniformly; equal values: a fixed "
+                                       "length.", lo=0.001, hi=0.5)
+    max_push_angle: float = setting(math.radians(70.0), "Largest angle of a push from the face's "
+                                    "inward normal (rad), drawn uniformly in [-it, it].",
+                                    lo=0.0, hi=MAX_PUSH_ANGLE)
     reset_every: int = setting(10, "Put the box back after this many successful pushes (0: only "
                                    "when needed).", lo=0, hi=10**6)
     start_region: Region = setting(_rect(_WORLD.box_workspace), "Where reset poses are drawn "
@@ -110,14 +116,18 @@ class CollectionConfig:
     max_tries: int = setting(200, "Angle samples before a state counts as having no feasible "
                                   "push.", lo=1)
     through_centre: bool = setting(False, "Every push's line passes through the box centre (the "
-                                          "contact follows from the direction; see "
-                                          "centre_contact), so that the nominal box does not "
-                                          "turn.")
+                                          "angle follows from the contact point; see "
+                                          "push_common.geometry.centre_angle), so that the "
+                                          "nominal box does not turn.")
 
     def validate(self) -> None:
         """Check every setting, then the regions and the reset poses; raise ValueError naming
         the bad value."""
         check_config(self)
+        lo, hi = self.push_length_range
+        if not lo <= hi:
+            raise ValueError(f"push_length_range must be [shortest, longest] with shortest <= "
+                             f"longest, got {self.push_length_range}")
         for name in ("start_region", "workspace", "table"):
             setattr(self, name, check_region(getattr(self, name), name))
         self.avoid = [check_region(r, "avoid region") for r in self.avoid]
@@ -221,26 +231,34 @@ class CollectionPlan:
         return None
 
     # -- pushes --------------------------------------------------------------------------------
-    def feasible(self, pose: Sequence[float], direction: Sequence[float]) -> bool:
-        """Whether pushing from ``pose`` along box-frame unit ``direction`` [2] may be chosen."""
+    @property
+    def half_extents(self) -> tuple[float, float]:
+        return (self.cfg.box_size[0] / 2.0, self.cfg.box_size[1] / 2.0)
+
+    def feasible(self, pose: Sequence[float], direction: Sequence[float], length: float) -> bool:
+        """Whether pushing from ``pose`` along box-frame unit ``direction`` [2] for ``length``
+        metres may be chosen."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         dx, dy = c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]
-        ex, ey = pose[0] + self.cfg.push_length * dx, pose[1] + self.cfg.push_length * dy
+        ex, ey = pose[0] + length * dx, pose[1] + length * dy
         if not inside(self.cfg.workspace, ex, ey, self.cfg.margin):
             return False
         return not any(inside(r, ex, ey) for r in self.cfg.avoid)
 
     def next_action(self, pose: Sequence[float]) -> Optional[np.ndarray]:
-        """[3] (direction_x, direction_y, contact) in the box frame, or None if none is feasible."""
+        """[3] (s, alpha, L) in the box frame (push_common.geometry), or None if none is
+        feasible."""
+        lo, hi = self.cfg.push_length_range
         for _ in range(self.cfg.max_tries):
-            angle = self.rng.uniform(-math.pi, math.pi)
-            direction = (math.cos(angle), math.sin(angle))
-            if self.feasible(pose, direction):
-                contact = self.rng.uniform(0.0, 1.0)
-                if self.cfg.through_centre:
-                    half = (self.cfg.box_size[0] / 2, self.cfg.box_size[1] / 2)
-                    contact = float(centre_contact(direction, half)[0])
-                return np.array([direction[0], direction[1], contact])
+            s = self.rng.uniform(0.0, 4.0)
+            alpha = self.rng.uniform(-self.cfg.max_push_angle, self.cfg.max_push_angle)
+            length = self.rng.uniform(lo, hi) if hi > lo else lo
+            if self.cfg.through_centre:
+                alpha = float(centre_angle([s], self.half_extents)[0])
+            face = min(int(s), 3)
+            direction = push_direction([face], [alpha])[0]
+            if self.feasible(pose, direction, length):
+                return np.array([s, alpha, length])
         return None
 
     def record_result(self, success: bool, status: int) -> Optional[str]:

@@ -35,6 +35,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from push_common.commands import fill_command
 from push_common.graph import executor_missing
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node
@@ -141,7 +142,9 @@ class CollectorNode(Node):
         self._unconfirmed: list = []   # receive times of successes not yet confirmed on disk
         self.create_timer(0.02, self._tick)
         self.get_logger().info(
-            f"collecting {cfg.pushes} pushes of {cfg.push_length:g} m in the {world_name} world "
+            f"collecting {cfg.pushes} pushes of {cfg.push_length_range[0]:g}-"
+            f"{cfg.push_length_range[1]:g} m, up to {math.degrees(cfg.max_push_angle):.0f} deg "
+            f"off the face normal, in the {world_name} world "
             f"(protocol {s.protocol}, seed {s.seed}, reset "
             f"every {cfg.reset_every}, {'even cover' if cfg.cover_evenly else 'start region'} "
             f"{cfg.workspace if cfg.cover_evenly else cfg.start_region}"
@@ -333,8 +336,7 @@ class CollectorNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = "box"
         msg.id = self.next_id
-        msg.direction_x, msg.direction_y, msg.contact = (float(v) for v in action)
-        msg.push_length = float(self.plan.cfg.push_length)
+        fill_command(msg, action)
         self._pending_id, self._result = self.next_id, None
         self.next_id += 1
         self.plan.stats.commands += 1

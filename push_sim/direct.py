@@ -7,7 +7,8 @@ What it leaves out is the graph: no DDS, no bags, no timing of messages. Benchma
 many pushes fast (bench/bench_world_models.py, bench/bench_zones.py) use it; the data of the
 experiments and the demo goes through the graph into bags.
 
-Arrays: N rows; states, actions, next_states [N, 3] (world frame; actions in the box frame).
+Arrays: N rows; states, next_states [N, 3] (world frame); actions [N, 3] (s, alpha, L) in the
+box frame (push_common.geometry).
 """
 from __future__ import annotations
 
@@ -60,17 +61,22 @@ class DirectData:
     states: np.ndarray
     actions: np.ndarray
     next_states: np.ndarray
-    push_length: np.ndarray
     failures: dict
 
+    @property
+    def push_length(self) -> np.ndarray:
+        """[N] m, the actions' L."""
+        return self.actions[:, 2]
 
-def push_once(world: PushWorld, kin, workspace: Workspace, action, push_length: float,
-              plan: PushPlanConfig, settle_time: float = 2.0) -> tuple[int, np.ndarray]:
-    """One push from where the box is: (PushResult status, box pose after)."""
+
+def push_once(world: PushWorld, kin, workspace: Workspace, action, plan: PushPlanConfig,
+              settle_time: float = 2.0) -> tuple[int, np.ndarray]:
+    """One push ``action`` [3] (s, alpha, L) from where the box is: (PushResult status, box
+    pose after)."""
     names = world.arm_joint_names()
     _, q, _ = world.joint_state(names)
     try:
-        traj = plan_push(kin, world.box_pose(), action, push_length, q, world.config.box_size,
+        traj = plan_push(kin, world.box_pose(), action, q, world.config.box_size,
                          world.config.table_height, plan, workspace)
     except PlanningError as exc:
         status = (STATUS_OUT_OF_WORKSPACE if exc.status == kinematics.STATUS_OUT_OF_WORKSPACE
@@ -103,7 +109,7 @@ def collect(world: PushWorld, plan: CollectionPlan, push_plan: Optional[PushPlan
                 reason = None
                 continue
             before = world.box_pose()
-            status, after = push_once(world, kin, ws, action, plan.cfg.push_length, push_plan)
+            status, after = push_once(world, kin, ws, action, push_plan)
             reason = plan.record_result(status == STATUS_SUCCESS, status)
             if status == STATUS_SUCCESS:
                 rows.append((before, action, after))
@@ -115,5 +121,4 @@ def collect(world: PushWorld, plan: CollectionPlan, push_plan: Optional[PushPlan
     finally:
         kin.close()
     states, actions, nexts = (np.array([r[k] for r in rows]).reshape(-1, 3) for k in range(3))
-    return DirectData(states, actions, nexts, np.full(len(rows), plan.cfg.push_length),
-                      dict(plan.stats.failures))
+    return DirectData(states, actions, nexts, dict(plan.stats.failures))

@@ -9,9 +9,11 @@ would get), waits until the box has settled, and publishes a PushResult whose po
 ``/box/pose`` messages: the latest before the push and the one published when the box had
 settled. It never dies on bad input: it logs, answers with a status, and keeps serving.
 
-* Malformed command (non-finite value, zero direction, contact outside [0, 1], push_length <= 0
-  or > max_push_length): STATUS_INVALID_COMMAND, nothing moves. A non-unit direction is
-  normalised and the result's message says so.
+* Malformed command (non-finite value, zero direction, a face outside 0..4, contact outside
+  [0, 1], push_length <= 0 or > max_push_length, a direction more than 85 deg off the named
+  face's inward normal: push_common.commands.check_command): STATUS_INVALID_COMMAND, nothing
+  moves. A non-unit direction is normalised and the result's message says so. A command with
+  face FACE_IMPLIED (0) pushes the face its direction implies (the message's first convention).
 * pose_before is the first /box/pose published after the command was (by the messages' source
   timestamps: publishers on one machine, or clocks in sync), so that a command sent right after
   /sim/reset_box sees the reset pose; q_start the first /joint_states stamped no earlier than it.
@@ -47,6 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from push_common.commands import check_command, command_action
 from push_common.geometry import yaw_from_quaternion
 from push_common.ros_params import changes, declare, read, replace_from
 from push_common.runtime import run_node, stop_worker
@@ -76,27 +79,6 @@ RECENT_POSES = 200
 
 def stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def validate_command(msg: PushCommand, max_push_length: float) -> tuple[Optional[str], str]:
-    """(reason it is refused or None, note for the result message)."""
-    values = {"direction_x": msg.direction_x, "direction_y": msg.direction_y,
-              "contact": msg.contact, "push_length": msg.push_length}
-    bad = [k for k, v in values.items() if not math.isfinite(v)]
-    if bad:
-        return f"non-finite {', '.join(f'{k}={values[k]!r}' for k in bad)}", ""
-    norm = math.hypot(msg.direction_x, msg.direction_y)
-    if norm < 1e-9:
-        return (f"zero push direction ({msg.direction_x!r}, {msg.direction_y!r})", "")
-    if not 0.0 <= msg.contact <= 1.0:
-        return f"contact {msg.contact!r} is outside [0, 1]", ""
-    if not msg.push_length > 0.0:
-        return f"push_length {msg.push_length!r} m must be > 0", ""
-    if msg.push_length > max_push_length:
-        return (f"push_length {msg.push_length:.3f} m exceeds max_push_length "
-                f"{max_push_length:.3f} m", "")
-    note = f"direction normalised from length {norm:.3f}" if abs(norm - 1.0) > 1e-6 else ""
-    return None, note
 
 
 @dataclass(frozen=True)
@@ -277,7 +259,8 @@ class ExecutorNode(Node):
         try:
             with self._lock:
                 max_len = self._cfg.node.max_push_length
-            why, note = validate_command(cmd, max_len)
+                half = self._cfg.world.half_extents
+            why, note = check_command(cmd, max_len, half_extents=half)
             if why:
                 self._refuse(cmd, PushResult.STATUS_INVALID_COMMAND, f"invalid command: {why}")
                 return
@@ -359,9 +342,9 @@ class ExecutorNode(Node):
                                 f"{pose_timeout:.1f} s", before, before)
         index = {n: i for i, n in enumerate(joints.name)}
         q_start = np.array([joints.position[index[n]] for n in names])
-        action = [cmd.direction_x, cmd.direction_y, cmd.contact]
+        action = command_action(cmd, (box_size[0] / 2.0, box_size[1] / 2.0))
         try:
-            traj = plan_push(self.kinematics, before, action, cmd.push_length, q_start, box_size,
+            traj = plan_push(self.kinematics, before, action, q_start, box_size,
                              table_height, plan_cfg, ws)
         except PlanningError as exc:
             status = (PushResult.STATUS_OUT_OF_WORKSPACE if exc.status == STATUS_OUT_OF_WORKSPACE

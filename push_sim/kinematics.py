@@ -27,13 +27,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from push_common.geometry import (
-    FACE_MINUS_X,
-    FACE_MINUS_Y,
-    FACE_PLUS_X,
-    FACE_PLUS_Y,
-    push_stroke_world,
-)
+from push_common.geometry import MAX_PUSH_ANGLE, push_stroke
 from push_common.quiet import quiet_c
 from push_common.settings import setting
 from push_common.world_config import PusherSpec, PushPlanConfig, check_config
@@ -53,9 +47,6 @@ NEUTRAL = {
     "right": (0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0),
     "left": (0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0),
 }
-# Outward normals of the faces in the box frame (push_common.geometry's face order).
-_FACE_NORMALS = {FACE_MINUS_X: (-1.0, 0.0), FACE_MINUS_Y: (0.0, -1.0),
-                 FACE_PLUS_X: (1.0, 0.0), FACE_PLUS_Y: (0.0, 1.0)}
 
 
 class PlanningError(ValueError):
@@ -348,7 +339,7 @@ class BaxterKinematics:
         return np.array(out).reshape(len(waypoints), len(self._arm))
 
 
-def push_waypoints(pose_before: Sequence[float], action: Sequence[float], push_length: float,
+def push_waypoints(pose_before: Sequence[float], action: Sequence[float],
                    tip_start: Sequence[float], box_size: Sequence[float], table_height: float,
                    config: PushPlanConfig = PushPlanConfig(), pusher_radius: float = 0.01,
                    tip_start_reachable: bool = True) -> list[Waypoint]:
@@ -357,23 +348,21 @@ def push_waypoints(pose_before: Sequence[float], action: Sequence[float], push_l
     The tip lifts vertically to the transit height (box top + clearance) if it is lower, moves
     straight at that height to above the pre-contact point (or, when its start lies outside the
     workspace, ``tip_start_reachable=False``, goes there in one joint-space move: label
-    'approach'), descends to the push height, pushes along the direction (standoff + push_length)
-    and retracts vertically to the transit height. The rod's axis runs ``pusher_radius`` off
-    the face, so that its surface touches the face at the contact point of push_common.geometry.
+    'approach'), descends to the push height, pushes along the direction (from the stroke's
+    start through its touch to its end: push_common.geometry.push_stroke, the rod's axis one
+    radius outside the face, so that its surface touches the face at the contact point) and
+    retracts vertically to the transit height.
 
     Args:
-        pose_before: [3] box pose. action: [3] (direction_x, direction_y, contact), box frame.
+        pose_before: [3] box pose. action: [3] (s, alpha, L) (push_common.geometry).
         tip_start: [3] where the tip is now.
     """
     pose = np.asarray(pose_before, dtype=float).reshape(1, 3)
     act = np.asarray(action, dtype=float).reshape(1, 3)
     half = (box_size[0] / 2.0, box_size[1] / 2.0)
-    stroke = push_stroke_world(pose, act, half, push_length, config.standoff)
-    nx, ny = _FACE_NORMALS[int(stroke["face"][0])]
-    c, s = math.cos(pose[0, 2]), math.sin(pose[0, 2])
-    offset = pusher_radius * np.array([c * nx - s * ny, s * nx + c * ny])
-    start_xy = stroke["start"][0] + offset
-    end_xy = stroke["end"][0] + offset
+    stroke = push_stroke(pose, act, half, pusher_radius, config.standoff)
+    start_xy = stroke["start"][0]
+    end_xy = stroke["end"][0]
     z_push = table_height + (config.push_height if config.push_height is not None
                              else box_size[2] / 2.0)
     z_transit = table_height + box_size[2] + config.clearance
@@ -420,14 +409,14 @@ def time_trajectory(positions: np.ndarray, tips: np.ndarray, labels: Sequence[st
 
 
 def plan_push(kin: BaxterKinematics, pose_before: Sequence[float], action: Sequence[float],
-              push_length: float, q_start: Sequence[float], box_size: Sequence[float],
+              q_start: Sequence[float], box_size: Sequence[float],
               table_height: float, config: PushPlanConfig = PushPlanConfig(),
               workspace: Workspace = Workspace()) -> JointTrajectory:
     """Plan one push: waypoints (push_waypoints), workspace check, IK with FK check, timing.
 
     Args:
-        kin: the arm's kinematics. pose_before: [3] box pose. action: [3] box-frame action
-            (direction need not be unit length, must not be zero). push_length: m (> 0).
+        kin: the arm's kinematics. pose_before: [3] box pose. action: [3] (s, alpha, L)
+            (push_common.geometry): |alpha| <= MAX_PUSH_ANGLE, L > 0.
         q_start: [J] the arm's joints now.
     Returns:
         JointTrajectory starting after q_start.
@@ -440,17 +429,16 @@ def plan_push(kin: BaxterKinematics, pose_before: Sequence[float], action: Seque
     if act.shape != (3,) or pose.shape != (3,):
         raise ValueError(f"pose_before and action must have 3 values, got {pose.tolist()}, "
                          f"{act.tolist()}")
-    if not (np.all(np.isfinite(act)) and np.all(np.isfinite(pose)) and math.isfinite(push_length)):
-        raise ValueError("pose_before, action and push_length must be finite")
-    if np.linalg.norm(act[:2]) < 1e-9:
-        raise ValueError(f"push direction must not be zero, got {act[:2].tolist()}")
-    if not 0.0 <= act[2] <= 1.0:
-        raise ValueError(f"contact must be in [0, 1], got {act[2]!r}")
-    if not push_length > 0.0:
-        raise ValueError(f"push_length must be > 0 m, got {push_length!r}")
+    if not (np.all(np.isfinite(act)) and np.all(np.isfinite(pose))):
+        raise ValueError("pose_before and action must be finite")
+    if abs(act[1]) > MAX_PUSH_ANGLE + 1e-9:
+        raise ValueError(f"push angle {math.degrees(act[1]):.1f} deg is more than "
+                         f"{math.degrees(MAX_PUSH_ANGLE):.0f} deg off the face's normal")
+    if not act[2] > 0.0:
+        raise ValueError(f"push_length must be > 0 m, got {act[2]!r}")
     q_start = np.asarray(q_start, dtype=float)
     tip_start, _ = kin.fk(q_start)
-    waypoints = push_waypoints(pose, act, push_length, tip_start, box_size, table_height,
+    waypoints = push_waypoints(pose, act, tip_start, box_size, table_height,
                                config, kin.pusher.radius,
                                tip_start_reachable=workspace.violation(tip_start) is None)
     for k, wp in enumerate(waypoints):

@@ -46,8 +46,8 @@ def grab(world: PushWorld, width: int = 320, height: int = 240,
 def render_pushes(start: Sequence[float], commands: Sequence[Sequence[float]],
                   frames_per_push: int = 4, seed: int = 0, arm: str = "right",
                   size=(320, 240)) -> list:
-    """Replay ``commands`` ([direction_x, direction_y, contact, push_length] each) from
-    ``start``; returns the frames (the start, then ``frames_per_push`` per push)."""
+    """Replay ``commands`` (actions [s, alpha, L] each, push_common.geometry) from ``start``;
+    returns the frames (the start, then ``frames_per_push`` per push)."""
     config = replace(WorldConfig(), noise=replace(WorldConfig().noise, enabled=False))
     world = PushWorld(config, seed=seed)
     kin = BaxterKinematics(replace(KinematicsConfig(), arm=arm), config.pusher)
@@ -58,7 +58,7 @@ def render_pushes(start: Sequence[float], commands: Sequence[Sequence[float]],
         for cmd in commands:
             _, q, _ = world.joint_state(names)
             try:
-                traj = plan_push(kin, world.box_pose(), cmd[:3], float(cmd[3]), q,
+                traj = plan_push(kin, world.box_pose(), cmd[:3], q,
                                  config.box_size, config.table_height, PushPlanConfig())
             except PlanningError as exc:
                 LOG.warning("skipped a push the replay cannot plan: %s", exc)

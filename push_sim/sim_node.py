@@ -27,6 +27,7 @@ name                       type                         QoS
 /box/pose  (pub)           geometry_msgs/PoseStamped    reliable, volatile, keep last 10
 /joint_states  (pub)       sensor_msgs/JointState       reliable, volatile, keep last 10
 /sim/box_on_table  (pub)   std_msgs/Bool                reliable, transient local, keep last 1
+/box/info  (pub)           push_interfaces/BoxInfo      reliable, transient local, keep last 1
 /robot_description (pub)   std_msgs/String (URDF)       reliable, transient local, keep last 1
 /sim/markers  (pub)        visualization_msgs/MarkerArray  reliable, transient local, keep last 1
 /tf  (pub)                 tf2_msgs/TFMessage           world -> box and every robot link, when
@@ -70,7 +71,7 @@ from push_common.world_config import (
     WorldChoice,
     world_config,
 )
-from push_interfaces.msg import PlannerStatus
+from push_interfaces.msg import BoxInfo, PlannerStatus
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
 from push_sim import visuals
 from push_sim.node_params import (
@@ -179,6 +180,8 @@ class SimNode(Node):
         self._pose_pub = self.create_publisher(PoseStamped, "/box/pose", QOS_STREAM)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", QOS_STREAM)
         self._on_table_pub = self.create_publisher(Bool, "/sim/box_on_table", LATCHED)
+        self._info_pub = self.create_publisher(BoxInfo, "/box/info", LATCHED)
+        self._info_pub.publish(self._box_info())
         self._init_visuals()
         group = ReentrantCallbackGroup()
         self.create_service(ExecuteTrajectory, "/sim/execute_trajectory", self._on_execute,
@@ -309,6 +312,18 @@ class SimNode(Node):
             self._on_table_pub.publish(Bool(data=on_table))
 
     # --- what RViz and Foxglove show (push_sim.visuals) ------------------------------------
+    def _box_info(self) -> BoxInfo:
+        """The box and the pusher of this world, for /box/info (recorded into every bag)."""
+        cfg = self.world.config
+        msg = BoxInfo()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "box"
+        msg.name = "box"
+        msg.size_x, msg.size_y, msg.size_z = (float(v) for v in cfg.box_size)
+        msg.pusher_radius = float(cfg.pusher.radius)
+        msg.source = f"simulation: world {cfg.name}"
+        return msg
+
     def _init_visuals(self) -> None:
         self._planner_goal = None
         self._planner_sigma: Optional[float] = None

@@ -2,7 +2,8 @@
 # Collect random pushes in simulation into rosbag2 bags (the paper's data collection).
 #
 # Usage: scripts/collect.sh --pushes N --out DIR [--workers K] [--seed S] [--storage mcap|sqlite3]
-#            [--compression none|zstd] [--push-length M] [--reset-every R] [--cover-evenly]
+#            [--compression none|zstd] [--push-length M[,M2]] [--max-push-angle RAD]
+#            [--reset-every R] [--cover-evenly]
 #            [--avoid XMIN,XMAX,YMIN,YMAX]... [--domain D] [--timeout SECONDS]
 #            [--world baxter|planar] [--protocol start_region|even|paper] [--through-centre]
 #            [--collector-param NAME:=VALUE]... [--sim-param NAME:=VALUE]...
@@ -16,7 +17,9 @@
 # push_models.dataset.read_transitions([DIR])) reads all the bags together.
 #
 # Defaults: --workers 1, --seed 0, --storage mcap, --compression none, --world baxter, the
-#   collector's push length and protocol (push_sim/collector_node.py).
+#   collector's push lengths (uniform in 0.01-0.07 m; --push-length M: every push M metres,
+#   M,M2: uniform in [M, M2]), angles (up to 70 deg off the face normal) and protocol
+#   (push_sim/collector_node.py).
 # e.g. scripts/collect.sh --pushes 200 --out data/run1 --workers 2
 #
 # Exit status: 0 done; 1 a process failed (the message names it and its log); 2 bad usage.
@@ -28,13 +31,14 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # usage [STATUS]: the header (to stdout for --help, to stderr for bad usage), then exit
 usage() {
   local rc="${1:-2}"
-  if [ "$rc" = 0 ]; then sed -n "2,21p" "$0" | sed "s/^# \{0,1\}//"
+  if [ "$rc" = 0 ]; then sed -n "2,26p" "$0" | sed "s/^# \{0,1\}//"
   else sed -n "2,10p" "$0" | sed "s/^# \{0,1\}//" >&2; fi
   exit "$rc"
 }
 die_usage() { echo "collect.sh: $*" >&2; usage; }
 
 pushes="" out="" workers=1 seed=0 storage=mcap compression=none push_length="" reset_every="" cover=0
+max_angle=""
 domain="" timeout_s="" avoid=() collector_params=() sim_params=() exec_params=() world=baxter protocol="" centre=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -45,6 +49,7 @@ while [ $# -gt 0 ]; do
     --storage) storage="${2:-}"; shift 2 || die_usage "--storage needs a value" ;;
     --compression) compression="${2:-}"; shift 2 || die_usage "--compression needs a value" ;;
     --push-length) push_length="${2:-}"; shift 2 || die_usage "--push-length needs a value" ;;
+    --max-push-angle) max_angle="${2:-}"; shift 2 || die_usage "--max-push-angle needs a value" ;;
     --reset-every) reset_every="${2:-}"; shift 2 || die_usage "--reset-every needs a value" ;;
     --cover-evenly) cover=1; shift ;;
     --world) world="${2:-}"; shift 2 || die_usage "--world needs a value" ;;
@@ -149,7 +154,11 @@ for ((k = 0; k < workers; k++)); do
            -p "world:=$world")
   [ -z "$protocol" ] || cparams+=(-p "protocol:=$protocol")
   [ "$centre" = 0 ] || cparams+=(-p "through_centre:=true")
-  [ -z "$push_length" ] || cparams+=(-p "push_length:=$push_length")
+  if [ -n "$push_length" ]; then
+    lo="${push_length%%,*}" hi="${push_length#*,}"
+    cparams+=(-p "push_length_range:=[$(printf '%.6f' "$lo"),$(printf '%.6f' "$hi")]")
+  fi
+  [ -z "$max_angle" ] || cparams+=(-p "max_push_angle:=$(printf '%.6f' "$max_angle")")
   [ -z "$reset_every" ] || cparams+=(-p "reset_every:=$reset_every")
   [ "$cover" = 0 ] || cparams+=(-p "cover_evenly:=true")
   if [ ${#avoid[@]} -gt 0 ]; then

@@ -12,6 +12,7 @@ import torch
 
 from push_models.dataset import read_transitions
 from push_models.emdn import EMDNConfig, EnsembleMDN
+from push_models.emdn_trainer import fit_emdn
 from push_models.gp import GaussianProcessModel as GPModel
 from push_models.gp import GPConfig
 from push_planner.runs.experiments import TABLE_X, TABLE_Y
@@ -26,9 +27,8 @@ rng = np.random.default_rng(0)
 R, A = 30, 32
 xs = np.linspace(*TABLE_X, R)
 ys = np.linspace(*TABLE_Y, R)
-acts = rng.normal(size=(A, 2))
-acts /= np.linalg.norm(acts, axis=1, keepdims=True)
-acts = np.column_stack([acts, rng.uniform(0, 1, A)])
+acts = np.column_stack([rng.uniform(0, 4, A), rng.uniform(-1.2, 1.2, A),   # [s, alpha, L]
+                        rng.uniform(0.01, 0.07, A)])
 yaws = rng.uniform(-np.pi, np.pi, A)
 gx, gy = np.meshgrid(xs, ys, indexing="xy")
 S = np.repeat(np.column_stack([gx.ravel(), gy.ravel()]), A, 0)
@@ -39,8 +39,12 @@ for name, reg in lesions.items():
     X = kept.inputs()
     Y = kept.next_states.copy()
     for kind in ("emdn", "gp"):
-        m = EnsembleMDN(EMDNConfig(epochs=epochs)) if kind == "emdn" else GPModel(GPConfig())
-        m.fit(X, Y)
+        if kind == "emdn":
+            m = EnsembleMDN(EMDNConfig(epochs=epochs))
+            fit_emdn(m, X, Y)
+        else:
+            m = GPModel(GPConfig())
+            m.fit(X, Y)
         _, var, epi = m.predict_delta(torch.tensor(S), torch.tensor(U))
         out = []
         for lab, v in (("total", var), ("epistemic", epi)):

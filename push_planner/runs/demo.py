@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
-import json
 import logging
 import os
 import subprocess
@@ -35,12 +34,17 @@ from typing import Optional
 
 import numpy as np
 
+from push_common import provenance
+from push_common.commands import command_action
+from push_common.world_config import WorldConfig
 from push_planner.config import MPPIConfig, config_file, mppi_preset, node_parameters
 from push_planner.runs.episodes import EpisodeClient, push_lines, table_q, weighted_cost
 from push_planner.runs.figures import push_sequence_figure, surface_regions
 from push_planner.runs.launching import ROOT, Launcher, exit_on_sigterm, restore_sigint
 
 LOG = logging.getLogger("demo")
+#: (a, b) of the box of both simulated worlds: how an executed command reads as an action.
+HALF_EXTENTS = WorldConfig().half_extents
 #: The planner of Table I (config/table1.yaml: the paper's Experiment 2) and its Q, which
 #: weights Table I's error.
 TABLE1 = "table1"
@@ -204,7 +208,9 @@ def table1_text() -> str:
 
 
 def write_table(rows: list, out: Path) -> str:
+    record = provenance.current().record()
     with open(out / "table.csv", "w", newline="") as fh:
+        fh.write(provenance.csv_header(record))
         w = csv.writer(fh)
         w.writerow(["treatment", "start_pose", "initial_cost", "final_cost", "final_over_initial",
                     "pushes", "reached", "paper_initial_cost", "paper_final_cost",
@@ -227,10 +233,10 @@ def write_table(rows: list, out: Path) -> str:
                      f"{r['final_cost']:.3f} | {r['pushes']} | {'yes' if r['reached'] else 'no'} "
                      f"| {ratio} | {paper} |")
     table = "\n".join(lines) + "\n"
-    (out / "table.md").write_text(
+    provenance.write_markdown(out / "table.md",
         "Table I of this run: cost = (x - x_goal)^T Q (x - x_goal) with Q = diag"
         f"{tuple(Q_TABLE)} (m^2, rad^2); steps = pushes executed; the headline is final / "
-        "initial cost (the paper's best: 0.072, MPPI-E-MDN Pose 1).\n\n" + table)
+        "initial cost (the paper's best: 0.072, MPPI-E-MDN Pose 1).\n\n" + table, record)
     return table
 
 
@@ -263,9 +269,8 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                              "final_cost": c1, "pushes": ep.pushes, "attempts": ep.attempts,
                              "reached": ep.reached, "message": ep.message,
                              "poses": ep.poses.tolist(), "seconds": ep.wall_time,
-                             "commands": [[r.command.direction_x, r.command.direction_y,
-                                           r.command.contact, r.command.push_length]
-                                          for r in ep.results if r.success]})
+                             "actions": [command_action(r.command, HALF_EXTENTS).tolist()
+                                         for r in ep.results if r.success]})
                 say(f"          {name:<13} {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
                     f"{ep.pushes} pushes ({ep.final_phase}, {ep.wall_time:.0f} s)")
     return rows
@@ -278,7 +283,7 @@ def render_strip(args, out: Path, row: dict) -> Path:
     # pybullet's banner and URDF warnings go to the log, not the user's terminal
     with c_output_to(out / "logs" / "render.log"):
         from push_sim.render import render_push_strip
-        return render_push_strip(out / "baxter_pushing.png", row["poses"][0], row["commands"],
+        return render_push_strip(out / "baxter_pushing.png", row["poses"][0], row["actions"],
                                  seed=args.seed)
 
 
@@ -348,7 +353,7 @@ def aversion_run(args, out: Path) -> dict:
                        {labels[k]: r["poses"] for k, r in runs.items()}, waypoints=waypoints,
                        start=start, goal=goal, surface=surface_regions(aversion.WORLD),
                        title="Uncertainty-averse pushing across the unpredictable zone")
-    (out / "aversion.json").write_text(json.dumps(runs, indent=2, default=float))
+    provenance.write_json(out / "aversion.json", runs, provenance.current().record())
     g0, av = runs["gamma0"], runs["averse"]
     say("          aversion changed: mean sigma-hat along the path "
         f"{g0['mean_uncertainty'] * 1e3:.1f} -> {av['mean_uncertainty'] * 1e3:.1f} mm "
@@ -382,12 +387,14 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    run = provenance.begin(seeds={"seed": args.seed}, configs=[config_file(TABLE1)])
     t0 = time.monotonic()
     launcher = None
     clock = StepClock()
     try:
         with clock("collection"):
             collect(args, out)
+        run.add_data([args.data])
         with clock("training"):
             models = train(args, out)
         say("          starting sim_node, executor_node, model_server and mppi_node")
@@ -397,7 +404,7 @@ def main(argv=None) -> int:
         for r in rows:
             clock.record(f"  {r['treatment']}, {r['pose']}", r["seconds"])
         table = write_table(rows, out)
-        (out / "runs.json").write_text(json.dumps(rows, indent=2, default=float))
+        provenance.write_json(out / "runs.json", {"runs": rows}, provenance.current().record())
         say("step 4/5: results")
         print(table)
         if args.world == "baxter":
@@ -411,7 +418,8 @@ def main(argv=None) -> int:
             with clock("step 5: uncertainty-averse runs (collection, training, 3 runs)"):
                 aversion_run(args, out)
         clock.record("total", time.monotonic() - t0)
-        (out / "timings.json").write_text(json.dumps(clock.seconds, indent=2))
+        provenance.write_json(out / "timings.json", {"seconds": clock.seconds},
+                              provenance.current().record())
         say("wall time by step:\n" + clock.table())
         say(f"done in {time.monotonic() - t0:.0f} s. Written to {out}:")
         for f in sorted(out.iterdir()):

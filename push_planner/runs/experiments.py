@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from push_common import provenance
 from push_planner.runs import aversion, demo, planar_runs
 from push_planner.runs.demo import StepFailed, run_logged, say
 from push_planner.runs.episodes import weighted_cost
@@ -53,8 +54,10 @@ REACH = {"position_tolerance": 0.03, "angle_tolerance": 3.14}
 PLANAR_MPPI, PLANAR_OPTIMISER = planar_runs.PLANAR_MPPI, planar_runs.PLANAR_OPTIMISER
 
 def write_results(folder: Path, name: str, data: dict, markdown: str) -> None:
-    (folder / f"{name}.json").write_text(json.dumps(data, indent=2, default=float))
-    (folder / f"{name}.md").write_text(markdown)
+    """``<name>.json`` and ``<name>.md`` with the run's provenance (push_common.provenance)."""
+    record = provenance.current().record()
+    provenance.write_json(folder / f"{name}.json", data, record)
+    provenance.write_markdown(folder / f"{name}.md", markdown, record)
     print(markdown)
 
 
@@ -65,6 +68,7 @@ def read_data(args, folder: Path):
                                    args.workers, args.seed, folder / "logs" / "collect.log",
                                    run_logged, say)
     data, _ = read_transitions([data_dir])
+    provenance.current().add_data([data_dir])
     return data_dir, data
 
 
@@ -150,7 +154,8 @@ def exp1(args) -> dict:
                   surface=surface_regions(WORLD))
     md = ["# Experiment 1: uncertainty where data are missing", "",
           f"{len(data)} pushes through the box centre over the planar world's workspace "
-          f"({data_dir}; protocol 'even': resets anywhere in the workspace); seed {args.seed}; "
+          f"({provenance.relative(data_dir)}; protocol 'even': resets anywhere in the "
+          f"workspace); seed {args.seed}; "
           f"E-MDN M = 10, 3 x 20, K = 1, {args.epochs} epochs, randomized prior scale "
           f"{args.prior_scale:g} (0: the paper's network); GP as push_train trains it; both "
           "calibrated on their validation part; heat "
@@ -316,7 +321,7 @@ def exp3(args, shared=None) -> dict:
                                  "uncertainty-averse MPPI", surface=surface_regions(WORLD))
     out = {"experiment": 3, "seed": args.seed, "world": WORLD, "protocol": "even",
            "through_centre": True, "pushes": EXP3_PUSHES, "hidden": list(EXP3_HIDDEN),
-           "start": START3, "goal": GOAL3, "model": str(model_path),
+           "start": START3, "goal": GOAL3, "model": provenance.relative(model_path),
            "gamma_mapping": gamma_mapping(g), "zone_ratio": zone_ratio(heat),
            "runs": _drop_rollouts(runs)}
     write_results(folder, "exp3", out, _paths_md("Experiment 3", runs, {paper: paper0,
@@ -364,7 +369,8 @@ def exp4(args, shared=None) -> dict:
                        start=START3, goal=GOAL3, title="Experiment 4: Algorithm 2 + MPPI",
                        surface=surface_regions(WORLD))
     out = {"experiment": 4, "seed": args.seed, "world": WORLD, "protocol": "even",
-           "through_centre": True, "start": START3, "goal": GOAL3, "model": str(model_path),
+           "through_centre": True, "start": START3, "goal": GOAL3,
+           "model": provenance.relative(model_path),
            "parameters": "config/experiment4.yaml", "overrides": {"mppi_node": PLANAR_MPPI,
                                                                   "path_optimizer_node":
                                                                   PLANAR_OPTIMISER},
@@ -428,7 +434,8 @@ def study(args, shared=None) -> dict:
     if earlier.exists():   # keep the runs of planners not run again, if on the same pairs
         old = json.loads(earlier.read_text())
         if (old.get("pairs") == [[list(map(float, s)), list(map(float, g))] for s, g in pairs]
-                and old.get("budget") == args.study_budget and old.get("model") == str(model_path)):
+                and old.get("budget") == args.study_budget
+                and old.get("model") == provenance.relative(model_path)):
             runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
             labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
     for planner in aversion.PLANNERS:
@@ -461,7 +468,8 @@ def study(args, shared=None) -> dict:
     study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(WORLD))
     out = {"study": "aversion", "seed": args.seed, "world": WORLD, "pairs": [
         [list(map(float, s)), list(map(float, g))] for s, g in pairs],
-        "budget": args.study_budget, "model": str(model_path), "zone_ratio": zone_ratio(heat),
+        "budget": args.study_budget, "model": provenance.relative(model_path),
+        "zone_ratio": zone_ratio(heat),
         "summaries": summaries,
         "runs": runs}
     write_results(folder, "study", out, md)
@@ -496,6 +504,7 @@ def main(argv=None) -> int:
     p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
     args = p.parse_args(argv)
     Path(args.out).mkdir(parents=True, exist_ok=True)
+    provenance.begin(seeds={"seed": args.seed, "exp2_seeds": list(args.seeds)})
     try:
         if args.which in ("exp1", "all"):
             exp1(args)

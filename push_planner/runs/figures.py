@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Circle, Polygon, Rectangle
 
+from push_common import provenance
 from push_common.geometry import box_to_world
 
 DEFAULT_BOX = (0.16, 0.10)
@@ -27,6 +28,11 @@ _SURFACE_STYLE = {"zone": dict(fc=(1.0, 0.55, 0.1, 0.18), ec="darkorange", hatch
                                label="unpredictable zone"),
                   "patch": dict(fc=(0.3, 0.3, 0.3, 0.12), ec="dimgrey", hatch="..",
                                 label="friction patch")}
+
+
+def _png_provenance() -> dict:
+    """The PNG's Description: the provenance record of the run that draws it."""
+    return provenance.png_metadata(provenance.current().record())
 
 
 def surface_regions(world: str = "baxter") -> list:
@@ -110,7 +116,7 @@ def push_sequence_figure(path, poses: np.ndarray, goal: Sequence[float],
     ax.set_title(title or f"{len(poses) - 1} pushes")
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata=_png_provenance())
     plt.close(fig)
     return path
 
@@ -165,7 +171,7 @@ def paths_over_heatmap(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray,
     ax.set_title(title)
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata=_png_provenance())
     plt.close(fig)
     return path
 
@@ -199,7 +205,7 @@ def lesion_figure(path, rows: list, surface: Optional[Sequence] = None) -> Path:
         fig.colorbar(im, ax=ax_h)
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=_png_provenance())
     plt.close(fig)
     return path
 
@@ -238,6 +244,6 @@ def study_figure(path, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray, runs: d
     ax.set_title("bar: 90th percentile; dashed: 2 cm", fontsize=8)
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=_png_provenance())
     plt.close(fig)
     return path

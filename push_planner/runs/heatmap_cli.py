@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from push_common import provenance
 from push_models.dataset import DatasetError, parse_region, read_transitions
 from push_models.heatmap import region_ratio, uncertainty_heatmap
 
@@ -69,11 +70,16 @@ def main(argv=None) -> int:
                "states": data.states if data is not None else np.zeros((0, 3)),
                "next_states": data.next_states if data is not None else np.zeros((0, 3))}
         lesion_figure(out / "heatmap.png", [row], surface=surface_regions(args.world))
-        summary = {"model": args.model, "mean": float(grid.mean()), "max": float(grid.max()),
-                   "min": float(grid.min())}
+        summary = {"model": provenance.relative(args.model), "mean": float(grid.mean()),
+                   "max": float(grid.max()), "min": float(grid.min())}
         if regions:
             summary.update(region_ratio(grid, xs, ys, regions))
-        (out / "heatmap.json").write_text(json.dumps(summary, indent=2))
+        run = provenance.current()
+        run.add_seeds(seed=args.seed)
+        if Path(args.model).exists():
+            run.add_data([args.model])
+        run.add_data(args.bags or [])
+        provenance.write_json(out / "heatmap.json", summary, run.record())
         print(json.dumps(summary))
         print(f"wrote {out / 'heatmap.npy'}, {out / 'heatmap.png'}")
         return 0

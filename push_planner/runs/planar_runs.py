@@ -15,6 +15,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from push_models.base import box_half_extents
 from push_planner.runs import aversion
 from push_planner.runs.launching import ROOT, Launcher
 
@@ -52,25 +53,28 @@ def collect(data: Path, pushes: int, workers: int, seed: int, log: Path,
 
 def train_emdn(transitions, path: Path, epochs: int, seed: int,
                hidden: Optional[Sequence[int]] = None, prior_scale: Optional[float] = None):
-    """An E-MDN (M = 10, ``hidden`` or 3 x 20, K = 1) on the seeded training part of
-    ``transitions``, its sigma calibrated on the validation part (push_models.calibration, as
-    push_train does), saved to ``path``; returns the model."""
+    """An E-MDN (M = 10, ``hidden`` or 3 x 20, K = 1) trained as push_train trains it
+    (:func:`train_model_file`), saved to ``path``; returns the model."""
     return train_model_file("emdn", transitions, path, epochs, seed, hidden, prior_scale)
 
 
 def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], seed: int,
                      hidden: Optional[Sequence[int]] = None,
                      prior_scale: Optional[float] = None):
-    """``kind`` ("emdn" or "gp") trained as push_train trains it: on the seeded training part
-    (push_models.train_cli.SPLIT), calibrated on the validation part, saved to ``path``.
-    ``prior_scale``: an emdn's randomized prior (0 = the paper's network, None = the default)."""
+    """``kind`` (push_models.training.KINDS) trained through the one training path as push_train
+    trains it: on the seeded training part (push_models.train_cli.SPLIT), calibrated on the
+    validation part (or by cross-validation when it is small), saved to ``path``. ``epochs``
+    and ``hidden`` are the E-MDN's (emdn, hybrid); ``prior_scale`` an E-MDN's randomized prior
+    (0 = the paper's network, None = the default)."""
     from push_models.io import save_model
-    from push_models.train_cli import SPLIT, train_model
+    from push_models.train_cli import SPLIT
+    from push_models.training import TrainingConfig, train_model
     train, val, _test = transitions.split(SPLIT, seed=seed)
-    model, history = train_model(kind, train, epochs if kind == "emdn" else None, seed,
-                                 hidden=hidden if kind == "emdn" else None, progress=False,
-                                 validation=val,
-                                 prior_scale=prior_scale if kind == "emdn" else None)
+    ensemble = kind in ("emdn", "hybrid")
+    cfg = TrainingConfig(epochs=epochs if ensemble else None, seed=seed,
+                         hidden=tuple(hidden) if ensemble and hidden else None,
+                         prior_scale=prior_scale if ensemble else None)
+    model, history = train_model(kind, train, cfg, validation=val)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_model(model, path, metadata={"transitions": len(transitions), "seed": seed,
                                       "calibration": history.get("calibration")})
@@ -101,8 +105,9 @@ def path_numbers(poses, heat, goal) -> dict:
 def record(ep, heat, model, params: dict, budget: int) -> dict:
     """One executed run: the study's measures, the path's heat-map numbers, poses, planner
     parameters and the predicted sigma-hat of every push."""
-    actions = [[r.command.direction_x, r.command.direction_y, r.command.contact]
-               for r in ep.results if r.success]
+    from push_common.commands import command_action
+    half = box_half_extents(model)
+    actions = [command_action(r.command, half).tolist() for r in ep.results if r.success]
     rec = aversion.run_measures(ep.poses, actions, ep.goal, model, budget)
     rec.update(path_numbers(ep.poses, heat, ep.goal), reached=ep.reached,
                attempts=ep.attempts, poses=ep.poses.tolist(), start=ep.start.tolist(),

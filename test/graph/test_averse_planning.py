@@ -7,7 +7,7 @@ from geometry_msgs.msg import PoseStamped
 
 from push_common.qos import LATCHED
 from push_interfaces.msg import PlannerStatus, PushResult
-from push_models.analytic import AnalyticPushModel, UncertaintyBlob
+from push_models.field import FieldPushModel, UncertaintyBlob
 
 from fixtures.analytic_world import AnalyticWorld, goal_msg
 
@@ -42,7 +42,7 @@ def _run(launch, graph, world, gamma: float):
 
 
 def test_gamma_takes_the_box_around_the_uncertain_zone(launch, graph):
-    model = AnalyticPushModel(blobs=[UncertaintyBlob(ZONE, 0.06, 0.05)])
+    model = FieldPushModel(blobs=[UncertaintyBlob(ZONE, 0.06, 0.05)])
     world = AnalyticWorld(graph.node, start=START, model=model)
     plain, plain_path, plain_sigma = _run(launch, graph, world, gamma=0.0)
     averse, averse_path, averse_sigma = _run(launch, graph, world, gamma=5.0)

@@ -103,10 +103,10 @@ def test_planar_world_paper_protocol_resets_to_the_start_every_k(launch, tmp_pat
         else:                   # the others start where the previous push left the box
             prev = t.next_states[order[k - 1]]
             assert np.allclose(s, prev, atol=1e-3), (k, s, prev)
-    # Pushed through the centre: the contact is the one centre_contact gives.
-    from push_sim.collection import centre_contact
-    expected = centre_contact(t.actions[:, :2], (0.08, 0.05))
-    assert np.allclose(t.actions[:, 2], expected, atol=1e-9)
+    # Pushed through the centre: the angle is the one centre_angle gives; the bag says its box
+    from push_common.geometry import centre_angle
+    assert t.box_size == (0.16, 0.10) and report.bags[0].box_source.startswith("box from sim")
+    assert np.allclose(t.actions[:, 1], centre_angle(t.actions[:, 0], (0.08, 0.05)), atol=1e-9)
     log = (out / "logs" / "worker_0_collector.log").read_text()
     assert "planar world (protocol paper" in log and "scheduled 2" in log
 

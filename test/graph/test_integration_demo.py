@@ -1,9 +1,10 @@
 """The full graph end to end through the README's main command, at a tiny size: collection into
 a bag, training, and sim + executor + model server + planner pushing the box to a goal."""
-import csv
 import json
 import os
 import re
+
+from push_common import provenance
 
 from ros_helpers import ROOT, wait_until
 
@@ -24,7 +25,7 @@ def run_demo(launch, tmp_path, name, *options):
 def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
     demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "5",
                          "--treatments", "emdn", "--aversion-pushes", "0")
-    rows = list(csv.DictReader(open(out / "table.csv")))
+    rows = provenance.csv_rows(out / "table.csv")
     assert {r["start_pose"] for r in rows} == {"Pose 1", "Pose 2"}
     for r in rows:
         assert r["treatment"] == "MPPI-E-MDN"
@@ -49,7 +50,7 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "4",
                          "--treatments", "box2d", "emdn", "--world", "planar",
                          "--aversion-pushes", "20", "--aversion-budget", "3")
-    rows = list(csv.DictReader(open(out / "table.csv")))
+    rows = provenance.csv_rows(out / "table.csv")
     assert {r["treatment"] for r in rows} == {"MPPI-Box2D", "MPPI-E-MDN"}
     for r in rows:
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
@@ -59,6 +60,7 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert not (out / "baxter_pushing.png").exists()
     # step 5: the three planners across the zone, the figure and the one-line summary
     runs = json.loads((out / "aversion.json").read_text())
+    assert runs.pop("provenance")["seeds"] == {"seed": 0}
     assert set(runs) == {"gamma0", "averse", "alg2"}
     for r in runs.values():
         assert 1 <= r["pushes"] <= 3 and len(r["poses"]) == r["pushes"] + 1, r
@@ -66,7 +68,7 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert (out / "aversion.png").stat().st_size > 0
     assert "aversion changed: mean sigma-hat along the path" in demo.log()
     # the wall time of every step, printed and written
-    timings = json.loads((out / "timings.json").read_text())
+    timings = json.loads((out / "timings.json").read_text())["seconds"]
     assert {"collection", "training", "Table I runs", "total"} <= set(timings)
     assert 0 < timings["Table I runs"] < timings["total"]
     assert "wall time by step:" in demo.log()

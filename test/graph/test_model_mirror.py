@@ -32,7 +32,8 @@ def plan_episode(launch, graph, world, **params):
         planner.log()[-2000:]
     assert planner.stop() == 0
     pushing = [m for m in status.messages if m.phase == PlannerStatus.PHASE_PUSHING]
-    actions = np.array([[c.direction_x, c.direction_y, c.contact] for c in world.commands])
+    actions = np.array([[c.face, c.direction_x, c.direction_y, c.contact, c.push_length]
+                        for c in world.commands])
     return pushing, actions
 
 

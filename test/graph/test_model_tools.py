@@ -2,6 +2,7 @@
 model_server over DDS (started from scripts/serve_model.sh), and trainer_node fed by bag_player."""
 import json
 import math
+import re
 import subprocess
 
 import numpy as np
@@ -9,11 +10,13 @@ import pytest
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from push_common.geometry import command_from_action, face_to_msg
 from push_common.qos import LATCHED
 from push_interfaces.srv import PredictPush
-from push_models.analytic import AnalyticPushModel
+from push_models.field import FieldPushModel
 from push_models.io import load_model
 from push_models.predict_request import from_field, to_field
+from push_models.training import HOLDOUT_MIN
 
 from data_bags import Push, write_bag
 from ros_helpers import ROOT, executable, wait_until
@@ -22,17 +25,20 @@ NOISE = 0.003  # m: standard deviation added to the analytic model's next positi
 
 
 def synthetic_pushes(n, seed=0):
-    """Pushes whose outcome is the analytic model's plus Gaussian noise of known size."""
+    """General pushes (any face, up to 60 deg off its normal, 3-7 cm) whose outcome is the field
+    model's plus Gaussian noise of known size, as PushResults naming their face."""
     rng = np.random.default_rng(seed)
-    model = AnalyticPushModel(push_length=0.05, rotation_gain=0.2)
+    model = FieldPushModel(rotation_gain=0.2)
     states = np.column_stack([rng.uniform(0.55, 0.75, n), rng.uniform(-0.45, -0.05, n),
                               rng.uniform(-math.pi, math.pi, n)])
-    ang = rng.uniform(-math.pi, math.pi, n)
-    actions = np.column_stack([np.cos(ang), np.sin(ang), rng.uniform(0, 1, n)])
+    actions = np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1.05, 1.05, n),
+                               rng.uniform(0.03, 0.07, n)])
     nxt = model.predict_numpy(states, actions).mean
     nxt[:, :2] += rng.normal(0.0, NOISE, (n, 2))
-    return [Push(i + 1, tuple(states[i]), tuple(nxt[i]), tuple(actions[i, :2]),
-                 float(actions[i, 2]), 0.05, True, 0, 10**18 + i * 10**9) for i in range(n)]
+    c = command_from_action(actions)
+    return [Push(i + 1, tuple(states[i]), tuple(nxt[i]), tuple(c["direction"][i]),
+                 float(c["contact"][i]), float(c["push_length"][i]), True, 0, 10**18 + i * 10**9,
+                 face=face_to_msg(c["face"][i])) for i in range(n)]
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +80,8 @@ def test_push_eval_compares_models_side_by_side(trained, tmp_path):
     data = json.loads(out.read_text())
     assert set(data["models"]) == {str(trained["emdn"]), str(trained["gp"])}
     for m in data["models"].values():
-        assert 0.0 <= m["world"]["within_2sigma_all"] <= 1.0
+        # calibrated models on pushes whose noise is Gaussian and known: near 95 %
+        assert 0.85 <= m["world"]["within_2sigma_all"] <= 0.995, m["world"]
 
 
 def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained, tmp_path):
@@ -82,10 +89,18 @@ def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained,
         model = load_model(trained[kind])
         meta = model.metadata
         assert model.calibration is not None and meta["calibration"]["method"] == "coverage"
-        assert meta["calibration"]["n"] == meta["split"]["validation"]
+        # 160 pushes leave 11 validation rows: too few to hold out (HOLDOUT_MIN), so the
+        # calibration is cross-validated over training and validation rows together, and the
+        # model kept is trained on both
+        split = meta["split"]
+        assert split["validation"] < HOLDOUT_MIN
+        assert meta["calibration"]["n"] == split["train"] + split["validation"]
+        assert "5-fold cross-validation" in meta["calibration"]["how"]
+        assert meta["n_transitions"] == split["train"] + split["validation"]
         assert "within_1sigma_all" in meta["held_out_uncalibrated"]["world"]
         stdout = trained[kind + "_stdout"]
-        assert "calibrated sigma on" in stdout and "validation within 1 / 2 sigma raw" in stdout
+        assert "calibrated sigma by 5-fold cross-validation" in stdout
+        assert "out-of-fold within 1 / 2 sigma raw" in stdout
         assert f"{kind}.pt (raw)" in stdout and f"{kind}.pt (calibrated)" in stdout
     out = tmp_path / "eval.json"
     r = subprocess.run([str(executable("push_eval")), "--model", str(trained["emdn"]),
@@ -95,7 +110,9 @@ def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained,
     for kind in ("emdn", "gp"):
         assert f"{kind}.pt (raw)" in r.stdout and f"{kind}.pt (calibrated)" in r.stdout
     for m in json.loads(out.read_text())["models"].values():
-        assert 0.0 <= m["uncalibrated"]["world"]["within_1sigma_all"] <= 1.0
+        # raw and calibrated coverage both reported; calibration brings 1 sigma near 68 %
+        assert "within_1sigma_all" in m["uncalibrated"]["world"]
+        assert 0.55 <= m["world"]["within_1sigma_all"] <= 0.85, m["world"]
         assert len(m["calibration"]["var_scale"]) == 3
     raw = tmp_path / "gp_raw.pt"
     r = subprocess.run([str(executable("push_train")), "--bags", str(trained["bag"]), "--model",
@@ -172,13 +189,13 @@ def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained,
     client = graph.client(PredictPush, "/forward_model/predict")
     bad = [([0.0] * 4, [0.0] * 3, "multiple of 3"), ([0.0] * 3, [0.0] * 6, "rows"),
            ([], [], "N = 0"), ([0.0] * 15003, [0.0] * 15003, "maximum"),
-           ([0.7, -0.2, math.nan], [1.0, 0.0, 0.5], "non-finite")]
+           ([0.7, -0.2, math.nan], [0.5, 0.0, 0.05], "non-finite")]
     for states, actions, words in bad:
         r = graph.call(client, PredictPush.Request(states=states, actions=actions), 20.0)
         assert not r.success and words in r.message, r.message
         assert len(r.mean) == 0
-    far = predict(graph, client, np.array([[5.0, 5.0, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
-    near = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    far = predict(graph, client, np.array([[5.0, 5.0, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
+    near = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
     assert far.success and near.success
     assert far.uncertainty[0] > near.uncertainty[0]  # outside the data: less sure, no crash
     assert server.alive()
@@ -195,7 +212,7 @@ def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained,
     for path in (junk, tmp_path / "missing.pt"):
         res = set_model(path)
         assert not res.successful and "kept" in res.reason
-    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
     assert r.success and "emdn" in r.model_name
     # A good file beside a bad setting, at once: refused whole, the old model keeps serving.
     from rcl_interfaces.srv import SetParametersAtomically
@@ -207,10 +224,10 @@ def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained,
             type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))])
     res = graph.call(atomic, req, 60.0).result
     assert not res.successful and "stats_period" in res.reason, res.reason
-    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
     assert r.success and "emdn" in r.model_name
     assert set_model(trained["gp"]).successful
-    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[1.0, 0.0, 0.5]]))
+    r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
     assert r.success and "gp" in r.model_name
     assert info.wait_for(lambda m: any(str(trained["gp"]) in x.data for x in m), 10.0)
     assert server.stop() == 0
@@ -230,12 +247,15 @@ def test_trainer_node_learns_from_a_replayed_bag(launch, graph, trained, tmp_pat
     client = graph.client(Trigger, "/trainer/train")
     result = graph.call(client, Trigger.Request(), 240.0)
     assert result.success, result.message
-    assert "160 " in trainer.log() or "model_server loaded it" in result.message
+    # trained on the streamed pushes: the training part of the 160 (split 0.8 / 0.1 / 0.1)
+    trained_on = re.search(r"wrote .*: (\d+) training transitions", result.message)
+    assert trained_on and 100 <= int(trained_on.group(1)) < 160, result.message
+    assert f"training emdn on {trained_on.group(1)} transitions" in trainer.log()
     assert "model_server loaded it" in result.message, result.message
     assert out.exists()
     predict_client = graph.client(PredictPush, "/forward_model/predict")
     r = predict(graph, predict_client, np.array([[0.65, -0.25, 0.0]]),
-                np.array([[1.0, 0.0, 0.5]]))
+                np.array([[0.5, 0.0, 0.05]]))
     assert r.success and str(out) in r.model_name
     assert load_model(out).describe()["metadata"]["transitions"] == 160
     assert trainer.stop() == 0 and server.stop() == 0

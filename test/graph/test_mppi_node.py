@@ -1,13 +1,17 @@
 """mppi_node over DDS against the in-test analytic world (test/fixtures/analytic_world.py)."""
 
 import numpy as np
+import torch
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter as RclpyParameter
 
+from push_common.commands import command_action
 from push_common.qos import LATCHED
 from push_interfaces.msg import PlannerStatus, PushCommand
+from push_planner.config import MPPIConfig
+from push_planner.mppi import action_distance
 
 from fixtures.analytic_world import AnalyticWorld, goal_msg, nan_goal
 
@@ -110,12 +114,12 @@ def test_failed_push_is_not_repeated(launch, graph):
     goal_pub.publish(goal_msg(graph.node, 0.90, -0.20, 0.0))
     assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
                                     PlannerStatus.PHASE_BUDGET_EXHAUSTED), 60.0), planner.log()
-    dirs = np.array([[c.direction_x, c.direction_y] for c in world.commands])
-    assert len(dirs) >= 2
-    # After the first refusal the planner does not send the same action again.
-    first = dirs[0]
-    later_same = [d for d in dirs[1:] if np.dot(d, first) > 0.995]
-    assert not later_same, dirs
+    half = world.model.half_extents
+    actions = torch.tensor([command_action(c, half) for c in world.commands])
+    assert len(actions) >= 2
+    # After the first refusal the planner sends nothing within the exclusion radius of it.
+    near = action_distance(actions[1:], actions[:1])[:, 0] < MPPIConfig().exclusion_radius
+    assert not bool(near.any()), actions
     assert planner.alive()
 
 

@@ -5,7 +5,7 @@ from nav_msgs.msg import OccupancyGrid, Path
 
 from push_common.qos import LATCHED
 from push_interfaces.msg import PlannerStatus
-from push_models.analytic import AnalyticPushModel, UncertaintyBlob
+from push_models.field import FieldPushModel, UncertaintyBlob
 from push_planner.ros_conversions import pose_to_state
 
 from fixtures.analytic_world import AnalyticWorld, goal_msg
@@ -19,7 +19,7 @@ def path_cost(model, xy):
 
 
 def test_waypoints_avoid_uncertainty_and_planner_follows_them(launch, graph):
-    model = AnalyticPushModel(blobs=[BLOB])
+    model = FieldPushModel(blobs=[BLOB])
     world = AnalyticWorld(graph.node, start=START, model=model)
     paths = graph.collect(Path, "/planner/waypoints", LATCHED)
     grids = graph.collect(OccupancyGrid, "/planner/heatmap", LATCHED)

@@ -1,5 +1,7 @@
 """Topic-level tests of sim_node and executor_node: the real executables, one shared pair for the
 module (noise off, real_time_factor 0), every wait bounded."""
+import math
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
@@ -7,7 +9,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from push_common.geometry import state_delta_box, yaw_from_quaternion
+from push_common.geometry import (
+    FACE_MINUS_X,
+    push_direction,
+    state_delta_box,
+    yaw_from_quaternion,
+)
 from push_interfaces.msg import PushCommand, PushResult
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
 
@@ -54,13 +61,14 @@ class Rig:
         req.pose = [float(v) for v in pose]
         return self.graph.call(self.reset_client, req, timeout=20.0)
 
-    def send(self, direction=(1.0, 0.0), contact=0.5, length=0.05, cmd_id=None) -> PushCommand:
+    def send(self, direction=(1.0, 0.0), contact=0.5, length=0.05, cmd_id=None,
+             face=PushCommand.FACE_IMPLIED) -> PushCommand:
         if cmd_id is None:
             self.next_id += 1
             cmd_id = self.next_id
         cmd = PushCommand(id=cmd_id, direction_x=float(direction[0]),
                           direction_y=float(direction[1]), contact=float(contact),
-                          push_length=float(length))
+                          push_length=float(length), face=int(face))
         cmd.header.frame_id = "box"
         self.commands.publish(cmd)
         return cmd
@@ -126,6 +134,25 @@ def test_off_centre_push_rotates_the_right_way(rig, contact, sign):
     assert sign * dtheta > 0.1
 
 
+def test_a_named_face_takes_an_oblique_push_and_the_stroke_goes_where_it_says(rig):
+    """Face -x named, the direction 60 deg off its normal (towards +y): a push the first
+    convention could not write (the direction implies face -y). The box moves along the push,
+    turning the way its torque says; 86 deg off the normal is refused with the reason."""
+    assert rig.reset(START).success
+    d = push_direction([FACE_MINUS_X], [math.radians(60)])[0]
+    res = rig.push(direction=d, contact=0.2, length=0.05, face=PushCommand.FACE_MINUS_X)
+    assert res.success, res.message
+    assert res.command.face == PushCommand.FACE_MINUS_X
+    delta = state_delta_box(list(res.pose_before), list(res.pose_after))[0]
+    assert delta[1] > 0.005 and delta[0] > 0.0, delta      # it went +x and +y in the box
+    assert rig.reset(START).success
+    steep = push_direction([FACE_MINUS_X], [math.radians(86)])[0]
+    bad = rig.push(direction=steep, contact=0.5, length=0.05, face=PushCommand.FACE_MINUS_X)
+    assert bad.status == PushResult.STATUS_INVALID_COMMAND
+    assert "86.0 deg off the inward normal" in bad.message
+    assert rig.alive(), rig.logs()
+
+
 def test_result_poses_are_box_pose_messages(rig):
     assert rig.reset([0.60, -0.30, 0.4]).success
     before_msg = rig.poses.last
@@ -164,6 +191,8 @@ def test_unreachable_push_leaves_box_alone(rig, pose, action, status):
     (dict(length=0.0), "must be > 0"),
     (dict(length=-0.05), "must be > 0"),
     (dict(length=float("inf")), "non-finite"),
+    (dict(face=9), "face must be 0 (implied) or 1..4"),
+    (dict(direction=(-1.0, 0.0), face=PushCommand.FACE_MINUS_X), "180.0 deg off"),
 ])
 def test_bad_command_is_refused_and_nodes_live_on(rig, kw, words):
     assert rig.reset(START).success

@@ -99,10 +99,14 @@ def test_foxglove_layout_names_documented_topics():
 def test_a_missing_urdf_is_reported_and_the_sim_goes_on(monkeypatch, capfd):
     """sim_node in this process with its robot's URDF file gone after the load: the node starts,
     says why there is no /robot_description, and simulates (its physics publishes poses)."""
+    import math
     import os
+    import time
     from pathlib import Path
 
     import rclpy
+    import rclpy.executors
+    from geometry_msgs.msg import PoseStamped
 
     from push_sim import sim_node
 
@@ -121,9 +125,23 @@ def test_a_missing_urdf_is_reported_and_the_sim_goes_on(monkeypatch, capfd):
         monkeypatch.setattr(sim_node.Node, "__init__", _with_context(sim_node.Node.__init__,
                                                                      context))
         node = sim_node_cls()
-        # the node is up and its physics thread runs, publishing the scene without a robot
+        # the node is up and its physics thread runs: a listener in the same context hears
+        # /box/pose (the physics publishes poses without a robot description)
         assert node._thread.is_alive()
-        assert node._marker_pub.get_subscription_count() >= 0
+        poses = []
+        listener = rclpy.create_node("pose_listener", context=context)
+        listener.create_subscription(PoseStamped, "/box/pose", poses.append, 10)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        deadline = time.monotonic() + 20.0
+        while not poses and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        executor.remove_node(listener)
+        listener.destroy_node()
+        assert poses, "no /box/pose within 20 s from the sim without a URDF"
+        assert poses[-1].header.frame_id == "world"
+        assert all(math.isfinite(v) for v in (poses[-1].pose.position.x,
+                                              poses[-1].pose.position.y))
     finally:
         if node is not None:
             node.shutdown()

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from push_models.analytic import AnalyticPushModel
+from push_models.field import FieldPushModel
 from push_planner.runs import aversion
 
 ZONE = aversion.zone_rectangles()[0]
@@ -37,9 +37,9 @@ def test_pads_in_zone_follows_the_box_outline():
 
 
 def test_run_measures_success_error_zone_and_surprises():
-    model = AnalyticPushModel(base_sigma=0.002)
+    model = FieldPushModel(base_sigma=0.002)
     start, goal = np.array([-0.35, 0.0, 0.0]), np.array([-0.25, 0.0, 0.0])
-    actions = np.array([[1.0, 0.0, 0.5], [1.0, 0.0, 0.5]])
+    actions = np.array([[0.5, 0.0, 0.05], [0.5, 0.0, 0.05]])    # face -x, centre, 5 cm
     p1 = model.predict_numpy(start[None], actions[:1]).mean[0]
     # the second push lands 1.5 cm (7.5 sigma) off and turned 0.5 rad
     p2 = model.predict_numpy(p1[None], actions[1:]).mean[0] + [0.0, 0.015, 0.5]

@@ -14,7 +14,7 @@ from push_models.recorder_node import LIVE, RecorderConfig
 
 def test_recorder_defaults_are_the_recorders():
     cfg = RecorderConfig()
-    assert cfg.topics == ("/push_command", "/push_result", "/box/pose")
+    assert cfg.topics == ("/push_command", "/push_result", "/box/pose", "/box/info")
     assert (cfg.storage, cfg.compression, cfg.flush_period, cfg.qos_depth) == (
         "mcap", "none", 0.5, 1000)
     assert set(LIVE) <= set(names(RecorderConfig))

@@ -68,16 +68,63 @@ def test_report_world_sections_show_their_targets(tmp_path):
     assert "| predict, N=150 | 26.0 ms | target <= 50 ms: met |" in text
 
 
-def test_gpu_section_says_not_measured_without_a_gpu_and_checks_the_target_with_one(tmp_path):
+def test_gpu_section_says_not_measured_without_a_gpu():
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is here: bench_device times it (bench/run_all.sh); the section's "
+                    "measured form is checked by the next test")
     from bench.bench_mppi import bench_device
     measured = bench_device("cuda")
-    if torch.cuda.is_available():
-        pytest.skip("a GPU is here: bench_device times it (bench/run_all.sh)")
     assert not measured["measured"] and "not measured" in measured["note"]
     text = "\n".join(report.section_mppi_device(measured))
     assert "| N=4000, T=20, L=20 | not measured | <= 50 ms: not measured |" in text
+
+
+def test_gpu_section_checks_the_target_on_measured_rows():
+    """Synthetic measured rows: needs no GPU, runs on every machine."""
     row = {"N": 4000, "T": 20, "L": 20, "device": 61.0, "floor": 40.0, "cpu": 1900.0,
            "speedup": 31.1}
     text = "\n".join(report.section_mppi_device(
         {"measured": True, "device": "cuda:0", "name": "GPU", "note": "", "rows": [row]}))
     assert "| 4000 | 20 | 20 | 61.00 | 40.00 | 1900.00 | 31.10x | <= 50 ms: **MISSED** |" in text
+
+
+def test_report_model_sections_judge_each_model(tmp_path):
+    """The world-model table has a row per learned model; the hybrid's MPPI ratio and the
+    real-push targets are judged from their numbers."""
+    heat = {"total": {"inside_mm": 9.0, "outside_mm": 3.0, "ratio": 3.0},
+            "epistemic": {"inside_mm": 2.0, "outside_mm": 1.0, "ratio": 2.0}}
+    err = {"pos_mm": 4.0, "yaw_deg": 2.0, "scalar_mm": 5.0}
+    (tmp_path / "world_models.json").write_text(json.dumps({"rows": [{
+        "world": "planar", "pushes": 800, "epochs": 3000, "through_centre": False,
+        "heatmap": {"emdn": dict(heat, total=dict(heat["total"], ratio=1.5, inside_mm=4.5)),
+                    "hybrid": heat},
+        "errors": {"zone": {"n": 12, "emdn": err, "hybrid": err, "box2d": err,
+                            "emdn_sigma_hat_mm": 6.0, "hybrid_sigma_hat_mm": 7.0}}}]}))
+    (tmp_path / "mppi_hybrid.json").write_text(json.dumps({
+        "threads": 1, "clock": "cpu", "stat": "min", "target_ratio": 1.3,
+        "rows": [{"N": 150, "T": 2, "L": 20, "emdn_ms": 10.0, "hybrid_ms": 12.0, "ratio": 1.2,
+                  "ok": True},
+                 {"N": 1000, "T": 10, "L": 20, "emdn_ms": 100.0, "hybrid_ms": 150.0,
+                  "ratio": 1.5, "ok": False}]}))
+    (tmp_path / "real_pushes.json").write_text(json.dumps({
+        "measured": True, "box_size": [0.09, 0.09], "pusher_radius": 0.005, "epochs": 3000,
+        "trials": {"train": 20, "val": 12},
+        "protocols": {"train -> val": {
+            "baselines": {"no motion": {"position_rmse": 0.0277, "yaw_rmse": 0.336}},
+            "hybrid": {"position_rmse": 0.00354, "yaw_rmse": 0.0829, "within_2sigma_all": 0.944,
+                       "within_1sigma_all": 0.7, "seconds": 50}}},
+        "verdicts": [{"target": "train -> val: hybrid yaw <= 5 deg", "value": 4.75, "ok": True},
+                     {"target": "train -> val: hybrid position <= 3 mm", "value": 3.54,
+                      "ok": False}]}))
+    out = tmp_path / "RESULTS.md"
+    report.main([str(tmp_path), "--results", str(out)])
+    text = out.read_text()
+    assert "| total | E-MDN | 4.5 mm | 3.0 mm | 1.50 | target >= 2: **MISSED** |" in text
+    assert "| total | hybrid | 9.0 mm | 3.0 mm | 3.00 | target >= 2: met |" in text
+    assert "| zone | 12 | 5.0 (4.0 / 2.0) | 5.0 (4.0 / 2.0) | 5.0 (4.0 / 2.0) | 6.0 | 7.0 |" \
+        in text
+    assert "| 150 | 2 | 20 | 10.00 | 12.00 | 1.20x | target <= 1.3x: met |" in text
+    assert "| 1000 | 10 | 20 | 100.00 | 150.00 | 1.50x | target <= 1.3x: **MISSED** |" in text
+    assert "| hybrid | 3.54 mm / 4.75 deg | 94.4 % | 70.0 % | 50 |" in text
+    assert "| (no motion) | 27.70 mm / 19.25 deg | | | |" in text
+    assert "| train -> val: hybrid position <= 3 mm | 3.54 | **MISSED** |" in text

@@ -42,30 +42,45 @@ def test_cover_evenly_and_avoid_regions():
     assert np.sort(h.ravel())[3] > 0.4 * 2000 / 25
 
 
-def test_actions_are_unit_uniform_and_feasible():
+def _world_direction(pose, actions):
+    """[N, 2] world-frame push directions of actions (s, alpha, L) from ``pose``."""
+    from push_common.geometry import command_from_action, direction_to_world
+    d = command_from_action(actions)["direction"]
+    return direction_to_world(np.repeat(np.asarray(pose)[None], len(d), 0), d)
+
+
+def test_pushes_are_uniform_over_faces_contacts_angles_and_lengths():
     p = plan(seed=1)
     pose = np.array([0.62, -0.25, 0.3])
     actions = np.array([p.next_action(pose) for _ in range(4000)])
-    np.testing.assert_allclose(np.linalg.norm(actions[:, :2], axis=1), 1.0)
-    assert actions[:, 2].min() >= 0 and actions[:, 2].max() <= 1
-    angles = np.arctan2(actions[:, 1], actions[:, 0])
-    counts, _ = np.histogram(angles, bins=8, range=(-np.pi, np.pi))
-    assert counts.min() > 0.8 * 500 and counts.max() < 1.2 * 500  # all feasible: uniform
-    contact, _ = np.histogram(actions[:, 2], bins=4, range=(0, 1))
+    s, alpha, length = actions.T
+    assert s.min() >= 0 and s.max() < 4
+    faces, _ = np.histogram(s, bins=4, range=(0, 4))
+    assert faces.min() > 0.85 * 1000 and faces.max() < 1.15 * 1000
+    contact, _ = np.histogram(s % 1.0, bins=4, range=(0, 1))
     assert contact.min() > 0.85 * 1000
+    assert np.abs(alpha).max() <= p.cfg.max_push_angle
+    angles, _ = np.histogram(alpha, bins=4, range=(-p.cfg.max_push_angle, p.cfg.max_push_angle))
+    assert angles.min() > 0.85 * 1000
+    lo, hi = p.cfg.push_length_range
+    assert length.min() >= lo and length.max() <= hi and (lo, hi) == (0.01, 0.07)
+    lengths, _ = np.histogram(length, bins=4, range=(lo, hi))
+    assert lengths.min() > 0.85 * 1000
+    # a fixed length when the range is one value
+    fixed = plan(seed=1, push_length_range=(0.05, 0.05))
+    assert all(fixed.next_action(pose)[2] == 0.05 for _ in range(20))
 
 
-def test_near_the_edge_only_feasible_directions_and_uniform_among_them():
+def test_near_the_edge_only_feasible_pushes_and_uniform_among_them():
     p = plan(seed=2, workspace=(0.5, 0.75, -0.45, -0.05))
     pose = np.array([0.74, -0.25, 0.0])  # 1 cm from the +x edge: pushes along +x would leave
     actions = np.array([p.next_action(pose) for _ in range(3000)])
-    ends = pose[:2] + 0.05 * actions[:, :2]
+    d = _world_direction(pose, actions)
+    ends = pose[:2] + actions[:, 2:3] * d
     assert all(inside(p.cfg.workspace, x, y) for x, y in ends)
-    angles = np.arctan2(actions[:, 1], actions[:, 0])
-    # cos(angle) <= 0.2 is the feasible set: |angle| >= acos(0.2); uniform inside it.
-    assert np.all(np.cos(angles) <= 0.2 + 1e-9)
-    counts, _ = np.histogram(np.abs(angles), bins=4, range=(math.acos(0.2), math.pi))
-    assert counts.min() > 0.8 * counts.mean()
+    # a push ends inside iff L cos(direction) <= 0.01: rejection keeps the feasible ones
+    assert np.all(actions[:, 2] * d[:, 0] <= 0.01 + 1e-9)
+    assert np.mean(d[:, 0] > 0) > 0.05             # short pushes along +x still happen
 
 
 def test_pushes_that_would_end_in_an_avoided_region_are_not_chosen():
@@ -74,9 +89,9 @@ def test_pushes_that_would_end_in_an_avoided_region_are_not_chosen():
     pose = np.array([0.61, -0.25, 0.0])
     for _ in range(500):
         a = p.next_action(pose)
-        assert not inside(avoid, *(pose[:2] + 0.05 * a[:2]))
-    # Every push from the middle of a 4 cm workspace would leave it: no feasible push.
-    boxed_in = plan(workspace=(0.60, 0.64, -0.27, -0.23))
+        assert not inside(avoid, *(pose[:2] + a[2] * _world_direction(pose, a[None])[0]))
+    # Every push of at least 3 cm from the middle of a 4 cm workspace would leave it.
+    boxed_in = plan(workspace=(0.60, 0.64, -0.27, -0.23), push_length_range=(0.03, 0.07))
     assert boxed_in.next_action(np.array([0.62, -0.25, 0.0])) is None
 
 
@@ -116,8 +131,12 @@ def test_seeded():
 def test_bad_config_names_the_value():
     with pytest.raises(ValueError, match="start_region"):
         plan(start_region=(0.7, 0.6, -0.4, -0.1))
-    with pytest.raises(ValueError, match="push_length"):
-        plan(push_length=0.0)
+    with pytest.raises(ValueError, match="push_length_range"):
+        plan(push_length_range=(0.0, 0.05))
+    with pytest.raises(ValueError, match="push_length_range"):
+        plan(push_length_range=(0.06, 0.05))
+    with pytest.raises(ValueError, match="max_push_angle"):
+        plan(max_push_angle=1.6)
     with pytest.raises(ValueError, match="4 numbers each"):
         regions_from_flat([0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="no reset pose possible"):
@@ -154,20 +173,13 @@ def test_even_protocol_and_unknown_protocol():
         protocol_config("random")
 
 
-def test_through_centre_contact_points_the_push_at_the_centre():
-    from push_common.geometry import contact_point_box
-    from push_sim.collection import centre_contact
-    half = (0.08, 0.05)
-    rng = np.random.default_rng(0)
-    phi = rng.uniform(-np.pi, np.pi, 200)
-    d = np.column_stack([np.cos(phi), np.sin(phi)])
-    t = centre_contact(d, half)
-    point, _ = contact_point_box(np.column_stack([d, t]), half)
-    # The contact point lies on the line through the centre along the direction.
+def test_through_centre_pushes_point_at_the_centre():
+    from push_common.geometry import push_contact
+    p = plan(through_centre=True)
+    actions = np.array([p.next_action(p.reset_pose()) for _ in range(200)])
+    c = push_contact(actions, (0.08, 0.05))
+    point, d = c["point"], c["direction"]
+    # The contact point lies on the line through the centre along the direction, behind it.
     cross = point[:, 0] * d[:, 1] - point[:, 1] * d[:, 0]
     assert np.allclose(cross, 0.0, atol=1e-12)
-    assert np.all(np.einsum("ij,ij->i", point, d) < 0)   # behind the centre: the pushed face
-    assert centre_contact([1.0, 0.0], half)[0] == pytest.approx(0.5)
-    p = plan(through_centre=True)
-    a = p.next_action(p.reset_pose())
-    assert a[2] == pytest.approx(centre_contact(a[:2], half)[0])
+    assert np.all(np.einsum("ij,ij->i", point, d) < 0)

@@ -7,10 +7,17 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from push_common.geometry import apply_delta_box, state_delta_box
+from push_common.geometry import (
+    apply_delta_box,
+    face_to_msg,
+    paper_actions,
+    push_direction,
+    state_delta_box,
+)
 from push_models import dataset_cli
 from push_models.bags import BagWriter, open_bag, project_typestore
 from push_models.dataset import (
+    DEFAULT_BOX_SIZE,
     DatasetError,
     Transitions,
     coverage,
@@ -64,10 +71,15 @@ def test_transitions_are_the_successful_pushes(tmp_path, storage):
                         "/box/pose": ("geometry_msgs/msg/PoseStamped", 20)}
     np.testing.assert_allclose(t.states, [p.before for p in good])
     np.testing.assert_allclose(t.next_states, [p.after for p in good])
+    # commands of the first convention (face implied by the direction) read as the same
+    # general pushes; no /box/info: the simulated worlds' box, and the report says so
     d = np.array([p.direction for p in good])
-    np.testing.assert_allclose(t.actions[:, :2], d / np.linalg.norm(d, axis=1, keepdims=True))
-    np.testing.assert_allclose(t.actions[:, 2], [p.contact for p in good])
+    expected = paper_actions(np.column_stack([d, [p.contact for p in good]]), 0.05,
+                             (0.08, 0.05))
+    np.testing.assert_allclose(t.actions, expected, atol=1e-12)
     np.testing.assert_allclose(t.push_length, 0.05)
+    assert t.box_size == DEFAULT_BOX_SIZE and t.pusher_radius == 0.01
+    assert any("no /box/info in the bag: assuming" in n for n in b.notes)
     assert list(t.command_id) == [p.id for p in good]
     assert list(t.stamp_ns) == [p.stamp_ns for p in good]
     assert set(t.bag) == {"b"}
@@ -230,6 +242,7 @@ def test_files_and_coverage(tmp_path, mixed_bag):
     bag, _ = mixed_bag
     t, _ = read_transitions([bag])
     back = Transitions.load_npz(t.save_npz(tmp_path / "t.npz"))
+    assert back.box_size == t.box_size and back.pusher_radius == t.pusher_radius
     for f in ("states", "actions", "next_states", "push_length", "stamp_ns", "command_id"):
         np.testing.assert_array_equal(getattr(back, f), getattr(t, f))
     assert list(back.bag) == list(t.bag)
@@ -238,7 +251,9 @@ def test_files_and_coverage(tmp_path, mixed_bag):
     assert len(rows) == 31 and rows[0].startswith("bag,stamp_ns,command_id,x,y,theta")
     cov = coverage(t, cell=0.1, bounds=(0.5, 0.8, -0.45, -0.05))
     assert cov["cells"]["total"] == 12 and 0 < cov["cells"]["occupied"] <= 12
-    assert sum(cov["direction_sectors"]) == 30 and sum(cov["contact_quarters"]) == 30
+    assert sum(cov["faces"]) == 30 and sum(cov["contact_quarters"]) == 30
+    assert cov["push_length"] == {"min": 0.05, "max": 0.05, "mean": pytest.approx(0.05)}
+    assert cov["box_size"] == [0.16, 0.10]
     with pytest.raises(DatasetError):
         Transitions.load_npz(tmp_path / "t.csv")
 
@@ -318,3 +333,47 @@ def test_split_by_duration(tmp_path):
     assert len(list((tmp_path / "by_time").glob("*.mcap"))) == 3
     t, _ = read_transitions([tmp_path / "by_time"])
     assert len(t) == 30
+
+
+# --- the general push and the pushed object ---------------------------------------------------
+def test_bags_recorded_before_the_face_field_load_with_their_meaning(tmp_path):
+    """A bag written with the first PushCommand definition (no face field) gives the same
+    transitions as the same pushes written now with face 0 (implied)."""
+    good = random_pushes(20, seed=4)
+    old, _ = read_transitions([write_bag(tmp_path / "old", good, legacy=True)])
+    new, _ = read_transitions([write_bag(tmp_path / "new", good)])
+    with open_bag(tmp_path / "old") as reader:         # the old definition travels with it
+        assert "uint8 face" not in reader.topics["/push_result"].msgdef
+    np.testing.assert_array_equal(old.actions, new.actions)
+    np.testing.assert_array_equal(old.states, new.states)
+    expected = paper_actions(np.column_stack([[p.direction for p in good],
+                                              [p.contact for p in good]]), 0.05, (0.08, 0.05))
+    np.testing.assert_allclose(old.actions, expected, atol=1e-12)
+
+
+def test_the_bags_box_info_sets_the_box_and_named_faces_are_read(tmp_path):
+    # a 9 cm square and a 5 mm tip; the pushes name their face and point 80 deg off its normal
+    pushes = []
+    for i, (face, alpha) in enumerate([(0, 1.4), (1, -1.4), (2, 0.3), (3, 0.0)]):
+        d = push_direction([face], [alpha])[0]
+        pushes.append(Push(i + 1, (0.3, 0.0, 0.1), (0.31, 0.0, 0.1), tuple(d), 0.25, 0.04,
+                           True, 0, 10**18 + i * 10**9, face=face_to_msg(face)))
+    t, report = read_transitions([write_bag(tmp_path / "b", pushes, box=(0.09, 0.09, 0.005))])
+    assert t.box_size == (0.09, 0.09) and t.pusher_radius == 0.005
+    assert "box from test" in report.bags[0].box_source
+    np.testing.assert_allclose(t.actions, [[0.25, 1.4, 0.04], [1.25, -1.4, 0.04],
+                                           [2.25, 0.3, 0.04], [3.25, 0.0, 0.04]], atol=1e-12)
+    # --box-size wins over the bag's; a push more than 85 deg off its face is not a transition
+    given, _ = read_transitions([tmp_path / "b"], box_size=(0.2, 0.1))
+    assert given.box_size == (0.2, 0.1)
+    bad = [Push(9, (0.3, 0.0, 0.0), (0.3, 0.0, 0.0), (0.0, 1.0), 0.5, 0.04, True, 0, 10**18,
+                face=face_to_msg(0))]
+    t2, r2 = read_transitions([write_bag(tmp_path / "bad", bad)])
+    assert len(t2) == 0 and r2.skipped["invalid_command"] == 1
+
+
+def test_bags_of_different_objects_are_not_mixed(tmp_path):
+    a = write_bag(tmp_path / "a", random_pushes(5, seed=1), box=(0.09, 0.09, 0.005))
+    b = write_bag(tmp_path / "b", random_pushes(5, seed=2))
+    with pytest.raises(DatasetError, match="different objects or pushers"):
+        read_transitions([a, b])

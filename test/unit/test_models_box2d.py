@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from push_common.geometry import apply_delta_box, state_delta_box
+from push_common.geometry import apply_delta_box, paper_actions, state_delta_box
 from push_common.world_config import PushPlanConfig
 from push_models.base import ForwardModel
 from push_models.box2d_fit import fit_box2d
@@ -15,8 +15,9 @@ from push_models.box2d_model import Box2DConfig, Box2DModel, mean_radius
 from push_models.io import load_forward_model, load_model, save_model
 
 CFG = Box2DConfig()
-L = CFG.push_length
-# A centred push moves the box by the pusher's travel past the face, push_length, up to Box2D's
+HALF = (CFG.box_size[0] / 2, CFG.box_size[1] / 2)
+L = 0.05
+# A centred push moves the box by the pusher's travel past the face, its length L, up to Box2D's
 # contact tolerances: contact starts at the polygon skin, 0.01 units = 0.1 mm before the face, and
 # up to the linear slop (0.05 mm) of overlap is left; the kinematic pusher ends its stroke on a
 # whole step. So along = L within 0.5 mm, and across / turn only from float32 rounding.
@@ -30,10 +31,16 @@ def model():
     m.close()
 
 
+def paper(rows, length=L):
+    """The paper's actions [px, py, a] (the face implied by the direction) as general pushes."""
+    return paper_actions(rows, length, HALF)
+
+
 def _random_actions(n, seed):
+    """General pushes: any face and contact, up to 70 deg off the normal, 2-7 cm long."""
     rng = np.random.default_rng(seed)
-    phi = rng.uniform(-np.pi, np.pi, n)
-    return np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0, 1, n)])
+    return np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1.22, 1.22, n),
+                            rng.uniform(0.02, 0.07, n)])
 
 
 def test_config_defaults_are_the_nominal_world():
@@ -48,7 +55,7 @@ def test_config_defaults_are_the_nominal_world():
 
 @pytest.mark.parametrize("direction", [(1, 0), (0, 1), (-1, 0), (0, -1)])
 def test_centred_push_moves_the_box_by_the_push_length(model, direction):
-    d = model.simulate_delta([[direction[0], direction[1], 0.5]])[0]
+    d = model.simulate_delta(paper([[direction[0], direction[1], 0.5]]))[0]
     along = d[0] * direction[0] + d[1] * direction[1]
     across = d[0] * direction[1] - d[1] * direction[0]
     assert abs(along - L) < ALONG_TOL, d
@@ -59,7 +66,7 @@ def test_centred_push_moves_the_box_by_the_push_length(model, direction):
 def test_rotated_start_state_rotates_the_change(model):
     states = torch.tensor([[0.0, 0.0, 0.0], [0.3, -0.2, 1.0], [-1.0, 2.0, -2.5]],
                           dtype=torch.float64)
-    actions = torch.tensor([[1.0, 0.0, 0.5]] * 3, dtype=torch.float64)
+    actions = torch.tensor(paper([[1.0, 0.0, 0.5]] * 3), dtype=torch.float64)
     p = model.predict(states, actions)
     for th, row, s in zip(states[:, 2].tolist(), p.mean.numpy(), states.numpy()):
         moved = row[:2] - s[:2]
@@ -80,18 +87,19 @@ def test_off_centre_push_turns_the_box_in_the_sense_of_the_torque(model):
     # Face -x pushed along +x: contact 0.1 is (-a, 0.8 b), torque -0.8 b F < 0, also clockwise;
     # its 4 cm lever is inside r_mean, so with one friction joint (decoupled force and torque
     # limits) it turns only a little, still in the sense of the torque.
-    d = model.simulate_delta([[0, 1, 0.1], [0, 1, 0.9], [1, 0, 0.1], [1, 0, 0.9]])
+    d = model.simulate_delta(paper([[0, 1, 0.1], [0, 1, 0.9], [1, 0, 0.1], [1, 0, 0.9]]))
     assert d[0, 2] < -0.1 and d[1, 2] > 0.1, d[:, 2]
     assert d[2, 2] < 0 and d[3, 2] > 0, d[:, 2]
     assert abs(d[0, 2] + d[1, 2]) < 1e-3 and abs(d[2, 2] + d[3, 2]) < 1e-4  # mirror images
     spread = Box2DModel(dataclasses.replace(CFG, friction_points=2))
-    d2 = spread.simulate_delta([[1, 0, 0.1], [1, 0, 0.9]])
+    d2 = spread.simulate_delta(paper([[1, 0, 0.1], [1, 0, 0.9]]))
     assert d2[0, 2] < -0.05 and d2[1, 2] > 0.05, d2[:, 2]  # coupled limits: it turns
 
 
 def test_batch_equals_singles_and_calls_do_not_depend_on_the_last(model):
     actions = _random_actions(6, 0)
-    actions[5, 2] = 0.003  # a push at a corner: chaotic, so any slot dependence would show
+    actions[5, :2] = (1.003, 0.9)  # near a corner, oblique: chaotic, so any slot dependence
+    #                                would show
     batch = model.simulate_delta(actions)
     singles = np.vstack([model.simulate_delta(a[None]) for a in actions])
     assert np.array_equal(batch, singles)  # bit for bit (the slots share one float32 binade)
@@ -110,7 +118,7 @@ def test_batch_equals_singles_and_calls_do_not_depend_on_the_last(model):
 def test_fitted_sigma_is_aleatoric_and_rotates_with_the_box():
     m = Box2DModel(dataclasses.replace(CFG, residual_sigma=(0.01, 0.002, 0.1)))
     s = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2]], dtype=torch.float64)
-    p = m.predict(s, torch.tensor([[1.0, 0.0, 0.5]] * 2, dtype=torch.float64))
+    p = m.predict(s, torch.tensor(paper([[1.0, 0.0, 0.5]] * 2), dtype=torch.float64))
     np.testing.assert_allclose(p.sigma.numpy(), [[0.01, 0.002, 0.1], [0.002, 0.01, 0.1]],
                                atol=1e-12)
     assert torch.all(p.sigma_epistemic == 0)
@@ -125,7 +133,7 @@ def test_model_file_round_trip_and_builtin_name(tmp_path):
     assert isinstance(loaded, Box2DModel) and loaded.config == model.config
     assert loaded.metadata == {"note": "nominal"}
     s = torch.tensor([[0.1, -0.2, 0.3], [0.5, 0.0, -2.0]], dtype=torch.float64)
-    a = torch.tensor([[0.6, 0.8, 0.2], [-1.0, 0.1, 0.7]], dtype=torch.float64)
+    a = torch.tensor(paper([[0.6, 0.8, 0.2], [-1.0, 0.1, 0.7]]), dtype=torch.float64)
     p, q = model.predict(s, a), loaded.predict(s, a)
     for f in ("mean", "sigma", "sigma_epistemic", "uncertainty"):
         assert torch.equal(getattr(p, f), getattr(q, f)), f
@@ -137,10 +145,14 @@ def test_model_file_round_trip_and_builtin_name(tmp_path):
 
 def test_bad_input_is_refused(model):
     s = torch.zeros(2, 3)
-    with pytest.raises(ValueError, match=r"row 1 is \[1.0, nan, 0.5\]"):
-        model.predict(s, torch.tensor([[1.0, 0.0, 0.5], [1.0, float("nan"), 0.5]]))
-    with pytest.raises(ValueError, match=r"direction is zero: row 0 is \[0.0, 0.0, 0.5\]"):
-        model.predict(s, torch.tensor([[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]))
+    with pytest.raises(ValueError, match=r"row 1 is \[1.0, nan, 0.05\]"):
+        model.predict(s, torch.tensor([[1.0, 0.0, 0.05], [1.0, float("nan"), 0.05]],
+                                      dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"push length must be in \(0, max_push_length = "
+                                         r"0.08\] m: row 0 is \[1.0, 0.0, 0.0\]"):
+        model.predict(s, torch.tensor([[1.0, 0.0, 0.0], [1.0, 0.0, 0.05]], dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"row 1 is \[1.0, 0.0, 0.2\]"):
+        model.predict(s, torch.tensor([[1.0, 0.0, 0.05], [1.0, 0.0, 0.2]], dtype=torch.float64))
     with pytest.raises(ValueError, match="states must be finite: row 0"):
         model.predict(torch.tensor([[float("inf"), 0.0, 0.0]] * 2), torch.ones(2, 3))
     with pytest.raises(ValueError, match=r"\(2, 3\) and \(2, 2\)"):
@@ -155,6 +167,8 @@ def test_bad_input_is_refused(model):
         Box2DConfig(pusher_speed=2.0, time_step=0.02)
     with pytest.raises(ValueError, match="spacing=0.2"):
         Box2DConfig(spacing=0.2)
+    with pytest.raises(ValueError, match="spacing=0.6"):   # too close for 20 cm pushes
+        Box2DConfig(max_push_length=0.2)
     with pytest.raises(ValueError, match="every number must be finite"):
         Box2DConfig(box_friction=float("nan"))
     with pytest.raises(ValueError, match="unknown fields"):
@@ -166,8 +180,8 @@ def test_bad_input_is_refused(model):
 def test_fit_recovers_the_pusher_friction():
     # Transitions made by the model itself with pusher-box friction 0.15 (the nominal is 0.3),
     # at random poses; the fit starts from the nominal config. Tolerance 0.02: the loss is flat
-    # only where every push sticks or every push slides, and these directions (uniform on the
-    # circle) include pushes at 0-60 deg to the face normal, which slide at mu = tan(angle).
+    # only where every push sticks or every push slides, and these pushes (up to 70 deg off the
+    # face normal) slide at mu = tan(angle).
     true = dataclasses.replace(CFG, pusher_friction=0.15)
     rng = np.random.default_rng(4)
     actions = _random_actions(60, 3)

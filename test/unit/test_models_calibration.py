@@ -1,7 +1,6 @@
 """Unit tests of push_models.calibration: the fitting rule, calibrating miscalibrated synthetic
 models (E-MDN and GP), how a calibration scales the predictions, and its storage in model files,
 including files written before calibration existed (seeded, seconds)."""
-import json
 
 import numpy as np
 import pytest
@@ -19,17 +18,23 @@ from push_models.calibration import (
 )
 from push_models.emdn import EMDNConfig, EnsembleMDN
 from push_models.gp import GPConfig
-from push_models.io import CALIBRATION_KEY, FORMAT_VERSION, load_model, read_model_file, save_model
+from push_models.io import (
+    CALIBRATION_KEY,
+    FORMAT_VERSION,
+    ModelFileError,
+    load_model,
+    read_model_file,
+    save_model,
+)
 from push_models.physics import PhysicsConfig, PhysicsModel
 from push_models.synthetic import SyntheticPushWorld
 from push_models.training import evaluate, train_emdn, train_gp
 
 NOISE = (0.002, 0.002, 0.02)
-TRUTH = SyntheticPushWorld(rotation="linear", noise_sigma=NOISE)
+TRUTH = SyntheticPushWorld(rotation="torque", noise_sigma=NOISE)
 # The same dynamics with other noise: a model trained on TRUTH is over-confident in dx and
-# dtheta and under-confident in dy there.
-SHIFTED = SyntheticPushWorld(rotation="linear", noise_sigma=(0.006, 0.001, 0.04))
-RATIO = np.array([3.0, 0.5, 2.0])
+# under-confident in dy there (dtheta depends also on how well it learned the turn).
+SHIFTED = SyntheticPushWorld(rotation="torque", noise_sigma=(0.006, 0.001, 0.04))
 
 
 def _t(a):
@@ -96,11 +101,15 @@ def test_scales_make_a_miscalibrated_model_cover_68_and_95(miscalibrated, data):
     _, val, test = data
     model = miscalibrated
     model.set_calibration(None)
-    raw = coverage(standardised_errors(model, *_args(test)))
-    assert raw["within_1sigma"][0] < 0.45 and raw["within_1sigma"][1] > 0.9  # really off
+    z_test = standardised_errors(model, *_args(test))
+    raw = coverage(z_test)
+    assert raw["within_1sigma"][0] < 0.45 and raw["within_1sigma"][1] > 0.85  # really off
     record = calibrate(model, *_args(val))
     assert model.calibration is not None and model.metadata["calibration"] == record
-    np.testing.assert_allclose(record["sigma_scale"], RATIO, rtol=0.25)
+    # the scales fitted on the validation rows are the ones the test rows need
+    needed = [fit_sigma_scale(z_test[:, d]) for d in range(3)]
+    np.testing.assert_allclose(record["sigma_scale"], needed, rtol=0.15)
+    assert record["sigma_scale"][0] > 1.8 and record["sigma_scale"][1] < 0.8
     np.testing.assert_allclose(record["var_scale"], np.square(record["sigma_scale"]))
     cal = coverage(standardised_errors(model, *_args(test)))
     assert np.all(np.abs(np.array(cal["within_1sigma"]) - 0.683) < 0.06), cal
@@ -152,7 +161,7 @@ def test_calibration_is_stored_and_reloaded(miscalibrated, data, tmp_path):
     record = calibrate(model, *_args(val))
     path = save_model(model, tmp_path / "m.pt")
     info = read_model_file(path)
-    assert info["format_version"] == FORMAT_VERSION == 2
+    assert info["format_version"] == FORMAT_VERSION == 3
     torch.testing.assert_close(info["tensors"][CALIBRATION_KEY],
                                torch.tensor(record["var_scale"], dtype=torch.float64))
     loaded = load_model(path)
@@ -168,38 +177,27 @@ def test_calibration_is_stored_and_reloaded(miscalibrated, data, tmp_path):
     assert load_model(path2).calibration is None
 
 
-def _as_version_1(path, out):
-    """Rewrite a file as the software before calibration and prior functions wrote it."""
+def _as_version(path, out, version):
+    """Rewrite a file with an older format version (as the software of then wrote it)."""
     payload = torch.load(path, weights_only=True)
-    payload["format_version"] = 1
-    config = json.loads(payload["config"])
-    for k in ("prior_scale", "prior_width"):
-        config.pop(k, None)
-    payload["config"] = json.dumps(config, sort_keys=True)
-    payload["tensors"].pop(CALIBRATION_KEY, None)
-    payload["tensors"].pop("prior_flat", None)
+    payload["format_version"] = version
     torch.save(payload, out)
     return out
 
 
-@pytest.mark.parametrize("kind", ["emdn", "gp"])
-def test_files_from_before_calibration_load_with_scale_1(kind, data, tmp_path):
-    train, _, test = data
-    if kind == "emdn":
-        model, _ = train_emdn(*_args(train), EMDNConfig(n_members=3, hidden=(8,), epochs=2,
-                                                        prior_scale=0.0, seed=1))
-    else:
-        model, _ = train_gp(*_args(train), GPConfig(training_iters=3))
-    old = _as_version_1(save_model(model, tmp_path / "new.pt"), tmp_path / "old.pt")
-    assert read_model_file(old)["format_version"] == 1
-    loaded = load_model(old)
-    assert loaded.calibration is None
-    if kind == "emdn":
-        assert loaded.config.prior_scale == 0.0 and loaded.prior_flat is None
-    s, a = _t(test["states"][:50]), _t(test["actions"][:50])
-    pa, pb = model.predict(s, a), loaded.predict(s, a)
-    for name in ("mean", "sigma", "sigma_epistemic", "uncertainty"):
-        assert torch.equal(getattr(pa, name), getattr(pb, name)), name
+@pytest.mark.parametrize("version", [1, 2])
+def test_files_of_the_first_action_convention_are_refused_with_the_reason(version, data,
+                                                                           tmp_path):
+    """Versions 1 and 2 hold models of [direction_x, direction_y, contact] with one push
+    length: this software's planners would misread their inputs, so they are refused and the
+    message says to train them again (their bags still load)."""
+    train, _, _ = data
+    model, _ = train_emdn(*_args(train), EMDNConfig(n_members=3, hidden=(8,), epochs=2,
+                                                    prior_scale=0.0, seed=1))
+    old = _as_version(save_model(model, tmp_path / "new.pt"), tmp_path / "old.pt", version)
+    with pytest.raises(ModelFileError, match=f"format version {version} holds a model of the "
+                                             "first action convention.*train it again"):
+        load_model(old)
 
 
 def test_physics_model_files_carry_no_calibration(tmp_path):

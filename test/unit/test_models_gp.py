@@ -12,7 +12,7 @@ from push_models.synthetic import SyntheticPushWorld
 from push_models.training import evaluate, train_gp
 
 NOISE = (0.002, 0.002, 0.02)
-WORLD = SyntheticPushWorld(rotation="linear", position_amplitude=0.3, noise_sigma=NOISE)
+WORLD = SyntheticPushWorld(rotation="torque", position_amplitude=0.3, noise_sigma=NOISE)
 TABLE = ((-0.3, 0.3), (-0.3, 0.3))
 LEFT_OUT = ((0.1, 0.3), (-0.3, 0.3))
 
@@ -24,7 +24,7 @@ def _t(a):
 @pytest.fixture(scope="module")
 def data():
     rng = np.random.default_rng(0)
-    return (WORLD.sample(300, rng, *TABLE, exclude=LEFT_OUT),
+    return (WORLD.sample(800, rng, *TABLE, exclude=LEFT_OUT),
             WORLD.sample(1000, rng, (-0.3, 0.1), TABLE[1]),
             WORLD.sample(1000, rng, (0.2, 0.3), TABLE[1]))
 
@@ -33,7 +33,7 @@ def data():
 def trained(data):
     train, _, _ = data
     return train_gp(train["states"], train["actions"], train["next_states"],
-                    GPConfig(training_iters=60, lr=0.1))
+                    GPConfig(training_iters=100, lr=0.1))
 
 
 def test_learns_known_dynamics_with_calibrated_noise(data, trained):
@@ -128,7 +128,7 @@ def test_switches_to_svgp_above_the_size_limit():
                    svgp_lr=0.05, seed=1)
     model, history = train_gp(d["states"], d["actions"], d["next_states"], cfg)
     assert history["sparse"] and model.sparse
-    assert model.gp.variational_strategy.inducing_points.shape == (3, 48, 6)
+    assert model.gp.variational_strategy.inducing_points.shape == (3, 48, 8)
     assert history["loss"][-1] < history["loss"][0]
     t = WORLD.sample(500, rng)
     ev = evaluate(model, t["states"], t["actions"], t["next_states"])

@@ -15,7 +15,7 @@ from push_models.physics import PhysicsConfig, PhysicsModel
 from push_models.synthetic import SyntheticPushWorld
 from push_models.training import train_emdn, train_gp
 
-WORLD = SyntheticPushWorld(rotation="linear")
+WORLD = SyntheticPushWorld(rotation="torque")
 META = {"bags": ["run1.mcap"], "sha256": ["ab" * 32], "n_transitions": 60,
         "held_out": {"rmse": [0.1]}}
 
@@ -64,7 +64,7 @@ def test_gp_round_trip_is_bit_identical(tmp_path, data, sparse):
 
 
 def test_physics_round_trip(tmp_path):
-    model = PhysicsModel(PhysicsConfig(push_length=0.04, uncertainty_samples=3))
+    model = PhysicsModel(PhysicsConfig(max_push_length=0.06, uncertainty_samples=3))
     loaded = load_model(save_model(model, tmp_path / "phys.pt", metadata={"note": "baseline"}))
     assert isinstance(loaded, PhysicsModel) and loaded.config == model.config
     assert loaded.metadata == {"note": "baseline"}

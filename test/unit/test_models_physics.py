@@ -6,11 +6,17 @@ import numpy as np
 import pytest
 import torch
 
-from push_common.geometry import apply_delta_box, state_delta_box
+from push_common.geometry import apply_delta_box, paper_actions, state_delta_box
 from push_models.physics import PhysicsConfig, PhysicsModel
 
 CFG = PhysicsConfig()
-L = CFG.push_length
+HALF = (CFG.box_size[0] / 2, CFG.box_size[1] / 2)
+L = 0.05
+
+
+def paper(rows, length=L):
+    """The paper's actions [px, py, a] (the face implied by the direction) as general pushes."""
+    return paper_actions(rows, length, HALF)
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +28,7 @@ def model():
 
 @pytest.mark.parametrize("direction", [(1, 0), (0, 1), (-1, 0), (0, -1)])
 def test_centred_push_moves_the_box_along_the_push(model, direction):
-    d = model.simulate_delta([[direction[0], direction[1], 0.5]])[0]
+    d = model.simulate_delta(paper([[direction[0], direction[1], 0.5]]))[0]
     along = d[0] * direction[0] + d[1] * direction[1]
     across = d[0] * direction[1] - d[1] * direction[0]
     assert along > 0.8 * L, d          # most of the push length ...
@@ -35,7 +41,7 @@ def test_off_centre_push_turns_the_box_in_the_sense_of_the_torque(model):
     # face -x pushed along +x: contact 0 is the corner (-a, +b): torque (-a, b) x (1, 0) = -b < 0
     # (clockwise); contact 1 is (-a, -b): counter-clockwise. Face -y pushed along +y: contact 0
     # is (-a, -b): torque (-a)(1) < 0.
-    d = model.simulate_delta([[1, 0, 0.1], [1, 0, 0.9], [0, 1, 0.1], [0, 1, 0.9]])
+    d = model.simulate_delta(paper([[1, 0, 0.1], [1, 0, 0.9], [0, 1, 0.1], [0, 1, 0.9]]))
     assert d[0, 2] < -0.05 and d[1, 2] > 0.05, d[:, 2]
     assert d[2, 2] < -0.05 and d[3, 2] > 0.05, d[:, 2]
     # mirror-image pushes give mirror-image turns
@@ -44,9 +50,10 @@ def test_off_centre_push_turns_the_box_in_the_sense_of_the_torque(model):
 
 def test_batch_gives_the_same_answers_as_singles(model):
     rng = np.random.default_rng(0)
-    phi = rng.uniform(-np.pi, np.pi, 6)
-    actions = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0, 1, 6)])
-    actions[5, 2] = 0.003  # a push at a corner: chaotic, so any slot dependence would show
+    # general pushes of different lengths: each row is read after its own stroke
+    actions = np.column_stack([rng.uniform(0, 4, 6), rng.uniform(-1.2, 1.2, 6),
+                               rng.uniform(0.02, 0.07, 6)])
+    actions[5, :2] = (1.003, 0.9)  # near a corner, oblique: chaotic, any slot dependence shows
     batch = model.simulate_delta(actions)
     singles = np.vstack([model.simulate_delta(a[None]) for a in actions])
     assert np.array_equal(batch, singles)  # bit for bit (slots share one binade)
@@ -63,7 +70,8 @@ def test_batch_gives_the_same_answers_as_singles(model):
 def test_predict_applies_the_box_frame_change_to_the_given_pose(model):
     states = torch.tensor([[0.6, -0.25, 0.0], [0.3, 0.1, math.pi / 2], [-1.0, 2.0, -2.5]],
                           dtype=torch.float64)
-    actions = torch.tensor([[1.0, 0.0, 0.5], [1.0, 0.0, 0.5], [0.3, 0.7, 0.2]], dtype=torch.float64)
+    actions = torch.tensor(paper([[1.0, 0.0, 0.5], [1.0, 0.0, 0.5], [0.3, 0.7, 0.2]]),
+                           dtype=torch.float64)
     p = model.predict(states, actions)
     delta = model.simulate_delta(actions.numpy())
     np.testing.assert_allclose(p.mean.numpy(), apply_delta_box(states.numpy(), delta), atol=1e-9)
@@ -79,7 +87,7 @@ def test_perturbed_samples_give_a_seeded_spread():
     m1, m2 = PhysicsModel(cfg), PhysicsModel(cfg)
     try:
         s = torch.zeros(2, 3)
-        a = torch.tensor([[1.0, 0.0, 0.2], [0.0, 1.0, 0.5]])
+        a = torch.tensor(paper([[1.0, 0.0, 0.2], [0.0, 1.0, 0.5]]), dtype=torch.float32)
         p1, p2 = m1.predict(s, a), m2.predict(s, a)
         assert torch.equal(p1.mean, p2.mean) and torch.equal(p1.sigma, p2.sigma)
         assert torch.all(p1.uncertainty > 0)
@@ -93,6 +101,6 @@ def test_perturbed_samples_give_a_seeded_spread():
 def test_bad_config_and_actions_are_refused(model):
     with pytest.raises(ValueError, match="box_mass=-1"):
         PhysicsConfig(box_mass=-1)
-    with pytest.raises(ValueError, match="direction is zero"):
-        model.simulate_delta([[0.0, 0.0, 0.5]])
+    with pytest.raises(ValueError, match=r"push lengths must be in \(0, max_push_length"):
+        model.simulate_delta([[0.5, 0.0, 0.0]])
     assert PhysicsConfig.from_world_config() == PhysicsConfig()

@@ -141,9 +141,11 @@ def test_heatmap_common_samples_leave_only_the_models_differences_between_cells(
 
 def test_synthetic_world_rotation_sense_and_noise():
     w = SyntheticPushWorld()
-    d = w.clean_delta(np.zeros((2, 3)), [[1, 0, 0.0], [1, 0, 1.0]])
-    assert d[0, 2] < 0 < d[1, 2]                    # contact 0 on face -x: clockwise
-    np.testing.assert_allclose(d[:, 0], w.gain * w.push_length)
+    # face -x along its normal, 5 cm: at contact 0 (corner (-a, +b)) clockwise, near 1
+    # counter-clockwise; the box moves gain x the push length along the push
+    d = w.clean_delta(np.zeros((2, 3)), [[0.0, 0.0, 0.05], [0.999, 0.0, 0.05]])
+    assert d[0, 2] < 0 < d[1, 2]
+    np.testing.assert_allclose(d[:, 0], w.gain * 0.05)
     s = w.sample(20000, np.random.default_rng(3))
     np.testing.assert_allclose((s["deltas"] - s["clean_deltas"]).std(0), w.noise_sigma, rtol=0.03)
     left_out = w.sample(500, np.random.default_rng(4), exclude=((0.0, 0.3), (-0.3, 0.3)))

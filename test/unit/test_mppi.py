@@ -1,14 +1,14 @@
-"""MPPI (the paper's Algorithm 1): hand-computed pieces, a loop reference, and closed-loop runs
-on the analytic push model."""
+"""MPPI (the paper's Algorithm 1) over the general point push ``[s, alpha, L]``: hand-computed
+pieces, a loop reference, and closed-loop runs on the synthetic field model."""
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from push_common.geometry import centre_contact, wrap_angle
-from push_models.analytic import AnalyticPushModel, UncertaintyBlob
+from push_common.geometry import centre_angle, wrap_angle
 from push_models.base import ForwardModel, Prediction
+from push_models.field import FieldPushModel, UncertaintyBlob
 from push_planner.config import GammaSchedule, MPPIConfig, gamma_schedule, mppi_preset
 from push_planner.mppi import MPPI
 
@@ -61,9 +61,11 @@ def test_defaults_are_the_papers_experiment_2():
 @pytest.mark.parametrize("field,value", [
     ("num_samples", 0), ("horizon", 0), ("decay_steps", -1), ("temperature", 0.0),
     ("rho", -1.0), ("dt", 0.0), ("eta_init", 0.0), ("eta_decay", 1.5), ("gamma", -1.0),
-    ("q_diag", (1.0, -1.0, 0.0)), ("r_diag", (0.0, 0.0)), ("u_init", (0.0, 0.0, 0.5)),
-    ("u_init", (1.0, 0.0, 2.0)), ("temperature_mode", "boltzmann"), ("dtype", "float16"),
-    ("exclusion_radius", 0.0), ("gamma", float("nan"))])
+    ("q_diag", (1.0, -1.0, 0.0)), ("r_diag", (0.0, 0.0)), ("u_init", (float("nan"), 0.0, 0.05)),
+    ("u_init", (0.5, 0.0)), ("temperature_mode", "boltzmann"), ("dtype", "float16"),
+    ("exclusion_radius", 0.0), ("gamma", float("nan")), ("action_scale", (0.1, 0.0, 0.01)),
+    ("max_push_angle", 1.6), ("push_length_range", (0.05, 0.01)),
+    ("push_length_range", (0.0, 0.05))])
 def test_config_refuses_bad_values_and_names_them(field, value):
     with pytest.raises(ValueError, match=field):
         MPPIConfig(**{field: value})
@@ -77,7 +79,8 @@ def test_config_refuses_bad_types(field, value):
 
 
 def test_u_init_is_stored_projected():
-    assert MPPIConfig(u_init=(2.0, 0.0, 0.3)).u_init == (1.0, 0.0, 0.3)
+    c = MPPIConfig(u_init=(5.5, 2.0, 0.3))
+    assert c.u_init == (1.5, c.max_push_angle, c.push_length_range[1])
 
 
 # --- hand-computed pieces ---------------------------------------------------------------------
@@ -92,22 +95,23 @@ def test_eta_schedule_hand_computed():
 def test_sampled_perturbations_follow_the_decay_schedule():
     """Recover eta of every iteration from the samples the model saw.
 
-    With a large rho the contact never clips, so sample n's contact is u_c + s_l eps_n with
-    s_l = eta_l / sqrt(rho dt); two samples give s_l = (v_0 - v_1) / (eps_0 - eps_1). The eps are
-    the generator's first draw, [L + 1, T, N, 3].
+    The perimeter coordinate s never clips, so sample n's s is u_s + k_l eps_n with
+    k_l = eta_l action_scale_s / sqrt(rho dt); two samples give k_l = (v_0 - v_1) / (eps_0 -
+    eps_1). The eps are the generator's first draw, [L + 1, T, N, 3].
     """
     N, T, L, rho, dt, seed = 4, 1, 3, 1e4, 0.05, 7
-    rec = Recorder(AnalyticPushModel())
+    rec = Recorder(FieldPushModel())
     mppi = MPPI(rec, MPPIConfig(num_samples=N, horizon=T, decay_steps=L, rho=rho, dt=dt,
                                 dtype="float64", seed=seed))
     mppi.step([0.0, 0.0, 0.0], [0.3, 0.0, 0.0])
     eps = torch.randn((L + 1, T, N, 3), generator=torch.Generator().manual_seed(seed),
                       dtype=torch.float64).numpy().transpose(0, 2, 1, 3)   # [L + 1, N, T, 3]
     assert len(rec.calls) == T * (L + 1)
+    unit = MPPIConfig().action_scale[0]
     for it, (_, actions) in enumerate(rec.calls):
-        c = actions[:, 2].numpy()
-        s = (c[0] - c[1]) / (eps[it, 0, 0, 2] - eps[it, 1, 0, 2])
-        assert s * math.sqrt(rho * dt) == pytest.approx(0.99 ** it, rel=1e-9)
+        c = actions[:, 0].numpy()
+        k = (c[0] - c[1]) / (eps[it, 0, 0, 0] - eps[it, 1, 0, 0])
+        assert k * math.sqrt(rho * dt) / unit == pytest.approx(0.99 ** it, rel=1e-9)
 
 
 class ConstantModel(ForwardModel):
@@ -149,6 +153,8 @@ def reference_step(model, cfg, u_seq, x0, goal, eps):
     """Algorithm 1 with loops over iterations, samples and steps (float64, no vectorisation)."""
     N, T, L = cfg.num_samples, cfg.horizon, cfg.decay_steps
     Q, R = np.diag(cfg.q_diag), np.diag(cfg.r_diag)
+    unit = np.asarray(cfg.action_scale)
+    lo, hi = cfg.push_length_range
     u = u_seq.copy()
     for it in range(L + 1):
         eta = cfg.eta_init * cfg.eta_decay ** it
@@ -157,9 +163,9 @@ def reference_step(model, cfg, u_seq, x0, goal, eps):
         for n in range(N):
             x = np.array(x0, float)
             for t in range(T):
-                a = u[t] + eta * eps[it, n, t] / (math.sqrt(cfg.rho) * math.sqrt(cfg.dt))
-                a[:2] /= np.linalg.norm(a[:2])
-                a[2] = min(max(a[2], 0.0), 1.0)
+                a = u[t] + eta * eps[it, n, t] * unit / (math.sqrt(cfg.rho) * math.sqrt(cfg.dt))
+                a[1] = min(max(a[1], -cfg.max_push_angle), cfg.max_push_angle)
+                a[2] = min(max(a[2], lo), hi)
                 v[n, t] = a
                 nxt, sigma = predict64(model, x, a)
                 e = x - goal
@@ -172,14 +178,19 @@ def reference_step(model, cfg, u_seq, x0, goal, eps):
         w = np.exp(-cfg.temperature * (S - S.min()) / (S.max() - S.min()))
         w /= w.sum()
         for t in range(T):
+            s_old = u[t, 0]
             u[t] = u[t] + sum(w[n] * (v[n, t] - u[t]) for n in range(N))
-            u[t, :2] /= np.linalg.norm(u[t, :2])
+            # s: the weighted circular mean round the outline (4 faces = 2 pi)
+            c = sum(w[n] * math.cos(v[n, t, 0] * math.pi / 2) for n in range(N))
+            sn = sum(w[n] * math.sin(v[n, t, 0] * math.pi / 2) for n in range(N))
+            u[t, 0] = (math.atan2(sn, c) * 2 / math.pi) % 4.0 if math.hypot(c, sn) > 1e-9 \
+                else s_old
     return u, v, S, w
 
 
 def test_matches_a_loop_reference_implementation():
-    model = AnalyticPushModel(blobs=[UncertaintyBlob((0.1, 0.05), 0.05, 0.05)])
-    cfg = MPPIConfig(num_samples=5, horizon=3, decay_steps=2, gamma=10.0, rho=20.0,
+    model = FieldPushModel(blobs=[UncertaintyBlob((0.1, 0.05), 0.05, 0.05)])
+    cfg = MPPIConfig(num_samples=5, horizon=3, decay_steps=2, gamma=10.0, rho=0.5,
                      r_diag=(0.1, 0.0, 0.2), dtype="float64", seed=3)
     mppi = MPPI(model, cfg)
     x0, goal = np.array([0.0, 0.0, 0.4]), np.array([0.2, 0.1, -2.9])
@@ -203,11 +214,11 @@ def test_matches_a_loop_reference_implementation():
 
 # --- behaviour --------------------------------------------------------------------------------
 def test_step_sends_u0_then_shifts_and_appends_u_init():
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(horizon=4, num_samples=20, decay_steps=1))
+    mppi = MPPI(FieldPushModel(), MPPIConfig(horizon=4, num_samples=20, decay_steps=1))
     x0, goal = [0.0, 0.0, 0.0], [0.3, 0.2, 0.0]
     mppi.plan(x0, goal)
     planned = mppi.action_sequence
-    mppi2 = MPPI(AnalyticPushModel(), MPPIConfig(horizon=4, num_samples=20, decay_steps=1))
+    mppi2 = MPPI(FieldPushModel(), MPPIConfig(horizon=4, num_samples=20, decay_steps=1))
     u0 = mppi2.step(x0, goal)
     np.testing.assert_allclose(u0, planned[0], atol=1e-6)
     np.testing.assert_allclose(mppi2.action_sequence[:-1], planned[1:], atol=1e-6)
@@ -216,17 +227,22 @@ def test_step_sends_u0_then_shifts_and_appends_u_init():
 
 
 def test_actions_stay_valid_with_large_perturbations():
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(rho=0.01, num_samples=64, horizon=3))
+    cfg = MPPIConfig(rho=0.01, num_samples=64, horizon=3)
+    mppi = MPPI(FieldPushModel(), cfg)
     x = np.zeros(3)
+    lo, hi = cfg.push_length_range
     for _ in range(3):
         u = mppi.step(x, [0.5, -0.2, 1.0])
         for a in (u[None], mppi.action_sequence, mppi.last_actions.reshape(-1, 3)):
-            np.testing.assert_allclose(np.hypot(a[:, 0], a[:, 1]), 1.0, atol=1e-5)
-            assert np.all((a[:, 2] >= 0.0) & (a[:, 2] <= 1.0))
+            assert np.all(np.abs(a[:, 1]) <= cfg.max_push_angle + 1e-6)
+            assert np.all((a[:, 2] >= lo - 1e-7) & (a[:, 2] <= hi + 1e-7))
+        # the sequence (and what is sent) keeps s on the outline's [0, 4)
+        for a in (u[None], mppi.action_sequence):
+            assert np.all((a[:, 0] >= 0.0) & (a[:, 0] < 4.0))
 
 
 def test_same_seed_same_actions_and_reset_reproduces():
-    model = AnalyticPushModel()
+    model = FieldPushModel()
     cfg = dict(num_samples=30, decay_steps=3)
 
     def episode(mppi):
@@ -252,7 +268,7 @@ def test_same_seed_same_actions_and_reset_reproduces():
 
 
 def test_uses_the_lean_path_when_the_model_has_one():
-    class LeanOnly(AnalyticPushModel):
+    class LeanOnly(FieldPushModel):
         def predict(self, states, actions):
             raise AssertionError("predict() should not be called")
 
@@ -260,7 +276,7 @@ def test_uses_the_lean_path_when_the_model_has_one():
     assert np.isfinite(u).all()
 
     class PredictOnly(ForwardModel):
-        inner = AnalyticPushModel()
+        inner = FieldPushModel()
 
         def predict(self, states, actions):
             return self.inner.predict(states, actions)
@@ -271,17 +287,17 @@ def test_uses_the_lean_path_when_the_model_has_one():
 
 
 def test_refuses_bad_states():
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(num_samples=4))
+    mppi = MPPI(FieldPushModel(), MPPIConfig(num_samples=4))
     with pytest.raises(ValueError, match="state"):
         mppi.step([0.0, np.nan, 0.0], [0.1, 0.0, 0.0])
     with pytest.raises(ValueError, match="goal"):
         mppi.step([0.0, 0.0, 0.0], [0.1, 0.0])
     with pytest.raises(TypeError, match="generator"):
-        MPPI(AnalyticPushModel(), generator=np.random.default_rng(0))
+        MPPI(FieldPushModel(), generator=np.random.default_rng(0))
 
 
 def test_exposes_rollouts_costs_and_chosen_uncertainty():
-    model = AnalyticPushModel(blobs=[UncertaintyBlob((0.05, 0.0), 0.05, 0.05)])
+    model = FieldPushModel(blobs=[UncertaintyBlob((0.05, 0.0), 0.05, 0.05)])
     N, T = 16, 3
     mppi = MPPI(model, MPPIConfig(num_samples=N, horizon=T, decay_steps=2))
     x0 = np.array([0.0, 0.0, 0.0])
@@ -298,10 +314,25 @@ def test_exposes_rollouts_costs_and_chosen_uncertainty():
     assert sig[0] == pytest.approx(direct, rel=1e-5)
 
 
+def action_distance(a, b):
+    """The planner's action distance, by hand: s round the outline, alpha, L / 5 cm."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    ds = (a[:, 0] - b[:, 0] + 2.0) % 4.0 - 2.0
+    return np.sqrt(ds ** 2 + (a[:, 1] - b[:, 1]) ** 2 + ((a[:, 2] - b[:, 2]) / 0.05) ** 2)
+
+
+def test_action_distance_goes_round_the_outline():
+    from push_planner.mppi import action_distance as planner_distance
+    a = torch.tensor([[3.95, 0.1, 0.05], [0.5, 0.0, 0.05]], dtype=torch.float64)
+    b = torch.tensor([[0.05, 0.1, 0.05]], dtype=torch.float64)
+    d = planner_distance(a, b).numpy()[:, 0]
+    np.testing.assert_allclose(d, action_distance(a.numpy(), b.numpy()), atol=1e-12)
+    assert d[0] == pytest.approx(0.1)          # across the 4/0 seam, not 3.9
+
+
 def test_excluded_action_is_avoided():
-    model = AnalyticPushModel()
-    # rho = 20: perturbations of std 1, so some samples fall near the excluded action
-    cfg = MPPIConfig(num_samples=60, decay_steps=3, seed=5, rho=20.0, exclusion_radius=0.3)
+    model = FieldPushModel()
+    cfg = MPPIConfig(num_samples=60, decay_steps=3, seed=5, exclusion_radius=0.3)
     x0, goal = [0.0, 0.0, 0.0], [0.4, 0.0, 0.0]
     chosen = MPPI(model, cfg).step(x0, goal)
     mppi = MPPI(model, cfg)
@@ -309,8 +340,8 @@ def test_excluded_action_is_avoided():
     assert mppi.excluded_actions.shape == (1, 3)
     again = mppi.step(x0, goal)
     r = cfg.exclusion_radius
-    assert np.linalg.norm(again - chosen) >= r
-    near = np.linalg.norm(mppi.last_actions[:, 0] - chosen, axis=1) < r
+    assert action_distance(again, chosen)[0] >= r
+    near = action_distance(mppi.last_actions[:, 0], chosen) < r
     assert near.any()  # the sampler did propose nearby actions ...
     np.testing.assert_array_equal(mppi.last_weights[near], 0.0)  # ... and they got no weight
     mppi.clear_excluded_actions()
@@ -327,7 +358,7 @@ def test_gamma_schedule():
         GammaSchedule(1.0, pushes=-1)
     with pytest.raises(ValueError, match="gamma"):
         GammaSchedule(-1.0)
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(num_samples=4, decay_steps=0),
+    mppi = MPPI(FieldPushModel(), MPPIConfig(num_samples=4, decay_steps=0),
                 gamma_schedule=GammaSchedule(5.0, pushes=2))
     seen = []
     for _ in range(4):
@@ -340,28 +371,37 @@ def test_gamma_schedule():
 
 @pytest.mark.parametrize("start", [(0.0, 0.0, 0.0), (0.5, 0.3, 1.0), (-0.3, 0.4, -2.5)])
 def test_experiment_2_reaches_the_goal(start):
-    """The paper's Experiment 2 settings push the box to the goal position within a budget of
-    twice the straight-line number of pushes plus ten."""
-    model = AnalyticPushModel(push_length=PUSH)
+    """The paper's Experiment 2 settings push the box to the goal position and its yaw (within
+    2 cm and 0.2 rad) within a budget of three times the straight-line number of longest
+    pushes plus twenty: general pushes steer the yaw too (its weight in Q is 0.01, so the last
+    tenths of a radian come after the position)."""
+    model = FieldPushModel(rotation_gain=0.6)
     goal = np.array([0.2, -0.1, 0.5])
     dist = float(np.hypot(*(np.asarray(start[:2]) - goal[:2])))
-    budget = 2 * math.ceil(dist / PUSH) + 10
+    budget = 3 * math.ceil(dist / 0.07) + 20
     mppi = MPPI(model, MPPIConfig(seed=1))
-    path, _, pushes = run_closed_loop(model, mppi, start, goal, budget, tol=PUSH / 2)
-    assert np.hypot(*(path[-1, :2] - goal[:2])) < PUSH / 2, (pushes, path[-1])
+    x = np.asarray(start, float)
+    pushes = 0
+    while pushes < budget:
+        x = model.predict_numpy(x[None], mppi.step(x, goal)[None]).mean[0]
+        pushes += 1
+        if np.hypot(*(x[:2] - goal[:2])) < 0.02 and abs(wrap_angle(x[2] - goal[2])) < 0.2:
+            break
+    assert np.hypot(*(x[:2] - goal[:2])) < 0.02, (pushes, x)
+    assert abs(wrap_angle(x[2] - goal[2])) < 0.2, (pushes, x)
 
 
 def uncertain_world():
     """A blob of uncertainty on the straight line from (0, 0) to (0.6, 0)."""
-    return AnalyticPushModel(push_length=PUSH, base_sigma=0.002,
-                             blobs=[UncertaintyBlob((0.3, 0.0), 0.08, 0.05)])
+    return FieldPushModel(base_sigma=0.002, blobs=[UncertaintyBlob((0.3, 0.0), 0.08, 0.05)])
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_uncertainty_penalty_avoids_the_blob_and_still_reaches_the_goal(seed):
     """Experiment 3's cost (Q = diag(0.5, 0.5, 0.5), h = 2, rho = 2, T = 2, gamma = 115 for 150
-    pushes) with N = 50, L = 3 instead of N = 10, L = 0, which makes the gamma = 0 run a clean
-    straight line (with N = 10, L = 0 it wanders; see the next test)."""
+    pushes, pushes through the box centre) with N = 50, L = 3 instead of N = 10, L = 0, which
+    makes the gamma = 0 run a clean straight line (with N = 10, L = 0 it wanders; see the next
+    test)."""
     model = uncertain_world()
     start, goal = (0.0, 0.0, 0.0), np.array([0.6, 0.0, 0.0])
     runs = {}
@@ -382,7 +422,8 @@ def test_uncertainty_penalty_avoids_the_blob_and_still_reaches_the_goal(seed):
 
 
 def test_experiment_3_exact_settings_lower_uncertainty_on_average():
-    """N = 10, L = 0 as in the paper: single runs are noisy, the mean over seeds is lower."""
+    """N = 10, L = 0 and pushes through the centre as in the paper: single runs are noisy, the
+    mean over seeds is lower."""
     model = uncertain_world()
     start, goal = (0.0, 0.0, 0.0), np.array([0.6, 0.0, 0.0])
     summed = {0.0: [], 115.0: []}
@@ -402,7 +443,7 @@ def test_normalised_weights_keep_their_contrast_near_the_goal():
     goal = (0.2, -0.1, 0.5)
     ratios = {}
     for mode in ("normalised", "softmax"):
-        mppi = MPPI(AnalyticPushModel(), MPPIConfig(temperature_mode=mode))
+        mppi = MPPI(FieldPushModel(), MPPIConfig(temperature_mode=mode))
         mppi.step((0.15, -0.05, 0.0), goal)
         w, S = mppi.last_weights, mppi.last_costs
         ratios[mode] = (w.max() / w.min(), S.max() - S.min())
@@ -413,7 +454,7 @@ def test_normalised_weights_keep_their_contrast_near_the_goal():
 
 
 def test_softmax_mode_with_a_huge_temperature_gives_uniform_weights():
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(temperature_mode="softmax", temperature=1e9,
+    mppi = MPPI(FieldPushModel(), MPPIConfig(temperature_mode="softmax", temperature=1e9,
                                                 num_samples=10, decay_steps=0))
     mppi.step([0, 0, 0], [0.3, 0, 0])
     np.testing.assert_allclose(mppi.last_weights, 0.1, rtol=1e-4)
@@ -421,18 +462,20 @@ def test_softmax_mode_with_a_huge_temperature_gives_uniform_weights():
 
 def test_centre_contact_mode_plans_only_through_centre_pushes():
     """contact_mode 'centre': every sampled action and every action sent pushes through the box
-    centre for its direction, and the planner still reaches the goal on the analytic model."""
+    centre from its contact point, the box never turns, and the planner still reaches the goal
+    position on the field model."""
     half = (0.08, 0.05)
-    model = AnalyticPushModel()
+    model = FieldPushModel()
     mppi = MPPI(model, MPPIConfig(contact_mode="centre", box_half_extents=half,
                                   seed=3))
     state, goal = np.array([0.0, 0.0, 0.0]), np.array([0.30, 0.15, 0.0])
     for _ in range(12):
         a = mppi.step(state, goal)
-        np.testing.assert_allclose(a[2], centre_contact(a[:2], half), atol=1e-5)
+        np.testing.assert_allclose(a[1], centre_angle([a[0]], half)[0], atol=1e-5)
         v = mppi.last_actions.reshape(-1, 3)
-        np.testing.assert_allclose(v[:, 2], centre_contact(v[:, :2], half), atol=1e-5)
+        np.testing.assert_allclose(v[:, 1], centre_angle(v[:, 0], half), atol=1e-5)
         state = model.predict_numpy(state[None], a[None]).mean[0]
+        assert abs(state[2]) < 1e-5
     assert np.hypot(*(state[:2] - goal[:2])) < 0.05
     with pytest.raises(ValueError, match="contact_mode"):
         MPPIConfig(contact_mode="edge")
@@ -441,7 +484,7 @@ def test_centre_contact_mode_plans_only_through_centre_pushes():
 
 
 def test_set_config_keeps_the_sequence_and_resizes_it():
-    mppi = MPPI(AnalyticPushModel(), MPPIConfig(horizon=3, num_samples=10, decay_steps=1))
+    mppi = MPPI(FieldPushModel(), MPPIConfig(horizon=3, num_samples=10, decay_steps=1))
     mppi.plan([0, 0, 0], [0.3, 0.2, 0])
     before = mppi.action_sequence
     mppi.set_config(MPPIConfig(horizon=5, num_samples=20, decay_steps=1))
@@ -455,11 +498,11 @@ def test_set_config_keeps_the_sequence_and_resizes_it():
 def test_set_config_to_an_equal_config_keeps_the_warm_start():
     """What mppi_node does on a parameter change: the next step continues from the shifted
     sequence, the push count and the exclusions, as if set_config had not been called."""
-    model = AnalyticPushModel()
+    model = FieldPushModel()
     cfg = MPPIConfig(horizon=3, num_samples=20, decay_steps=2, exclusion_radius=0.05)
     a, b = MPPI(model, cfg), MPPI(model, cfg)
     for m in (a, b):
-        m.exclude_action([0.0, 1.0, 0.5])
+        m.exclude_action([1.5, 0.0, 0.05])
         m.step([0, 0, 0], [0.3, 0.2, 0])
     b.set_config(MPPIConfig(horizon=3, num_samples=20, decay_steps=2, exclusion_radius=0.05))
     assert b.push_count == 1 and b.excluded_actions.shape == (1, 3)

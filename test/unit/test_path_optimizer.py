@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from push_models.analytic import AnalyticPushModel, UncertaintyBlob
+from push_models.field import FieldPushModel, UncertaintyBlob
 from push_planner.config import PathOptimizerConfig
 from push_planner.path_optimizer import (
     Heatmap,
@@ -78,7 +78,7 @@ def test_heatmap_refuses_bad_input(kwargs, match):
 
 
 def test_heatmap_from_model_finds_the_blob():
-    model = AnalyticPushModel(base_sigma=BASE, blobs=[UncertaintyBlob(CENTER, WIDTH, PEAK)])
+    model = FieldPushModel(base_sigma=BASE, blobs=[UncertaintyBlob(CENTER, WIDTH, PEAK)])
     hm = heatmap_from_model(model, (-0.05, 0.65, -0.35, 0.35), cell_size=0.1, num_actions=16)
     assert hm.grid.shape == (7, 7)
     np.testing.assert_allclose(hm.xs, np.linspace(0.0, 0.6, 7))
@@ -89,7 +89,7 @@ def test_heatmap_from_model_finds_the_blob():
     assert hm.grid.max() < np.sqrt(3) * (BASE + PEAK)
 
 
-class _NaNModel(AnalyticPushModel):
+class _NaNModel(FieldPushModel):
     """The analytic model with its uncertainty NaN at x > ``cut`` (or everywhere)."""
 
     def __init__(self, cut=-np.inf, **kw):

@@ -121,7 +121,7 @@ def test_mppi_node_parameters_cover_every_field_and_map_minus_one_to_none():
     with pytest.raises(ValueError, match="gamma_pushes"):
         read_parameters(node, {"gamma_pushes": -2})
     with pytest.raises(ValueError, match="u_init"):
-        read_parameters(node, {"u_init": [0.0, 0.0, 0.5]})
+        read_parameters(node, {"u_init": [float("nan"), 0.0, 0.05]})
     # a ROS range where the metadata has a closed one
     assert node.descriptors["horizon"].integer_range[0].to_value == 100
     assert "(0, inf]" in node.descriptors["temperature"].description

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from push_common.geometry import paper_actions
 from push_common.world_config import WorldConfig
 from push_sim import baxter_model
 from push_sim.kinematics import (
@@ -20,6 +21,12 @@ from push_sim.kinematics import (
 
 WORLD = WorldConfig()
 Z_PUSH = WORLD.table_height + WORLD.box_size[2] / 2
+
+
+def paper(row, length=0.05):
+    """One action of the paper's form [px, py, a] (the face implied) as a general push."""
+    half = (WORLD.box_size[0] / 2, WORLD.box_size[1] / 2)
+    return paper_actions([row], length, half)[0]
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +88,7 @@ def test_unreachable_point_fails_with_the_error(kin):
 def test_plan_push_shape_and_timing(kin):
     cfg = PushPlanConfig()
     pose = [0.62, -0.25, 0.3]
-    traj = plan_push(kin, pose, [1.0, 0.0, 0.5], 0.05, WORLD.right_home, WORLD.box_size,
+    traj = plan_push(kin, pose, paper([1.0, 0.0, 0.5]), WORLD.right_home, WORLD.box_size,
                      WORLD.table_height, cfg)
     labels = traj.labels
     phases = [p for i, p in enumerate(labels) if i == 0 or labels[i - 1] != p]
@@ -94,7 +101,8 @@ def test_plan_push_shape_and_timing(kin):
     assert np.linalg.norm(stroke[-1] - stroke[0]) == pytest.approx(cfg.standoff + 0.05, abs=1e-9)
     direction = (stroke[-1] - stroke[0])[:2] / np.linalg.norm((stroke[-1] - stroke[0])[:2])
     assert direction == pytest.approx([math.cos(0.3), math.sin(0.3)], abs=1e-9)
-    # The rod's axis ends one radius beyond the contact point; the contact is the -x face centre.
+    # The rod's axis runs one radius outside the face (push_common.geometry.push_stroke); the
+    # contact is the -x face centre.
     a = WORLD.box_size[0] / 2
     contact = np.array(pose[:2]) - a * direction
     start_expected = contact - (cfg.standoff + kin.pusher.radius) * direction
@@ -114,7 +122,7 @@ def test_plan_push_shape_and_timing(kin):
 
 def test_plan_push_outside_workspace_names_the_waypoint(kin):
     with pytest.raises(PlanningError) as info:
-        plan_push(kin, [0.95, -0.2, 0.0], [1.0, 0.0, 0.5], 0.05, WORLD.right_home,
+        plan_push(kin, [0.95, -0.2, 0.0], paper([1.0, 0.0, 0.5]), WORLD.right_home,
                   WORLD.box_size, WORLD.table_height)
     err = info.value
     assert err.status == STATUS_OUT_OF_WORKSPACE
@@ -125,23 +133,24 @@ def test_plan_push_outside_workspace_names_the_waypoint(kin):
 
 def test_plan_push_ik_failure_inside_workspace(kin):
     with pytest.raises(PlanningError) as info:
-        plan_push(kin, [0.82, 0.0, 0.0], [0.0, -1.0, 0.5], 0.05, WORLD.right_home,
+        plan_push(kin, [0.82, 0.0, 0.0], paper([0.0, -1.0, 0.5]), WORLD.right_home,
                   WORLD.box_size, WORLD.table_height)
     assert info.value.status == STATUS_IK_FAILED
     assert "waypoint" in str(info.value) and "m > tolerance" in str(info.value)
 
 
-@pytest.mark.parametrize("action, length", [([0.0, 0.0, 0.5], 0.05), ([1.0, 0.0, 1.5], 0.05),
-                                            ([1.0, 0.0, 0.5], 0.0), ([np.nan, 0.0, 0.5], 0.05)])
-def test_plan_push_rejects_malformed(kin, action, length):
-    with pytest.raises(ValueError):
-        plan_push(kin, [0.62, -0.25, 0.0], action, length, WORLD.right_home, WORLD.box_size,
+@pytest.mark.parametrize("action, why", [
+    ([0.5, 1.6, 0.05], "85 deg off the face's normal"), ([0.5, 0.0, 0.0], "must be > 0"),
+    ([np.nan, 0.0, 0.05], "finite"), ([0.5, 0.0], "3 values")])
+def test_plan_push_rejects_malformed(kin, action, why):
+    with pytest.raises(ValueError, match=why):
+        plan_push(kin, [0.62, -0.25, 0.0], action, WORLD.right_home, WORLD.box_size,
                   WORLD.table_height)
 
 
 def test_waypoints_lift_first_when_low():
     tip = np.array([0.6, -0.2, Z_PUSH])
-    wps = push_waypoints([0.62, -0.25, 0.0], [0.0, 1.0, 0.5], 0.05, tip, WORLD.box_size,
+    wps = push_waypoints([0.62, -0.25, 0.0], paper([0.0, 1.0, 0.5]), tip, WORLD.box_size,
                          WORLD.table_height)
     assert wps[0].label == "lift"
     assert all(w.position[2] >= Z_PUSH - 1e-12 for w in wps)

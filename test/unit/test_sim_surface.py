@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from push_common.geometry import state_delta_box
+from push_common.geometry import paper_actions, state_delta_box
 from push_common.world_config import (
     FrictionPatch,
     NoiseConfig,
@@ -123,8 +123,10 @@ def _kinematics(world, baxter_kin):
 
 
 def _push(world, kin, ws, pose, action):
+    """Push ``action`` of the paper's form [px, py, a] (the face implied), 5 cm, from pose."""
     world.reset_box(pose)
-    status, end = push_once(world, kin, ws, action, 0.05, plan_config_for(world))
+    u = paper_actions([action], 0.05, world.config.half_extents)[0]
+    status, end = push_once(world, kin, ws, u, plan_config_for(world))
     assert status == 0, status
     return end
 
@@ -205,7 +207,8 @@ def test_box2d_baseline_differs_from_the_world_inside_the_zone(baxter_kin):
         for where, pose in (("inside", (0.0, 0.0, 0.0)), ("outside", (-0.30, -0.26, 0.0))):
             e = []
             for action in ((1.0, 0.0, 0.5), (0.0, 1.0, 0.3), (-0.6, 0.8, 0.7)):
-                pred = box2d.predict_numpy([pose], [action]).mean[0]
+                u = paper_actions([action], 0.05, w.config.half_extents)
+                pred = box2d.predict_numpy([pose], u).mean[0]
                 for _ in range(4):
                     d = state_delta_box(pred, _push(w, kin, ws, pose, action))[0]
                     e.append(math.sqrt(d[0] ** 2 + d[1] ** 2 + (ANGLE_SCALE * d[2]) ** 2))

@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from push_common.geometry import state_delta_box
+from push_common.geometry import paper_actions, state_delta_box
 from push_common.world_config import NoiseConfig, Rectangle, SurfaceConfig, WorldConfig
 from push_sim.kinematics import BaxterKinematics, plan_push
 from push_sim.world import PushWorld
@@ -27,9 +27,11 @@ def world():
 
 
 def push(world, kin, action, length=0.05):
+    """Push ``action`` of the paper's form [px, py, a] (the face implied) ``length`` metres."""
     names = world.arm_joint_names("right")
     _, q, _ = world.joint_state(names)
-    traj = plan_push(kin, world.box_pose(), action, length, q, world.config.box_size,
+    u = paper_actions([action], length, world.config.half_extents)[0]
+    traj = plan_push(kin, world.box_pose(), u, q, world.config.box_size,
                      world.config.table_height)
     return world.run_trajectory(names, traj.times, traj.positions, settle_time=2.0)
 

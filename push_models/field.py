@@ -1,18 +1,20 @@
 """A closed-form push model with a synthetic uncertainty field for planner tests and benches (pure).
 
-It is *not* a physics model: it is the simplest forward model with the structure the planner
-relies on, so that MPPI and the path optimiser can be tested without a trained network.
+It is *not* a physics model (push_models.quasistatic is the analytic pushing model): it is the
+simplest forward model with the structure the planner relies on, so that MPPI and the path
+optimiser can be tested without a trained network.
 
-Motion (one push, action ``[direction_x, direction_y, contact]`` in the box frame, see
-push_common.geometry)::
+Motion (one push, action ``u = [s, alpha, L]`` in the box frame, push_common.geometry)::
 
-    d       = direction / |direction|                      (box frame, unit)
-    xy'     = xy + push_length * R(theta) d                (world frame)
-    theta'  = wrap(theta + rotation_gain * (2 * contact - 1))
+    d       = the push direction (box frame, unit);  p = the contact point (box frame)
+    xy'     = xy + L * R(theta) d                              (world frame)
+    theta'  = wrap(theta + rotation_gain * (p x d) / r)        r = the half diagonal
 
-Contact 0 is the first corner of the pushed face in the counter-clockwise sense of the outline;
-pushing inward there turns the box clockwise, so contact 0 gives ``-rotation_gain`` and contact 1
-``+rotation_gain`` on every face, and contact 0.5 (the face centre) pushes without rotation.
+so the box moves the push's length along its direction and turns with the push's torque about
+the centre: a push through the centre (``centre_angle``) translates it; pushing the -x face
+above the centre along +x (contact near 0) turns it clockwise, below (near 1) anticlockwise;
+a push at a corner along the face's normal turns it by about ``rotation_gain`` times the corner's
+lever, and an oblique push by more or less.
 
 Uncertainty (per dimension standard deviation of the next state)::
 
@@ -25,7 +27,7 @@ the midpoint makes the uncertainty depend on both the state and the action, as a
 does, rather than on the start state alone (for which every sample of a push from the same state
 would be equally uncertain).
 
-Shapes: N rows, states [N, 3], actions [N, 3].
+Shapes: N rows, states [N, 3], actions [N, 3] (s, alpha, L).
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ from typing import Sequence
 import torch
 
 from push_models.base import ForwardModel, Prediction, scalar_uncertainty, wrap_angle_t
+from push_models.features import push_contact_t
 
 
 @dataclass(frozen=True)
@@ -61,27 +64,29 @@ class UncertaintyBlob:
             raise ValueError(f"UncertaintyBlob.peak must be >= 0 m, got {self.peak!r}")
 
 
-class AnalyticPushModel(ForwardModel):
+class FieldPushModel(ForwardModel):
     """Deterministic push kinematics plus a synthetic uncertainty field (module docstring).
 
     Args:
-        push_length: distance the box moves per push, metres (> 0).
-        rotation_gain: rotation at a corner contact, radians (>= 0).
+        rotation_gain: turn per unit of normalised torque (p x d) / r, radians (>= 0).
         base_sigma: uncertainty everywhere, metres (>= 0).
         blobs: Gaussian bumps of extra uncertainty.
+        box_size: (size_x, size_y) of the box, m.
     """
 
-    model_type = "analytic"
+    model_type = "field"
 
-    def __init__(self, push_length: float = 0.05, rotation_gain: float = 0.2,
-                 base_sigma: float = 0.002, blobs: Sequence[UncertaintyBlob] = ()):
-        if not push_length > 0.0:
-            raise ValueError(f"push_length must be > 0 m, got {push_length!r}")
+    def __init__(self, rotation_gain: float = 0.2, base_sigma: float = 0.002,
+                 blobs: Sequence[UncertaintyBlob] = (), box_size=(0.16, 0.10)):
         if not rotation_gain >= 0.0:
             raise ValueError(f"rotation_gain must be >= 0 rad, got {rotation_gain!r}")
         if not base_sigma >= 0.0:
             raise ValueError(f"base_sigma must be >= 0 m, got {base_sigma!r}")
-        self.push_length = float(push_length)
+        if len(box_size) < 2 or not (box_size[0] > 0 and box_size[1] > 0):
+            raise ValueError(f"box_size must be (size_x, size_y) > 0 m, got {box_size!r}")
+        self.box_size = (float(box_size[0]), float(box_size[1]))
+        self.half_extents = (self.box_size[0] / 2.0, self.box_size[1] / 2.0)
+        self._inv_r = 1.0 / math.hypot(*self.half_extents)
         self.rotation_gain = float(rotation_gain)
         self.base_sigma = float(base_sigma)
         self.blobs = tuple(blobs)
@@ -112,12 +117,12 @@ class AnalyticPushModel(ForwardModel):
 
     # -- ForwardModel -------------------------------------------------------------------------
     def _motion(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        d = actions[:, :2]
-        d = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-12)
-        c, s = torch.cos(states[:, 2]), torch.sin(states[:, 2])
-        dx = self.push_length * (c * d[:, 0] - s * d[:, 1])
-        dy = self.push_length * (s * d[:, 0] + c * d[:, 1])
-        dth = self.rotation_gain * (2.0 * actions[:, 2].clamp(0.0, 1.0) - 1.0)
+        c = push_contact_t(actions, self.half_extents)
+        d, p, length = c.direction, c.point, c.length
+        cos, sin = torch.cos(states[:, 2]), torch.sin(states[:, 2])
+        dx = length * (cos * d[:, 0] - sin * d[:, 1])
+        dy = length * (sin * d[:, 0] + cos * d[:, 1])
+        dth = (self.rotation_gain * self._inv_r) * (p[:, 0] * d[:, 1] - p[:, 1] * d[:, 0])
         return torch.stack([states[:, 0] + dx, states[:, 1] + dy,
                             wrap_angle_t(states[:, 2] + dth)], -1)
 
@@ -144,7 +149,7 @@ class AnalyticPushModel(ForwardModel):
 
     def describe(self) -> dict:
         d = super().describe()
-        d.update(push_length=self.push_length, rotation_gain=self.rotation_gain,
+        d.update(box_size=list(self.box_size), rotation_gain=self.rotation_gain,
                  base_sigma=self.base_sigma,
                  blobs=[{"center": list(b.center), "width": b.width, "peak": b.peak}
                         for b in self.blobs])
