@@ -37,6 +37,7 @@ LOG = logging.getLogger("bench_real_pushes")
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mit_push"
 MODELS = ("analytic", "hybrid", "box2d", "emdn", "gp")
 POSITION_TARGET_MM, YAW_TARGET_DEG, COVERAGE_TARGET = 5.0, 5.0, 0.80
+SAME = 1e-4        # relative: errors this close are the same (float32 rounding, 0.01 %)
 
 
 def import_split(folder: Path, out: Path):
@@ -157,8 +158,10 @@ def verdicts(results: dict) -> list[dict]:
             o = rows.get(other)
             if o is None:
                 continue
-            ok = h["position_rmse"] <= o["position_rmse"] + 1e-9 and \
-                h["yaw_rmse"] <= o["yaw_rmse"] + 1e-9
+            # "no larger": within float32 rounding (a residual of weight 0 leaves the
+            # analytic mean, computed again in float32)
+            ok = h["position_rmse"] <= o["position_rmse"] * (1 + SAME) and \
+                h["yaw_rmse"] <= o["yaw_rmse"] * (1 + SAME)
             out.append({"target": f"{name}: hybrid position and yaw <= {other}'s",
                         "value": f"{pos:.2f} mm / {yaw:.2f} deg vs "
                                  f"{1e3 * o['position_rmse']:.2f} / "

@@ -101,7 +101,11 @@ a long stroke is the outcome of the push of length k ds: the quasi-static motion
 on the path so far), and interpolated trilinearly in (contact, alpha, L). :meth:`delta` stays
 the exact, differentiable integration (fitting, gradients). The table's error against
 :meth:`delta` and its cost are measured in test/unit/test_models_quasistatic.py and
-bench/bench_mppi.py.
+bench/bench_mppi.py. Its size (4 x 33 contacts x 65 angles x 21 lengths, 2.2 MB) is where the
+error, 0.4 mm and 0.3 deg on average over random pushes (a tenth of the model's own error on
+real pushes), meets the cost: a table of 4 x 65 x 129 x 41 (16.5 MB) halves the error but, read
+at random places by N = 1000 rows, misses the cache and makes MPPI's step 1.4x the E-MDN's
+instead of 1.2x.
 
 **Uncertainty**: deterministic. sigma = ``config.sigma`` (box frame, constant; rotated to the
 world as in base.delta_box_to_world), reported as aleatoric: sigma_epistemic = 0 (the model has
@@ -458,7 +462,7 @@ def _softplus_inv(y: float) -> float:
 # --------------------------------------------------------------------------------- the model
 #: The table's grid (module docstring): contacts per face, angles over [-pi/2, pi/2], the
 #: stroke's steps and its length (m).
-TABLE_CONTACTS, TABLE_ANGLES, TABLE_STEPS, TABLE_MAX_LENGTH = 65, 129, 40, 0.08
+TABLE_CONTACTS, TABLE_ANGLES, TABLE_STEPS, TABLE_MAX_LENGTH = 33, 65, 20, 0.08
 
 
 class DeltaTable:
@@ -494,22 +498,32 @@ class DeltaTable:
         self.values = poses.permute(1, 0, 2).reshape(-1, 3).to(torch.float32).contiguous()
         self._cache = {}
 
+    def _constants(self, dtype, device):
+        """(volume [1, 3, 4 nc, na, nl], grid scale [3], grid offset [3]) in ``dtype`` on
+        ``device``, made once per (dtype, device)."""
+        c = self._cache.get((dtype, device))
+        if c is None:
+            nc, na, nl = self.n
+            # the faces one after another along the contact axis (a row interpolates within
+            # its own face: contact < 1 stays short of the next face's)
+            volume = (self.values.to(device, dtype).view(4 * nc, na, nl, 3)
+                      .permute(3, 0, 1, 2).unsqueeze(0).contiguous())
+            # grid_sample's coordinates in [-1, 1] (align_corners) of (L, alpha, row) where
+            # row = face * nc + contact * (nc - 1) = face + s4 * (nc - 1)
+            scale = torch.tensor([2.0 / self.max_length, 2.0 / math.pi, 2.0 / (4 * nc - 1)],
+                                 dtype=dtype, device=device)
+            offset = torch.tensor([-1.0, 0.0, -1.0], dtype=dtype, device=device)
+            c = self._cache[(dtype, device)] = (volume, scale, offset)
+        return c
+
     def __call__(self, actions: torch.Tensor) -> torch.Tensor:
-        nc, na, nl = self.n
-        volume = self._cache.get((actions.dtype, actions.device))
-        if volume is None:
-            # [1, 3, 4 nc, na, nl]: the faces one after another along the contact axis (a row
-            # interpolates within its own face: contact < 1 stays short of the next face's)
-            volume = self._cache[(actions.dtype, actions.device)] = (
-                self.values.to(actions.device, actions.dtype)
-                .view(4 * nc, na, nl, 3).permute(3, 0, 1, 2).unsqueeze(0).contiguous())
+        nc = self.n[0]
+        volume, scale, offset = self._constants(actions.dtype, actions.device)
         s4 = torch.remainder(actions[:, 0], 4.0)
-        face = s4.floor().clamp_(max=3.0)
-        # grid_sample's coordinates in [-1, 1] (align_corners): (length, angle, face + contact)
-        z = (face * nc + (s4 - face) * (nc - 1)).mul_(2.0 / (4 * nc - 1)).sub_(1.0)
-        y = actions[:, 1].clamp(-math.pi / 2, math.pi / 2).mul(2.0 / math.pi)
-        x = actions[:, 2].clamp(0.0, self.max_length).mul(2.0 / self.max_length).sub_(1.0)
-        grid = torch.stack((x, y, z), -1).view(1, 1, 1, -1, 3)
+        row = torch.add(s4.floor().clamp_(max=3.0), s4, alpha=nc - 1)
+        raw = torch.stack((actions[:, 2].clamp(0.0, self.max_length),
+                           actions[:, 1].clamp(-math.pi / 2, math.pi / 2), row), -1)
+        grid = torch.addcmul(offset, raw, scale).view(1, 1, 1, -1, 3)
         out = torch.nn.functional.grid_sample(volume, grid, mode="bilinear",
                                               padding_mode="border", align_corners=True)
         out = out.view(3, -1).t()

@@ -176,6 +176,12 @@ class PathOptimizerConfig:
     cost_scaling: str = setting("mean", "'mean' (alpha / P sum) or 'sum' (alpha sum) of the "
                                 "sigma-hat along the path.", choices=SCALINGS)
     densify: int = setting(0, "Extra heat-map checks inside each segment.", lo=0, hi=100)
+    ordered: bool = setting(True, "Resample every path at equal arc length (waypoints in order "
+                            "from start to goal, evenly spaced); False: the paper's free "
+                            "waypoints.")
+    max_spacing: float = setting(0.0, "Kinematic constraint: a path whose waypoints lie more "
+                                 "than this apart (m, along the path) is infeasible; 0: none.",
+                                 lo=0.0)
 
     def __post_init__(self):
         self.validate()

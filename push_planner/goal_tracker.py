@@ -31,6 +31,7 @@ PUSH = "push"
 CLEAR_EXCLUSIONS = "clear_exclusions"   # it moved the box: excluded actions may work again
 EXCLUDE_ACTION = "exclude_action"       # it failed: do not send that action again
 BACK_OFF = "back_off"                   # another push was running: wait, then replan
+BOX_LOST = "box_lost"                   # the box left the table: the goal is given up
 
 # A waypoint path belongs to a goal when it ends within this distance of it (m).
 PATH_END_TOLERANCE = 1e-3
@@ -207,11 +208,16 @@ class GoalTracker:
         return task.attempts
 
     @staticmethod
-    def push_finished(task: GoalTask, success: bool, busy: bool = False) -> str:
+    def push_finished(task: GoalTask, success: bool, busy: bool = False,
+                      lost: bool = False) -> str:
         """Count how a push of ``task`` ended; returns CLEAR_EXCLUSIONS (it succeeded),
+        BOX_LOST (the box left the table: the task is done, no push can bring it back),
         BACK_OFF (refused as busy: another push was running) or EXCLUDE_ACTION (any other
         failure: do not send that action again)."""
         if success:
             task.pushes += 1
             return CLEAR_EXCLUSIONS
+        if lost:
+            task.done = True
+            return BOX_LOST
         return BACK_OFF if busy else EXCLUDE_ACTION

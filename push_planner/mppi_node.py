@@ -432,10 +432,18 @@ class MPPINode(Node):
                 self.get_logger().warning(self._status.message)
                 self._wait(lambda: False, 0.5)
             return
-        outcome = self._tracker.push_finished(task, result.success,
-                                              busy=result.status == PushResult.STATUS_BUSY)
+        with self._lock:
+            outcome = self._tracker.push_finished(
+                task, result.success, busy=result.status == PushResult.STATUS_BUSY,
+                lost=result.status == PushResult.STATUS_BOX_OFF_TABLE)
         if outcome == gt.CLEAR_EXCLUSIONS:
             self._mppi.clear_excluded_actions()
+            return
+        if outcome == gt.BOX_LOST:
+            message = (f"the box was lost on push {number}: {result.message}; the goal is "
+                       "given up (reset the box for the next one)")
+            self._set_status(PlannerStatus.PHASE_FAILED, message, **common)
+            self.get_logger().error(message)
             return
         self.get_logger().warning(f"push {command_id} failed ({result.status}): "
                                   f"{result.message}; replanning without that action")

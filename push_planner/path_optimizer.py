@@ -45,6 +45,19 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   every segment, so a segment that jumps across a high-uncertainty region is charged for it
   (with k = 0 only the waypoints are, as in the paper, and two waypoints may straddle a
   narrow ridge). P = T + (T - 1) k points per path.
+* Order (``ordered``, default on): nothing in the paper's cost holds the waypoints in order,
+  so they drift to low-uncertainty spots and bunch up there (the path then is a set of points,
+  not a path: a tracking controller visits clusters near the start and beyond the goal). With
+  ``ordered`` every sampled path and every updated path is resampled at T points evenly spaced
+  by arc length along its polyline (:func:`resample_path`): the waypoints stay in order from
+  start to goal and evenly spaced, and the cost still only sees sigma (a detour costs no
+  length). ``ordered=False`` is the paper's literal algorithm.
+* Kinematic constraint (``max_spacing`` > 0): a sampled path whose waypoints lie more than
+  ``max_spacing`` apart (along the path, after resampling; each segment, without) is infeasible
+  (weight zero), and an update that would break it is shortened by halving until it holds (or
+  dropped). It bounds the detour: T - 1 segments of at most ``max_spacing``.
+* The result: ``best_waypoints`` is the lowest-cost path seen, the straight line included, so
+  it is never worse than the straight line in the optimiser's own cost.
 * Non-finite costs (e.g. a :class:`Heatmap` with ``outside="inf"``) get weight zero; if every
   sample is non-finite the iteration makes no update.
 """
@@ -234,6 +247,31 @@ def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
     return terms if per_waypoint else terms.sum(-1)
 
 
+def resample_path(paths: np.ndarray) -> np.ndarray:
+    """Paths [..., T, 2] resampled at T points evenly spaced by arc length along each polyline
+    (the ends kept; a path of zero length stays as it is)."""
+    p = np.asarray(paths, dtype=float)
+    flat = p.reshape(-1, *p.shape[-2:])
+    T = flat.shape[1]
+    seg = np.linalg.norm(np.diff(flat, axis=1), axis=-1)                 # [B, T-1]
+    cum = np.concatenate([np.zeros((flat.shape[0], 1)), np.cumsum(seg, 1)], 1)   # [B, T]
+    out = flat.copy()
+    for b in range(flat.shape[0]):
+        total = cum[b, -1]
+        if not total > 0.0:
+            continue
+        s = np.linspace(0.0, total, T)
+        out[b, :, 0] = np.interp(s, cum[b], flat[b, :, 0])
+        out[b, :, 1] = np.interp(s, cum[b], flat[b, :, 1])
+        out[b, 0], out[b, -1] = flat[b, 0], flat[b, -1]
+    return out.reshape(p.shape)
+
+
+def spacing(paths: np.ndarray) -> np.ndarray:
+    """Largest distance between consecutive waypoints of paths [..., T, 2] -> [...]."""
+    return np.linalg.norm(np.diff(np.asarray(paths, float), axis=-2), axis=-1).max(-1)
+
+
 def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
                   config: Optional[PathOptimizerConfig] = None,
                   rng: Optional[np.random.Generator] = None) -> PathResult:
@@ -267,6 +305,14 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
         ends.append(a)
     T, N = c.num_waypoints, c.num_samples
     wp = np.linspace(ends[0], ends[1], T)                                # [T, 2]
+    limit = c.max_spacing if c.max_spacing > 0.0 else np.inf
+    if spacing(wp) > limit:
+        raise ValueError(f"start and goal are {np.hypot(*(ends[1] - ends[0])):.3f} m apart: "
+                         f"more than {T - 1} segments of max_spacing {c.max_spacing} m")
+
+    def constrained(paths):
+        return resample_path(paths) if c.ordered else paths
+
     cost = float(path_costs(wp, sigma, c))
     history = [cost]
     best = wp.copy()
@@ -276,16 +322,27 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
         noisy = np.broadcast_to(wp, (N, T, 2)).copy()
         noisy[:, 1:-1] += rng.standard_normal((N, T - 2, 2)) * c.noise_std
         np.clip(noisy[:, 1:-1], lo, hi, out=noisy[:, 1:-1])
+        noisy = constrained(noisy)
+        feasible = spacing(noisy) <= limit                               # [N]
         delta = noisy[:, 1:-1] - wp[1:-1]                                # effective [N, T-2, 2]
         if c.weighting == "path":
-            w = weights(path_costs(noisy, sigma, c), c)
+            costs = np.where(feasible, path_costs(noisy, sigma, c), np.inf)
+            w = weights(costs, c)
             step = np.einsum("n,nik->ik", w, delta)
         else:
             terms = path_costs(noisy, sigma, c, per_waypoint=True)       # [N, T]
             to_go = np.cumsum(terms[:, ::-1], 1)[:, ::-1]                # cost from i to goal
+            to_go = np.where(feasible[:, None], to_go, np.inf)
             w = weights(to_go[:, 1:-1], c)                              # [N, T-2]
             step = np.einsum("ni,nik->ik", w, delta)
-        wp[1:-1] = np.clip(wp[1:-1] + step, lo, hi)
+        for _halving in range(8):
+            moved = wp.copy()
+            moved[1:-1] = np.clip(wp[1:-1] + step, lo, hi)
+            moved = constrained(moved)
+            if spacing(moved) <= limit:
+                wp = moved
+                break
+            step = step / 2.0
         new = float(path_costs(wp, sigma, c))
         if new < min(history):
             best = wp.copy()

@@ -215,6 +215,7 @@ def summarise(runs: Sequence[dict]) -> dict:
     return {
         "runs": n, "successes": len(succ), "success_rate": len(succ) / n if n else float("nan"),
         "success_ci": wilson_interval(len(succ), n),
+        "lost": sum(bool(r.get("lost", False)) for r in runs),
         "position_successes": sum(r["success_position"] for r in runs),
         "pushes_to_success_mean": float(np.mean(pushes_ok)) if pushes_ok else None,
         "pushes_to_success_ci": bootstrap_interval(pushes_ok),
@@ -240,9 +241,9 @@ def _ci(ci, scale: float = 1.0, fmt: str = "{:.1f}") -> str:
 def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
     """The study's table: one row per planner (``summaries``: key -> :func:`summarise`)."""
     md = ["# What uncertainty aversion buys", "", setup, "",
-          "| planner | success (95 % CI) | within 2 cm, any yaw | pushes to success | final error, "
-          "mean (mm) | final error, 90th pct. (mm) | outcomes outside 2 sigma | pushes in the zone "
-          "per run |", "|---|---|---|---|---|---|---|---|"]
+          "| planner | success (95 % CI) | boxes lost | within 2 cm, any yaw | pushes to success | "
+          "final error, mean (mm) | final error, 90th pct. (mm) | outcomes outside 2 sigma | "
+          "pushes in the zone per run |", "|---|---|---|---|---|---|---|---|---|"]
     for key, s in summaries.items():
         pts = ("-" if s["pushes_to_success_mean"] is None else
                f"{s['pushes_to_success_mean']:.1f}{_ci(s['pushes_to_success_ci'])}")
@@ -251,15 +252,17 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
                f"({s['outside_2sigma']}/{s['predicted']})")
         md.append(f"| {labels[key]} | {s['successes']}/{s['runs']} "
                   f"({100 * s['success_rate']:.0f} %{_ci(s['success_ci'], 100, '{:.0f}')}) | "
-                  f"{s['position_successes']}/{s['runs']} | {pts} | "
+                  f"{s['lost']}/{s['runs']} | {s['position_successes']}/{s['runs']} | {pts} | "
                   f"{1e3 * s['final_error_mean']:.1f}"
                   f"{_ci(s['final_error_ci'], 1e3)} | {1e3 * s['final_error_p90']:.1f}"
                   f"{_ci(s['final_error_p90_ci'], 1e3)} | {out} | "
                   f"{s['pushes_in_zone_per_run']:.1f} ({100 * s['zone_fraction']:.0f} % of "
                   "pushes) |")
     md += ["", f"Success: within {POSITION_TOLERANCE * 100:.0f} cm and {ANGLE_TOLERANCE} rad of "
-           "the goal at some pose inside the push budget (95 % Wilson interval). Final error: "
-           "position error after the last push (95 % bootstrap intervals over pairs). Outside 2 "
+           "the goal at some pose inside the push budget (95 % Wilson interval). Boxes lost: runs "
+           "in which a push sent the box off the table (the run ends there). Final error: "
+           "position error after the last executed push, whatever its status (95 % bootstrap "
+           "intervals over pairs). Outside 2 "
            "sigma: the push's outcome lies more than 2 predicted sigmas from the predicted "
            f"position ((x, y) Mahalanobis distance; {100 * EXPECTED_OUTSIDE:.1f} % for a "
            "calibrated Gaussian prediction). In the zone: pushes whose box had a foot pad in the "

@@ -269,8 +269,10 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                              "final_cost": c1, "pushes": ep.pushes, "attempts": ep.attempts,
                              "reached": ep.reached, "message": ep.message,
                              "poses": ep.poses.tolist(), "seconds": ep.wall_time,
+                             "lost": ep.lost, "final_phase": ep.final_phase,
                              "actions": [command_action(r.command, HALF_EXTENTS).tolist()
-                                         for r in ep.results if r.success]})
+                                         for r in ep.executed],
+                             "push_records": ep.push_records(HALF_EXTENTS)})
                 say(f"          {name:<13} {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
                     f"{ep.pushes} pushes ({ep.final_phase}, {ep.wall_time:.0f} s)")
     return rows

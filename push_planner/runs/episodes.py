@@ -45,13 +45,57 @@ def weighted_cost(state, goal, q: Optional[Sequence[float]] = None) -> float:
     return goal_cost(state, np.asarray(goal, float), table_q() if q is None else q)
 
 
+#: PushResult statuses after which the box may have moved: the push ran (to its end or not).
+#: Every other status is a refusal before the pusher touched the box.
+EXECUTED = (PushResult.STATUS_SUCCESS, PushResult.STATUS_BOX_OFF_TABLE,
+            PushResult.STATUS_EXECUTION_FAILED)
+STATUS_NAMES = {v: k[len("STATUS_"):].lower() for k, v in vars(PushResult).items()
+                if k.startswith("STATUS_") and isinstance(v, int)}
+
+
+def executed_results(results: Sequence[PushResult]) -> list:
+    """The results of ``results`` whose push ran (EXECUTED), in order."""
+    return [r for r in results if r.status in EXECUTED]
+
+
+def episode_poses(start, results: Sequence[PushResult]) -> np.ndarray:
+    """[K + 1, 3]: ``start`` and the pose after every executed push, whatever its status (a
+    push that lost the box or failed half-way still moved it)."""
+    return np.array([np.asarray(start, float)]
+                    + [np.array(r.pose_after, float) for r in executed_results(results)])
+
+
+def push_record(result: PushResult, half_extents, predicted_uncertainty=None) -> dict:
+    """One push as a JSON-ready dict: its id, status (name and code), message, the command's
+    fields and its action [s, alpha, L], the poses before and after and the planner's
+    predicted sigma-hat (m) when known."""
+    from push_common.commands import check_command, command_action
+    c = result.command
+    rec = {"id": int(c.id), "status": STATUS_NAMES.get(result.status, str(result.status)),
+           "status_code": int(result.status), "success": bool(result.success),
+           "executed": result.status in EXECUTED, "message": result.message,
+           "command": {"face": int(c.face), "contact": float(c.contact),
+                       "direction": [float(c.direction_x), float(c.direction_y)],
+                       "push_length": float(c.push_length)},
+           "pose_before": [float(v) for v in result.pose_before],
+           "pose_after": [float(v) for v in result.pose_after]}
+    why, _ = check_command(c, half_extents=tuple(half_extents))
+    if why is None:
+        rec["action"] = [float(v) for v in command_action(c, half_extents)]
+    else:                       # a command the executor refused as malformed
+        rec["action"], rec["action_error"] = None, why
+    if predicted_uncertainty is not None:
+        rec["predicted_uncertainty"] = float(predicted_uncertainty)
+    return rec
+
+
 @dataclass
 class Episode:
     """What one goal run produced."""
 
     start: np.ndarray
     goal: np.ndarray
-    poses: np.ndarray                  # [K + 1, 3] start and after each successful push
+    poses: np.ndarray                  # [K + 1, 3] start and after each executed push
     results: list = field(default_factory=list)    # PushResult per push (all, failed too)
     rollouts: list = field(default_factory=list)   # [N, T + 1, 3] before each push
     uncertainty: list = field(default_factory=list)  # predicted sigma-hat per push sent
@@ -62,8 +106,30 @@ class Episode:
 
     @property
     def pushes(self) -> int:
-        """Pushes executed (successful results)."""
+        """Pushes that succeeded."""
         return sum(1 for r in self.results if r.success)
+
+    @property
+    def executed(self) -> list:
+        """The results whose push ran (EXECUTED), in order: one per pose after the first."""
+        return executed_results(self.results)
+
+    @property
+    def lost(self) -> bool:
+        """Whether a push of this episode sent the box off the table."""
+        return any(r.status == PushResult.STATUS_BOX_OFF_TABLE for r in self.results)
+
+    @property
+    def final_pose(self) -> np.ndarray:
+        """The box's pose after the last executed push (the start if none ran)."""
+        return self.poses[-1]
+
+    def push_records(self, half_extents) -> list:
+        """Every push answered, as :func:`push_record` dicts, with the planner's predicted
+        sigma-hat of the push sent in the same order (its ``pushing`` status)."""
+        return [push_record(r, half_extents,
+                            self.uncertainty[i] if i < len(self.uncertainty) else None)
+                for i, r in enumerate(self.results)]
 
     @property
     def attempts(self) -> int:
@@ -298,9 +364,9 @@ class EpisodeClient(BackgroundNode):
             results = list(self._results[n_results:])
             rollouts = list(self._rollouts[n_roll:])
             statuses = list(self._status[n_status:])
-        poses = [start_pose] + [np.array(r.pose_after) for r in results if r.success]
         pushing = [m for m in statuses if m.phase == PlannerStatus.PHASE_PUSHING]
-        return Episode(start=start_pose, goal=goal, poses=np.array(poses), results=results,
+        return Episode(start=start_pose, goal=goal, poses=episode_poses(start_pose, results),
+                       results=results,
                        rollouts=rollouts, uncertainty=[m.last_uncertainty for m in pushing],
                        plan_times=[m.plan_time for m in pushing], final_phase=final.phase,
                        message=final.message, wall_time=time.monotonic() - t0)

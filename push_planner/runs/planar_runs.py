@@ -25,15 +25,20 @@ ZONES = aversion.zone_rectangles(WORLD)
 #: Goals outside this [x_min, x_max, y_min, y_max] (m) are refused by mppi_node.
 PLANNER_WORKSPACE = [-0.55, 0.55, -0.45, 0.45]
 # What the planar world needs beside a paper parameter file: its goals' workspace and pushes
-# through the centre (as its data were collected); the heat map's extent and pushes.
+# through the centre (as the paper's data were collected); the heat map's extent and pushes.
 PLANAR_MPPI = {"contact_mode": "centre", "workspace": PLANNER_WORKSPACE}
 PLANAR_OPTIMISER = {"workspace": list(WS), "through_centre": True}
+# The same for general pushes (any face, contact, angle and length): the planner plans all
+# three, so it steers the yaw too.
+GENERAL_MPPI = {"contact_mode": "free", "workspace": PLANNER_WORKSPACE}
+GENERAL_OPTIMISER = {"workspace": list(WS), "through_centre": False}
 
 
 def collect(data: Path, pushes: int, workers: int, seed: int, log: Path,
-            run_logged: Callable, say: Callable = print) -> Path:
-    """Random pushes through the box centre in the planar world, protocol 'even' (resets
-    anywhere in the workspace), into bags under ``data``; reused when it holds enough."""
+            run_logged: Callable, say: Callable = print, through_centre: bool = True) -> Path:
+    """Random pushes in the planar world, protocol 'even' (resets anywhere in the workspace),
+    through the box centre or (``through_centre`` false) general ones, into bags under
+    ``data``; reused when it holds enough."""
     from push_planner.runs.demo import count_transitions
     have = count_transitions(data)
     if have >= pushes:
@@ -43,8 +48,9 @@ def collect(data: Path, pushes: int, workers: int, seed: int, log: Path,
         data.rename(data.with_name(data.name + f".incomplete-{int(time.time())}"))
     cmd = ["bash", str(ROOT / "scripts" / "collect.sh"), "--pushes", str(pushes), "--out",
            str(data), "--workers", str(workers), "--seed", str(seed), "--world", WORLD,
-           "--protocol", "even", "--through-centre"]
-    say(f"collecting {pushes} planar pushes through the box centre into {data}")
+           "--protocol", "even"] + (["--through-centre"] if through_centre else [])
+    say(f"collecting {pushes} planar pushes "
+        f"{'through the box centre' if through_centre else '(general pushes)'} into {data}")
     t0 = time.monotonic()
     run_logged(f"collect {data.name}", cmd, log, timeout=pushes * 12 + 120, echo="[collect.sh] ")
     say(f"{count_transitions(data)} transitions in {time.monotonic() - t0:.0f} s")
@@ -81,13 +87,15 @@ def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], 
     return model
 
 
-def heatmap(model, resolution: int, actions: int, seed: int, component: str = "total"):
+def heatmap(model, resolution: int, actions: int, seed: int, component: str = "total",
+            through_centre: bool = True):
     """Experiment 1's heat map over the workspace: mean over ``actions`` (push, yaw) samples
-    through the box centre, the same in every cell (path_optimizer_node builds the same map)."""
+    (through the box centre, or general pushes), the same in every cell (path_optimizer_node
+    builds the same map)."""
     from push_models.heatmap import uncertainty_heatmap
     return uncertainty_heatmap(model, WS[:2], WS[2:], resolution, theta=None,
                                n_actions=actions, rng=np.random.default_rng(seed),
-                               component=component, through_centre=True)
+                               component=component, through_centre=through_centre)
 
 
 def path_numbers(poses, heat, goal) -> dict:
@@ -107,9 +115,10 @@ def record(ep, heat, model, params: dict, budget: int) -> dict:
     parameters and the predicted sigma-hat of every push."""
     from push_common.commands import command_action
     half = box_half_extents(model)
-    actions = [command_action(r.command, half).tolist() for r in ep.results if r.success]
+    actions = [command_action(r.command, half).tolist() for r in ep.executed]
     rec = aversion.run_measures(ep.poses, actions, ep.goal, model, budget)
-    rec.update(path_numbers(ep.poses, heat, ep.goal), reached=ep.reached,
+    rec.update(path_numbers(ep.poses, heat, ep.goal), reached=ep.reached, lost=ep.lost,
+               final_phase=ep.final_phase, push_records=ep.push_records(half),
                attempts=ep.attempts, poses=ep.poses.tolist(), start=ep.start.tolist(),
                goal=ep.goal.tolist(), message=ep.message, seconds=ep.wall_time,
                uncertainty=[float(u) for u in ep.uncertainty], parameters=dict(params))
@@ -117,7 +126,8 @@ def record(ep, heat, model, params: dict, budget: int) -> dict:
 
 
 def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, seed: int,
-                optimiser: bool = False, optimiser_params: Optional[dict] = None) -> Launcher:
+                optimiser: bool = False, optimiser_params: Optional[dict] = None,
+                through_centre: bool = True) -> Launcher:
     """sim_node and executor_node in the planar world; mppi_node with ``config/mppi_file`` and
     ``mppi_params`` over it, planning with the model file in-process; with ``optimiser``,
     path_optimizer_node with the same file's section, PLANAR_OPTIMISER and
@@ -129,22 +139,26 @@ def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, se
     launcher.start("mppi_node", args=params_file,
                    params=dict(mppi_params, model_path=str(model_path)))
     if optimiser:
+        base = PLANAR_OPTIMISER if through_centre else GENERAL_OPTIMISER
         launcher.start("path_optimizer_node", args=params_file,
-                       params=dict(PLANAR_OPTIMISER, **(optimiser_params or {}),
+                       params=dict(base, **(optimiser_params or {}),
                                    model_path=str(model_path), seed=seed))
     return launcher
 
 
 def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_params: dict,
               pairs, seed: int, optimiser: bool = False, label: str = "",
-              say: Callable = print, keep_rollouts: bool = False) -> list:
+              say: Callable = print, keep_rollouts: bool = False,
+              through_centre: bool = True) -> list:
     """Start the graph, push from every (start, goal) of ``pairs`` in turn, stop the graph.
+    ``through_centre``: Algorithm 2's heat map of pushes through the centre (else general).
 
     Raises RuntimeError when a node dies and TimeoutError when a run does not finish.
     """
     from push_planner.runs.episodes import EpisodeClient, push_lines
     budget = int(mppi_params["push_budget"])
-    launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser)
+    launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser,
+                           through_centre=through_centre)
     records = []
     try:
         with EpisodeClient("planar_runs_client") as client:

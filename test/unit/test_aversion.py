@@ -62,7 +62,9 @@ def test_summary_counts_and_intervals():
              "pushes": 10 if s else 40, "final_error": e, "pushes_in_zone": z,
              "outside_2sigma": o, "n_predicted": 10}
             for s, e, z, o in [(True, 0.01, 0, 1), (False, 0.05, 4, 3), (True, 0.015, 2, 0)]]
+    runs[1]["lost"] = True
     s = aversion.summarise(runs)
+    assert s["lost"] == 1
     assert s["successes"] == 2 and s["runs"] == 3
     lo, hi = s["success_ci"]
     assert lo < 2 / 3 < hi
@@ -70,5 +72,5 @@ def test_summary_counts_and_intervals():
     assert s["pushes_in_zone"] == 6 and s["zone_fraction"] == pytest.approx(6 / 60)
     assert s["final_error_p90"] == pytest.approx(np.percentile([0.01, 0.05, 0.015], 90))
     md = aversion.study_markdown({"x": s}, {"x": "planner x"}, "setup")
-    assert "| planner x | 2/3 (67 %" in md
+    assert "| planner x | 2/3 (67 %" in md and "| 1/3 | 2/3 |" in md
     assert aversion.wilson_interval(0, 0) == (0.0, 1.0)

@@ -83,6 +83,15 @@ def test_a_busy_refusal_backs_off_and_counts_no_push():
     assert task.pushes == 0 and task.attempts == 1
 
 
+def test_a_lost_box_ends_the_goal_and_a_new_goal_starts_afresh():
+    t, task = with_goal(push_budget=10)
+    t.push_sent(task)
+    assert t.push_finished(task, success=False, lost=True) == gt.BOX_LOST
+    assert task.done and not t.active and task.pushes == 0
+    accepted, _ = t.offer_goal(GOAL, 1.0)
+    assert accepted and t.active and t.task is not task
+
+
 def test_waits_for_waypoints_until_they_come_or_the_wait_is_over():
     t, task = with_goal(now=100.0, wait_for_waypoints=5.0)
     start = np.array([0.60, -0.10, 0.0])

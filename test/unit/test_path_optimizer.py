@@ -197,11 +197,12 @@ def test_densified_check_lowers_the_uncertainty_along_the_segments():
 def test_smoothness_term_makes_the_path_smoother():
     def roughness(wp):
         return float((np.diff(wp, 2, axis=0) ** 2).sum())
-    plain = optimise_path(START, GOAL, blob_map(), PathOptimizerConfig(x_min=LO, x_max=HI),
+    plain = optimise_path(START, GOAL, blob_map(),
+                          PathOptimizerConfig(x_min=LO, x_max=HI, ordered=False),
                           np.random.default_rng(0))
     smooth = optimise_path(START, GOAL, blob_map(),
                            PathOptimizerConfig(x_min=LO, x_max=HI, smoothness_weight=0.01,
-                                               weighting="cost_to_go"),
+                                               weighting="cost_to_go", ordered=False),
                            np.random.default_rng(0))
     assert roughness(smooth.waypoints) < 0.1 * roughness(plain.waypoints)
     assert smooth.cost < smooth.initial_cost
@@ -209,9 +210,11 @@ def test_smoothness_term_makes_the_path_smoother():
 
 def test_tight_bounds_are_respected():
     """A band of +-0.08 m around the straight line with noise of std 0.1 m: about 40 % of the
-    sampled y are clipped; neither the samples' mean nor the path leaves the band."""
+    sampled y are clipped; neither the samples' mean nor the path leaves the band. The paper's
+    free waypoints (``ordered=False``)."""
     lo, hi = (-0.05, -0.08), (0.65, 0.08)
-    cfg = PathOptimizerConfig(x_min=lo, x_max=hi, noise_std=0.1, epsilon=0.0, max_iterations=200)
+    cfg = PathOptimizerConfig(x_min=lo, x_max=hi, noise_std=0.1, epsilon=0.0, max_iterations=200,
+                              ordered=False)
     r = optimise_path(START, GOAL, blob, cfg, np.random.default_rng(2))
     check_path(r, cfg)
     assert r.cost < 0.5 * r.initial_cost
@@ -289,3 +292,54 @@ def test_on_a_flat_map_the_best_path_is_the_straight_line_the_last_may_have_wand
     assert r.cost > r.initial_cost                  # the last iterate wandered off
     assert r.best_cost == r.initial_cost
     np.testing.assert_allclose(r.best_waypoints, straight)
+
+
+def _ordered_and_inside(wp, lo, hi):
+    """Arc-length position of every waypoint increases; every waypoint is inside [lo, hi]."""
+    seg = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+    assert np.all(seg > 1e-6), seg                                     # no two on one spot
+    assert np.all(wp >= np.asarray(lo) - 1e-12) and np.all(wp <= np.asarray(hi) + 1e-12)
+    return seg
+
+
+def test_ordered_path_goes_round_a_blob_of_a_model_evenly_spaced():
+    """Algorithm 2 on an analytic world (push_models.field) with one uncertain blob between start
+    and goal: the path is ordered from start to goal, inside the workspace, evenly spaced, goes
+    round the blob and is cheaper than the straight line; the paper's free waypoints bunch."""
+    model = FieldPushModel(base_sigma=0.002, blobs=[UncertaintyBlob((0.3, 0.0), 0.08, 0.05)])
+    ws = (-0.1, 0.7, -0.35, 0.35)
+    hm = heatmap_from_model(model, ws, 0.02, num_actions=16)
+    lo, hi = (ws[0], ws[2]), (ws[1], ws[3])
+    cfg = PathOptimizerConfig(x_min=lo, x_max=hi, num_waypoints=20, max_iterations=200)
+    r = optimise_path(START, GOAL, hm, cfg, np.random.default_rng(0))
+    wp = r.best_waypoints
+    seg = _ordered_and_inside(wp, lo, hi)
+    assert seg.max() < 1.5 * seg.min(), seg                            # evenly spaced
+    np.testing.assert_allclose(wp[[0, -1]], [START, GOAL])
+    # consecutive waypoints move on towards the goal more than they turn back
+    along = np.diff(wp[:, 0])
+    assert (along > 0).mean() >= 0.8, along
+    assert r.best_cost < 0.5 * r.initial_cost
+    assert np.min(np.hypot(wp[:, 0] - 0.3, wp[:, 1])) > 0.08            # round the blob
+    free = optimise_path(START, GOAL, hm, PathOptimizerConfig(
+        x_min=lo, x_max=hi, num_waypoints=20, max_iterations=200, ordered=False),
+        np.random.default_rng(0)).best_waypoints
+    free_seg = np.linalg.norm(np.diff(free, axis=0), axis=1)
+    assert free_seg.max() > 3 * free_seg.min()                         # bunched and gapped
+
+
+def test_max_spacing_bounds_the_detour():
+    lo, hi = LO, HI
+    cfg = PathOptimizerConfig(x_min=lo, x_max=hi, num_waypoints=20, max_spacing=0.04,
+                              max_iterations=200)
+    r = optimise_path(START, GOAL, blob_map(), cfg, np.random.default_rng(0))
+    seg = _ordered_and_inside(r.best_waypoints, lo, hi)
+    assert seg.max() <= 0.04 + 1e-9
+    assert r.best_cost <= r.initial_cost
+    free = optimise_path(START, GOAL, blob_map(), PathOptimizerConfig(
+        x_min=lo, x_max=hi, num_waypoints=20, max_iterations=200), np.random.default_rng(0))
+    length = np.linalg.norm(np.diff(free.best_waypoints, axis=0), axis=1).sum()
+    assert length > 19 * 0.04                                          # the limit mattered
+    with pytest.raises(ValueError, match="max_spacing"):
+        optimise_path(START, GOAL, blob_map(), PathOptimizerConfig(
+            x_min=lo, x_max=hi, num_waypoints=5, max_spacing=0.1), np.random.default_rng(0))
