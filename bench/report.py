@@ -241,7 +241,7 @@ def section_data_efficiency(d) -> list[str]:
     out = ["## Data efficiency (`bench/bench_data_efficiency.py`)", "",
            f"Position / yaw RMS on held-out pushes against the training pushes (E-MDN "
            f"{d['epochs']} epochs; {100 * d['validation_share']:.0f} % of each set for "
-           "calibration, cross-validation below 30).", ""]
+           "calibration, cross-validation below 20).", ""]
     for part in ("sim", "real"):
         if part not in d:
             continue

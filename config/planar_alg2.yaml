@@ -4,6 +4,8 @@
 # uncertainty penalty (the paper's Experiment 4).
 #   ros2 run push_planner path_optimizer_node --ros-args --params-file config/planar_alg2.yaml
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2.yaml
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes);
+# the path is resampled at equal arc length (PathOptimizerConfig.ordered).
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
@@ -16,7 +18,7 @@ mppi_node:
     temperature: 1.0
     rho: 1.0
     dt: 0.05
-    contact_mode: centre
+    contact_mode: free
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
@@ -28,4 +30,4 @@ path_optimizer_node:
     smoothness_weight: 0.0
     workspace: [-0.45, 0.45, -0.35, 0.35]
     resolution: 0.02
-    through_centre: true
+    through_centre: false

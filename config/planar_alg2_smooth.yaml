@@ -1,12 +1,14 @@
 # The study's Algorithm 2 with a smoothness term: as planar_alg2.yaml, plus the squared second
 # differences of the waypoints (smoothness_weight 1). The paper's cost (alpha * summed sigma-hat)
-# has no term that keeps waypoints in order, and they gather in the least uncertain cells (README,
-# "What aversion buys"). Algorithm 2 (path_optimizer_node, the paper's
-# Experiment 4 settings) plans waypoints over the uncertainty heat map, and mppi_node follows
-# them with Experiment 2's planner, a horizon of 8 pushes (as planar_averse.yaml) and no
+# has no term that keeps waypoints in order (with ordered: false they gather in the least
+# uncertain cells; README, "What aversion buys"); the smoothness term also straightens the path.
+# Algorithm 2 (path_optimizer_node, the paper's Experiment 4 settings) plans waypoints over the
+# uncertainty heat map, and mppi_node follows them with Experiment 2's planner, a horizon of 8 pushes (as planar_averse.yaml) and no
 # uncertainty penalty (the paper's Experiment 4).
 #   ros2 run push_planner path_optimizer_node --ros-args --params-file config/planar_alg2_smooth.yaml
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2_smooth.yaml
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes);
+# the path is resampled at equal arc length (PathOptimizerConfig.ordered).
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
@@ -19,7 +21,7 @@ mppi_node:
     temperature: 1.0
     rho: 1.0
     dt: 0.05
-    contact_mode: centre
+    contact_mode: free
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
@@ -31,4 +33,4 @@ path_optimizer_node:
     smoothness_weight: 1.0
     workspace: [-0.45, 0.45, -0.35, 0.35]
     resolution: 0.02
-    through_centre: true
+    through_centre: false

@@ -1,15 +1,18 @@
 # The study's uncertainty-averse planner in the planar world (push_planner.runs.aversion): Algorithm 1
 # with Experiment 2's planner plus gamma * sigma-hat in the running cost for the first
-# gamma_pushes pushes of a goal, then gamma = 0 (the paper's schedule, scaled to the study's
-# push budget of 40). The horizon is 8 pushes (40 cm), not the paper's 2 (10 cm): a zone edge
-# further ahead than the horizon cannot raise any sample's cost (README, "What aversion buys").
-# Pushes pass through the box centre, as the planar data were collected.
+# gamma_pushes (22) pushes of a goal, then gamma = 0 (the paper's schedule, scaled to a push
+# budget of 40; step 5 and the study now give 60). The horizon is 8 pushes (up to 56 cm), not
+# the paper's 2: a zone edge further ahead than the horizon cannot raise any sample's cost
+# (README, "What aversion buys").
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes).
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_averse.yaml
+# gamma 5: the largest gamma of the recorded sweep (bench/sweep_aversion.py,
+# docs/results/sweep/) that kept gamma = 0's success with the hybrid of general pushes.
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
     r_diag: [0.0, 0.0, 0.0]
-    gamma: 100.0
+    gamma: 5.0
     gamma_pushes: 22
     horizon: 8
     num_samples: 150
@@ -17,6 +20,6 @@ mppi_node:
     temperature: 1.0
     rho: 1.0
     dt: 0.05
-    contact_mode: centre
+    contact_mode: free
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 0.0

@@ -1,15 +1,17 @@
 # The study's uncertainty-averse planner with the paper's horizon T = 2 (else as
 # planar_averse.yaml), to show what the horizon does to aversion. Algorithm 1
 # with Experiment 2's planner plus gamma * sigma-hat in the running cost for the first
-# gamma_pushes pushes of a goal, then gamma = 0 (the paper's schedule, scaled to the study's
-# push budget of 40).
-# Pushes pass through the box centre, as the planar data were collected.
+# gamma_pushes (22) pushes of a goal, then gamma = 0 (the paper's schedule, scaled to a push
+# budget of 40).
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes).
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_averse_h2.yaml
+# gamma 5: the largest gamma of the recorded sweep (bench/sweep_aversion.py,
+# docs/results/sweep/) that kept gamma = 0's success with the hybrid of general pushes.
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
     r_diag: [0.0, 0.0, 0.0]
-    gamma: 100.0
+    gamma: 5.0
     gamma_pushes: 22
     horizon: 2
     num_samples: 150
@@ -17,6 +19,6 @@ mppi_node:
     temperature: 1.0
     rho: 1.0
     dt: 0.05
-    contact_mode: centre
+    contact_mode: free
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 0.0

@@ -1,5 +1,6 @@
 # The study's baseline in the planar world (push_planner.runs.aversion): Experiment 2's planner with
-# no uncertainty penalty and a horizon of 8 pushes (as planar_averse.yaml). Pushes pass through the box centre, as the planar data were collected.
+# no uncertainty penalty and a horizon of 8 pushes (as planar_averse.yaml).
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes).
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_gamma0.yaml
 mppi_node:
   ros__parameters:
@@ -13,6 +14,6 @@ mppi_node:
     temperature: 1.0
     rho: 1.0
     dt: 0.05
-    contact_mode: centre
+    contact_mode: free
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 0.0

@@ -62,7 +62,7 @@ def transitions_to_xy(states, actions, next_states):
 #: The kinds of model :func:`train_model` trains.
 KINDS = ("emdn", "gp", "box2d", "analytic", "hybrid")
 #: Validation rows needed to calibrate on them; with fewer, cross-validation (calibration module).
-HOLDOUT_MIN = 30
+HOLDOUT_MIN = 20
 
 
 @dataclass

@@ -49,8 +49,10 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   so they drift to low-uncertainty spots and bunch up there (the path then is a set of points,
   not a path: a tracking controller visits clusters near the start and beyond the goal). With
   ``ordered`` every sampled path and every updated path is resampled at T points evenly spaced
-  by arc length along its polyline (:func:`resample_path`): the waypoints stay in order from
-  start to goal and evenly spaced, and the cost still only sees sigma (a detour costs no
+  by arc length along its polyline after its waypoints are put in the order of their
+  projections on the start-goal line (:func:`order_path`: a loop or a zig-zag that turns back
+  is undone): the waypoints stay in order from start to goal, evenly spaced and moving on
+  towards the goal, and the cost still only sees sigma (a detour round a region costs no
   length). ``ordered=False`` is the paper's literal algorithm.
 * Kinematic constraint (``max_spacing`` > 0): a sampled path whose waypoints lie more than
   ``max_spacing`` apart (along the path, after resampling; each segment, without) is infeasible
@@ -272,6 +274,35 @@ def spacing(paths: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(np.asarray(paths, float), axis=-2), axis=-1).max(-1)
 
 
+def _direction(start, goal) -> np.ndarray:
+    d = np.asarray(goal, float) - np.asarray(start, float)
+    return d / max(float(np.hypot(*d)), 1e-12)
+
+
+def moves_on(paths: np.ndarray, start, goal) -> np.ndarray:
+    """[...] whether every waypoint of paths [..., T, 2] projects on the line from ``start`` to
+    ``goal`` no behind the one before it (no loop, no turning back)."""
+    proj = np.asarray(paths, float) @ _direction(start, goal)            # [..., T]
+    return np.all(np.diff(proj, axis=-1) >= -1e-9, axis=-1)
+
+
+def order_path(paths: np.ndarray, start, goal) -> np.ndarray:
+    """Paths [..., T, 2] with their interior waypoints moved into the band between the lines
+    through ``start`` and ``goal`` perpendicular to the start-goal line (along that line) and
+    sorted by their projection on it, then resampled at equal arc length
+    (:func:`resample_path`): in order, evenly spaced, never turning back (:func:`moves_on`)."""
+    p = np.array(paths, dtype=float)
+    a = np.asarray(start, float)
+    d = _direction(start, goal)
+    length = float((np.asarray(goal, float) - a) @ d)
+    proj = (p[..., 1:-1, :] - a) @ d                                     # [..., T-2]
+    clipped = np.clip(proj, 0.0, length)
+    p[..., 1:-1, :] += (clipped - proj)[..., None] * d
+    idx = np.argsort(clipped, axis=-1, kind="stable")
+    p[..., 1:-1, :] = np.take_along_axis(p[..., 1:-1, :], idx[..., None], axis=-2)
+    return resample_path(p)
+
+
 def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
                   config: Optional[PathOptimizerConfig] = None,
                   rng: Optional[np.random.Generator] = None) -> PathResult:
@@ -311,7 +342,10 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
                          f"more than {T - 1} segments of max_spacing {c.max_spacing} m")
 
     def constrained(paths):
-        return resample_path(paths) if c.ordered else paths
+        return order_path(paths, ends[0], ends[1]) if c.ordered else paths
+
+    def feasible(paths):
+        return spacing(paths) <= limit
 
     cost = float(path_costs(wp, sigma, c))
     history = [cost]
@@ -323,23 +357,23 @@ def optimise_path(start_xy, goal_xy, sigma: Union[Heatmap, CostFn],
         noisy[:, 1:-1] += rng.standard_normal((N, T - 2, 2)) * c.noise_std
         np.clip(noisy[:, 1:-1], lo, hi, out=noisy[:, 1:-1])
         noisy = constrained(noisy)
-        feasible = spacing(noisy) <= limit                               # [N]
+        ok = feasible(noisy)                                             # [N]
         delta = noisy[:, 1:-1] - wp[1:-1]                                # effective [N, T-2, 2]
         if c.weighting == "path":
-            costs = np.where(feasible, path_costs(noisy, sigma, c), np.inf)
+            costs = np.where(ok, path_costs(noisy, sigma, c), np.inf)
             w = weights(costs, c)
             step = np.einsum("n,nik->ik", w, delta)
         else:
             terms = path_costs(noisy, sigma, c, per_waypoint=True)       # [N, T]
             to_go = np.cumsum(terms[:, ::-1], 1)[:, ::-1]                # cost from i to goal
-            to_go = np.where(feasible[:, None], to_go, np.inf)
+            to_go = np.where(ok[:, None], to_go, np.inf)
             w = weights(to_go[:, 1:-1], c)                              # [N, T-2]
             step = np.einsum("ni,nik->ik", w, delta)
         for _halving in range(8):
             moved = wp.copy()
             moved[1:-1] = np.clip(wp[1:-1] + step, lo, hi)
             moved = constrained(moved)
-            if spacing(moved) <= limit:
+            if bool(feasible(moved)):
                 wp = moved
                 break
             step = step / 2.0

@@ -11,7 +11,7 @@
 #                        [--verbose]  (pybullet's own output on the terminal too)
 # Defaults: --out results/demo, --data data/demo (bags there are reused), --pushes 160,
 #   --workers 2, --epochs 3000 (the paper's), --budget 30, --seed 0, --world baxter,
-#   --treatments box2d emdn gp, --aversion-pushes 300 (0: no step 5), --aversion-budget 40.
+#   --treatments box2d emdn gp, --aversion-pushes 300 (0: no step 5), --aversion-budget 60.
 # e.g. scripts/demo.sh                      (the whole main job, about 6 to 7 minutes)
 #      scripts/demo.sh --pushes 40 --epochs 300 --treatments emdn --aversion-pushes 0
 set -euo pipefail

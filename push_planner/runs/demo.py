@@ -9,11 +9,13 @@
    position; Pose 2: the goal turned 90 degrees anticlockwise).
 4. Writes the paper's Table I for this run (Markdown and CSV), one push-sequence figure per run,
    and a short strip of frames of the Baxter pushing rendered by pybullet's headless renderer.
-5. Uncertainty-averse pushing in the planar world: random pushes through the box centre
-   (reused like the bags of step 1), an E-MDN on them, and three runs from one start to a goal
-   across the unpredictable zone: gamma = 0, Algorithm 1 with gamma > 0, and Algorithm 2's
-   waypoints followed with gamma = 0 (push_planner.runs.aversion). Writes the paths over the heat
-   map with the zone (aversion.png) and says in one line what aversion changed.
+5. Uncertainty-averse pushing in the planar world: random general pushes (any face, contact,
+   angle and length; reused like the bags of step 1), the hybrid model on them (the analytic
+   push model plus an E-MDN on its residuals), and three runs from one start to a goal (position
+   and yaw) across the unpredictable zone, planning general pushes: gamma = 0, Algorithm 1 with
+   gamma > 0, and Algorithm 2's waypoints followed with gamma = 0 (push_planner.runs.aversion).
+   Writes the paths over the heat map with the zone (aversion.png), every push of every run
+   (aversion.json), and says in one line what aversion bought in success, boxes lost and pushes.
 
 Every step says what it does; a failing step stops the graph, names the step and its log, and
 exits non-zero.
@@ -323,20 +325,21 @@ def aversion_run(args, out: Path) -> dict:
     from push_models.io import load_model
     from push_planner.runs import aversion, planar_runs
     from push_planner.runs.figures import paths_over_heatmap
-    data_dir = Path(args.data).with_name(Path(args.data).name + "_aversion")
+    data_dir = Path(args.data).with_name(Path(args.data).name + "_aversion_general")
     say(f"step 5/5: uncertainty-averse pushing in the planar world ({args.aversion_pushes} "
-        "pushes through the box centre, an E-MDN, three planners)")
+        "general pushes, the hybrid model, three planners)")
     planar_runs.collect(data_dir, args.aversion_pushes, args.workers, args.seed,
                         out / "logs" / "collect_aversion.log", run_logged,
-                        lambda m: say("          " + m))
+                        lambda m: say("          " + m), through_centre=False)
     data, _ = read_transitions([data_dir])
-    path = out / "models" / "emdn_planar.pt"
+    provenance.current().add_data([data_dir])
+    path = out / "models" / "hybrid_planar.pt"
     t0 = time.monotonic()
-    planar_runs.train_emdn(data, path, args.epochs, args.seed)
-    say(f"          E-MDN (M=10, 3x20) trained on {len(data)} planar pushes in "
-        f"{time.monotonic() - t0:.0f} s -> {path}")
+    planar_runs.train_model_file("hybrid", data, path, args.epochs, args.seed)
+    say(f"          hybrid (analytic + E-MDN M=10, 3x20) trained on {len(data)} planar pushes "
+        f"in {time.monotonic() - t0:.0f} s -> {path}")
     model = load_model(path)
-    heat = planar_runs.heatmap(model, 30, 32, args.seed)
+    heat = planar_runs.heatmap(model, 30, 32, args.seed, through_centre=False)
     start, goal = aversion.DEMO_START, aversion.DEMO_GOAL
     common = {"push_budget": args.aversion_budget, "seed": args.seed,
               "position_tolerance": aversion.POSITION_TOLERANCE,
@@ -347,7 +350,7 @@ def aversion_run(args, out: Path) -> dict:
                                     planner.params_file, common, [(start, goal)], args.seed,
                                     optimiser=planner.path_optimiser,
                                     label=f"          {planner.label}:",
-                                    say=print)[0]
+                                    say=print, through_centre=False)[0]
         waypoints = rec.get("waypoints", waypoints)
         runs[planner.key] = rec
     labels = {p.key: p.label for p in aversion.PLANNERS[:3]}
@@ -356,15 +359,30 @@ def aversion_run(args, out: Path) -> dict:
                        start=start, goal=goal, surface=surface_regions(aversion.WORLD),
                        title="Uncertainty-averse pushing across the unpredictable zone")
     provenance.write_json(out / "aversion.json", runs, provenance.current().record())
-    g0, av = runs["gamma0"], runs["averse"]
-    say("          aversion changed: mean sigma-hat along the path "
-        f"{g0['mean_uncertainty'] * 1e3:.1f} -> {av['mean_uncertainty'] * 1e3:.1f} mm "
-        f"(Algorithm 2: {runs['alg2']['mean_uncertainty'] * 1e3:.1f}), pushes in the zone "
-        f"{g0['pushes_in_zone']} -> {av['pushes_in_zone']} ({runs['alg2']['pushes_in_zone']}), "
-        f"pushes {g0['pushes']} -> {av['pushes']} ({runs['alg2']['pushes']}), reached "
-        f"{'yes' if g0['success'] else 'no'} -> {'yes' if av['success'] else 'no'} "
-        f"({'yes' if runs['alg2']['success'] else 'no'})")
+    say("          " + aversion_line(runs))
     return runs
+
+
+def aversion_line(runs: dict) -> str:
+    """Step 5's one line: what aversion bought, in outcomes the world measured (success within
+    2 cm and 0.2 rad, boxes lost, pushes to success or the pushes used, pushes in the zone), for
+    gamma = 0 -> Algorithm 1 averse (Algorithm 2)."""
+    g0, av, a2 = runs["gamma0"], runs["averse"], runs["alg2"]
+
+    def yes(r):
+        return "yes" if r["success"] else "no"
+
+    def pushes(r):
+        return r["pushes_to_success"] if r["success"] else r["pushes"]
+
+    def lost(r):
+        return "lost" if r.get("lost") else "kept"
+    return (f"aversion bought: reached {yes(g0)} -> {yes(av)} (Algorithm 2: {yes(a2)}), box "
+            f"{lost(g0)} -> {lost(av)} ({lost(a2)}), pushes {pushes(g0)} -> {pushes(av)} "
+            f"({pushes(a2)}), pushes in the zone {g0['pushes_in_zone']} -> "
+            f"{av['pushes_in_zone']} ({a2['pushes_in_zone']}); final error "
+            f"{1e3 * g0['final_error']:.0f} -> {1e3 * av['final_error']:.0f} mm "
+            f"({1e3 * a2['final_error']:.0f})")
 
 
 def main(argv=None) -> int:
@@ -385,7 +403,8 @@ def main(argv=None) -> int:
     p.add_argument("--aversion-pushes", type=int, default=300,
                    help="step 5: planar pushes to collect (into <data>_aversion, reused); 0 "
                         "leaves the step out")
-    p.add_argument("--aversion-budget", type=int, default=40, help="step 5: push budget per run")
+    p.add_argument("--aversion-budget", type=int, default=60,
+                   help="step 5: push budget per run (general pushes of 1-7 cm, position and yaw)")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -276,15 +276,23 @@ def _exp3_model(args, folder: Path):
 
 
 def _study_model(args, folder: Path):
-    """The study's model: an E-MDN (M = 10, 3 x 20, K = 1) on all the planar data."""
+    """The study's model: the hybrid (analytic + E-MDN M = 10, 3 x 20, K = 1) on the planar
+    world's general pushes (collected once, then reused), and its heat map of general pushes."""
+    from push_models.dataset import read_transitions
     from push_models.io import load_model
-    path = folder / "models" / "emdn_all_3x20.pt"
-    _, data = read_data(args, folder)
+    data_dir = planar_runs.collect(Path(args.data) / "planar_even_general", args.pushes,
+                                   args.workers, args.seed, folder / "logs" / "collect.log",
+                                   run_logged, say, through_centre=False)
+    data, _ = read_transitions([data_dir])
+    provenance.current().add_data([data_dir])
+    path = folder / "models" / "hybrid_all_3x20.pt"
     if not path.exists():
-        say(f"study: training the E-MDN (M = 10, 3 x 20) on {len(data)} pushes")
-        train_on("emdn", data, args, path)
+        say(f"study: training the hybrid (analytic + E-MDN M = 10, 3 x 20) on {len(data)} "
+            "general pushes")
+        train_on("hybrid", data, args, path)
     model = load_model(path)
-    return path, model, heatmap(model, args)
+    return path, model, planar_runs.heatmap(model, args.resolution, args.actions, args.seed,
+                                            through_centre=False)
 
 
 def _drop_rollouts(runs: dict) -> dict:
@@ -446,7 +454,7 @@ def study(args, shared=None) -> dict:
         runs[planner.key] = planar_runs.run_pairs(
             folder / "logs" / planner.key, model_path, model, heat, planner.params_file, common,
             pairs, args.seed, optimiser=planner.path_optimiser, label=f"study {planner.key}",
-            say=say)
+            say=say, through_centre=False)
     order = [p.key for p in aversion.PLANNERS if p.key in runs]
     runs, labels = {k: runs[k] for k in order}, {k: labels[k] for k in order}
     summaries = {k: aversion.summarise(v) for k, v in runs.items()}
@@ -455,9 +463,10 @@ def study(args, shared=None) -> dict:
             [r["mean_uncertainty"] for r in v]))
     setup = (f"Planar world; {len(pairs)} start/goal pairs (push_planner.runs.aversion."
              f"crossing_pairs, seed {args.seed}) whose straight line crosses the unpredictable "
-             f"zone {ZONES[0]}; push budget {args.study_budget}; model: E-MDN (M = 10, 3 x 20, "
-             f"{args.epochs} epochs) on {model_path.name}; every planner pushes through the box "
-             "centre (contact_mode centre) as the data were collected. " + _zone_line(heat)
+             f"zone {ZONES[0]}; push budget {args.study_budget}; model: the hybrid (analytic + "
+             f"E-MDN M = 10, 3 x 20, {args.epochs} epochs) on {model_path.name}; every planner "
+             "plans general pushes (contact_mode free) as the data were collected. "
+             + _zone_line(heat)
              + " Parameter files "
              + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS
                          if p.key in runs) + ".")
@@ -489,7 +498,8 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
     p.add_argument("--budget", type=int, default=200,
                    help="exp3/exp4 push budget (past the paper's gamma switch at 150)")
-    p.add_argument("--study-budget", type=int, default=40, help="the study's push budget")
+    p.add_argument("--study-budget", type=int, default=60,
+                   help="the study's push budget (general pushes, position and yaw)")
     p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs")
     p.add_argument("--planners", nargs="+", default=[q.key for q in aversion.PLANNERS],
                    choices=[q.key for q in aversion.PLANNERS], help="the study's planners")

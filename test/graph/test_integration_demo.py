@@ -64,9 +64,18 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert set(runs) == {"gamma0", "averse", "alg2"}
     for r in runs.values():
         assert 1 <= r["pushes"] <= 3 and len(r["poses"]) == r["pushes"] + 1, r
+        # every push recorded: its status, the poses, the action and the planner's sigma-hat
+        assert len(r["push_records"]) == r["attempts"] and r["lost"] is False, r
+        executed = [p for p in r["push_records"] if p["executed"]]
+        assert [p["pose_after"] for p in executed] == r["poses"][1:], r
+        assert all(p["predicted_uncertainty"] > 0 for p in r["push_records"]), r
+        assert r["parameters"]["file"].startswith("planar_")
     assert len(runs["alg2"]["waypoints"]) >= 3
     assert (out / "aversion.png").stat().st_size > 0
-    assert "aversion changed: mean sigma-hat along the path" in demo.log()
+    assert re.search(r"aversion bought: reached (yes|no) -> (yes|no) \(Algorithm 2: (yes|no)\), "
+                     r"box kept -> kept \(kept\), pushes \d+ -> \d+ \(\d+\)", demo.log()), \
+        demo.log()[-3000:]
+    assert "general pushes, the hybrid model" in demo.log()
     # the wall time of every step, printed and written
     timings = json.loads((out / "timings.json").read_text())["seconds"]
     assert {"collection", "training", "Table I runs", "total"} <= set(timings)

@@ -123,6 +123,31 @@ def test_failed_push_is_not_repeated(launch, graph):
     assert planner.alive()
 
 
+def test_a_lost_box_ends_the_goal_and_the_next_goal_is_pursued(launch, graph):
+    """A hole between the start and the goal (the model knows nothing of it): the push that
+    drops the box ends the goal as failed, naming the loss; nothing more is sent for it; after
+    a reset the next goal is reached."""
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0), hole=(0.73, 0.80, -0.25, -0.15))
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch, push_budget=20)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    goal_pub.publish(goal_msg(graph.node, 0.90, -0.20, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_FAILED), 60.0), planner.log()
+    final = status.last
+    assert final.message.startswith(f"the box was lost on push {len(world.commands)}:"), \
+        final.message
+    assert "fell into the hole" in final.message and "given up" in final.message
+    sent = len(world.commands)
+    assert not status.wait_for(lambda msgs: len(world.commands) > sent, 1.0)
+    with world.lock:
+        world.hole, world.state = None, np.array([0.70, -0.20, 0.0])
+    goal_pub.publish(goal_msg(graph.node, 0.80, -0.10, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED), 90.0), planner.log()
+    assert planner.alive()
+
+
 def test_plan_script_sends_goal_and_exits_with_final_status(launch, graph):
     from ros_helpers import ROOT, wait_until
     AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))

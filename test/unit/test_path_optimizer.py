@@ -316,9 +316,8 @@ def test_ordered_path_goes_round_a_blob_of_a_model_evenly_spaced():
     seg = _ordered_and_inside(wp, lo, hi)
     assert seg.max() < 1.5 * seg.min(), seg                            # evenly spaced
     np.testing.assert_allclose(wp[[0, -1]], [START, GOAL])
-    # consecutive waypoints move on towards the goal more than they turn back
-    along = np.diff(wp[:, 0])
-    assert (along > 0).mean() >= 0.8, along
+    # every waypoint moves on towards the goal (along the start-goal line, here x)
+    assert np.all(np.diff(wp[:, 0]) >= -1e-9), wp
     assert r.best_cost < 0.5 * r.initial_cost
     assert np.min(np.hypot(wp[:, 0] - 0.3, wp[:, 1])) > 0.08            # round the blob
     free = optimise_path(START, GOAL, hm, PathOptimizerConfig(

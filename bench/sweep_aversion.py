@@ -1,0 +1,151 @@
+"""The recorded sweep that chooses the averse planner's gamma and horizon in the planar world.
+
+Episodes in-process (push_sim.direct: the executor's push planning and the world's physics; the
+planner is push_planner.mppi.MPPI with the parameter file's settings and gamma schedule, as
+mppi_node runs it), general pushes planned with a model file (the hybrid of the demo or the
+study). The start/goal pairs are push_planner.runs.aversion.crossing_pairs of ``--pair-seed``
+(default 100): the study and the demo draw theirs from seeds 0-2 and the fixed demo pair, so the
+sweep's pairs are other draws of the same distribution (disjoint with probability 1; the script
+checks that no pair has both its start and its goal within 1 mm of a study pair's).
+
+Per (gamma, horizon): success (within 2 cm and 0.2 rad inside the push budget), boxes lost,
+pushes to success, final error, pushes in the zone. The table is a result file (JSON with
+provenance, and Markdown): the planner files quote it.
+
+Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
+[--pairs 10] [--json out.json] [--markdown out.md]``
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
+from bench.common import write_json
+from push_common import provenance
+
+LOG = logging.getLogger("sweep_aversion")
+STUDY_SEEDS = (0, 1, 2)
+
+
+def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
+    """One in-process episode: reset to ``start``, push towards ``goal`` until reached, lost or
+    the budget is used up. Returns the aversion measures with ``lost``."""
+    from push_planner.runs import aversion
+    from push_sim.collection import STATUS_BOX_OFF_TABLE, STATUS_SUCCESS
+    from push_sim.direct import push_once
+    world.reset_box(start)
+    mppi.reset(seed=0)
+    x = world.box_pose()
+    poses, actions, lost = [x.copy()], [], False
+    for _ in range(budget):
+        a = mppi.step(x, goal)
+        status, x = push_once(world, kin, ws, a, plan)
+        if status == STATUS_SUCCESS or status == STATUS_BOX_OFF_TABLE:
+            poses.append(x.copy())
+            actions.append(np.asarray(a, float))
+        else:
+            mppi.exclude_action(a)
+        if status == STATUS_BOX_OFF_TABLE:
+            lost = True
+            break
+        if math.hypot(*(x[:2] - goal[:2])) <= aversion.POSITION_TOLERANCE and \
+                abs(math.remainder(x[2] - goal[2], 2 * math.pi)) <= aversion.ANGLE_TOLERANCE:
+            break
+    m = aversion.run_measures(np.array(poses), np.array(actions).reshape(-1, 3), goal,
+                              budget=budget)
+    m["lost"] = lost
+    return m
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", required=True, help="model file to plan with (push_train's)")
+    p.add_argument("--params", default="planar_averse", help="config/<name>.yaml of the planner")
+    p.add_argument("--gammas", type=float, nargs="+", default=[0.0, 5.0, 20.0, 100.0])
+    p.add_argument("--horizons", type=int, nargs="+", default=[2, 8])
+    p.add_argument("--pairs", type=int, default=10)
+    p.add_argument("--pair-seed", type=int, default=100)
+    p.add_argument("--budget", type=int, default=40)
+    p.add_argument("--world-seed", type=int, default=1)
+    p.add_argument("--json", type=Path)
+    p.add_argument("--markdown", type=Path)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    from push_common.world_config import world_config
+    from push_models.base import set_torch_threads
+    from push_models.io import load_model
+    from push_planner.config import GammaSchedule, gamma_schedule, mppi_preset
+    from push_planner.mppi import MPPI
+    from push_planner.runs import aversion
+    from push_sim.direct import kinematics_for, plan_config_for
+    from push_sim.world import PushWorld
+    set_torch_threads()
+    pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
+    study = [sg for seed in STUDY_SEEDS for sg in aversion.crossing_pairs(20, seed)]
+    near = min(max(float(np.hypot(*(a[:2] - c[:2]))), float(np.hypot(*(b[:2] - d[:2]))))
+               for a, b in pairs for c, d in study)
+    if near < 0.001:
+        raise SystemExit(f"a sweep pair is a study pair (within {near:.4f} m): choose another "
+                         "--pair-seed")
+    provenance.current().add_data([args.model])
+    provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
+    model = load_model(args.model)
+    base = mppi_preset(args.params)
+    schedule = gamma_schedule(args.params)
+    rows = []
+    with PushWorld(world_config(aversion.WORLD), seed=args.world_seed) as world:
+        kin, ws = kinematics_for(world)
+        plan = plan_config_for(world)
+        try:
+            for horizon in args.horizons:
+                for gamma in args.gammas:
+                    t0 = time.monotonic()
+                    cfg = replace(base, gamma=gamma, horizon=horizon, seed=0)
+                    mppi = MPPI(model, cfg, gamma_schedule=GammaSchedule(
+                        gamma=gamma, pushes=schedule.pushes))
+                    runs = [episode(world, kin, ws, plan, mppi, np.asarray(s), np.asarray(g),
+                                    args.budget) for s, g in pairs]
+                    s = aversion.summarise(runs)
+                    row = {"gamma": gamma, "horizon": horizon, "runs": runs,
+                           "summary": s, "seconds": round(time.monotonic() - t0, 1)}
+                    rows.append(row)
+                    LOG.info("gamma %6.1f T %2d: success %d/%d, lost %d, pushes to success %s, "
+                             "final error %.1f mm, pushes in the zone per run %.1f (%.0f s)",
+                             gamma, horizon, s["successes"], s["runs"], s["lost"],
+                             "-" if s["pushes_to_success_mean"] is None else
+                             f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
+                             s["pushes_in_zone_per_run"], row["seconds"])
+        finally:
+            kin.close()
+    out = {"params": args.params, "model": provenance.relative(Path(args.model)),
+           "pairs": [[list(map(float, a)), list(map(float, b))] for a, b in pairs],
+           "pair_seed": args.pair_seed, "budget": args.budget,
+           "gamma_pushes": schedule.pushes, "rows": rows}
+    write_json(args.json, out)
+    if args.markdown:
+        md = [f"# Aversion sweep: config/{args.params}.yaml, {len(pairs)} pairs (seed "
+              f"{args.pair_seed}), budget {args.budget}, model {out['model']}", "",
+              "| gamma | T | success | lost | pushes to success | final error mm | "
+              "pushes in the zone per run |", "|---|---|---|---|---|---|---|"]
+        for r in rows:
+            s = r["summary"]
+            md.append(f"| {r['gamma']:g} | {r['horizon']} | {s['successes']}/{s['runs']} | "
+                      f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
+                                          f"{s['pushes_to_success_mean']:.1f}")
+                      + f" | {1e3 * s['final_error_mean']:.1f} | "
+                      f"{s['pushes_in_zone_per_run']:.1f} |")
+        provenance.write_markdown(args.markdown, "\n".join(md) + "\n",
+                                  provenance.current().record())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
