@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     p.add_argument("--horizons", type=int, nargs="+", default=[2, 8])
     p.add_argument("--pairs", type=int, default=10)
     p.add_argument("--pair-seed", type=int, default=100)
-    p.add_argument("--budget", type=int, default=40)
+    p.add_argument("--budget", type=int, default=60, help="push budget (step 5 and the study: 60)")
     p.add_argument("--world-seed", type=int, default=1)
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
