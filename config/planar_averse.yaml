@@ -6,8 +6,11 @@
 # (README, "What aversion buys").
 # General pushes (face, contact, angle and length planned; the hybrid model of general pushes).
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_averse.yaml
-# gamma 5: the largest gamma of the recorded sweep (bench/sweep_aversion.py,
-# docs/results/sweep/) that kept gamma = 0's success with the hybrid of general pushes.
+# gamma 5: the recorded sweep (bench/sweep_aversion.py, docs/results/sweep/aversion_sweep.md,
+# 10 pairs of seed 100, disjoint from the study's, the demo's hybrid of general pushes) kept
+# 9-10 of 10 successes at every gamma from 0 to 100 and no gamma lowered the pushes in the
+# zone (T = 8: 15.3 at gamma 0, 17.5-20.6 above it); 5, the smallest gamma > 0 tried, costs
+# the fewest extra pushes to success (T = 8: 30.0 against 28.2). No gamma buys anything here.
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
