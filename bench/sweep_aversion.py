@@ -12,8 +12,11 @@ Per (gamma, horizon): success (within 2 cm and 0.2 rad inside the push budget), 
 pushes to success, final error, pushes in the zone. The table is a result file (JSON with
 provenance, and Markdown): the planner files quote it.
 
+With ``--hazard`` the world is the planar hazard world (a hole beside the zone,
+push_common.world_config.PLANAR_HAZARD_HOLE) and the planner knows the hole (MPPIConfig.hazards).
+
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
-[--pairs 10] [--json out.json] [--markdown out.md]``
+[--pairs 10] [--hazard] [--json out.json] [--markdown out.md]``
 """
 from __future__ import annotations
 
@@ -37,7 +40,8 @@ STUDY_SEEDS = (0, 1, 2)
 
 def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
     """One in-process episode: reset to ``start``, push towards ``goal`` until reached, lost or
-    the budget is used up. Returns the aversion measures with ``lost``."""
+    the budget is used up. Returns the aversion measures with ``lost`` (and, in a world with
+    holes, the pushes near them)."""
     from push_planner.runs import aversion
     from push_sim.collection import STATUS_BOX_OFF_TABLE, STATUS_SUCCESS
     from push_sim.direct import push_once
@@ -60,7 +64,7 @@ def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
                 abs(math.remainder(x[2] - goal[2], 2 * math.pi)) <= aversion.ANGLE_TOLERANCE:
             break
     m = aversion.run_measures(np.array(poses), np.array(actions).reshape(-1, 3), goal,
-                              budget=budget)
+                              budget=budget, holes=aversion.hole_rectangles(world.config))
     m["lost"] = lost
     return m
 
@@ -75,11 +79,15 @@ def main(argv=None) -> int:
     p.add_argument("--pair-seed", type=int, default=100)
     p.add_argument("--budget", type=int, default=60, help="push budget (step 5 and the study: 60)")
     p.add_argument("--world-seed", type=int, default=1)
+    p.add_argument("--hazard", action="store_true",
+                   help="the planar hazard world: a hole beside the zone "
+                        "(push_common.world_config.PLANAR_HAZARD_HOLE), known to the planner "
+                        "(MPPIConfig.hazards)")
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    from push_common.world_config import world_config
+    from push_common.world_config import PLANAR_HAZARD_SURFACE, world_config
     from push_models.base import set_torch_threads
     from push_models.io import load_model
     from push_planner.config import GammaSchedule, gamma_schedule, mppi_preset
@@ -88,6 +96,12 @@ def main(argv=None) -> int:
     from push_sim.direct import kinematics_for, plan_config_for
     from push_sim.world import PushWorld
     set_torch_threads()
+    world_cfg = (world_config(aversion.WORLD, surface=PLANAR_HAZARD_SURFACE) if args.hazard
+                 else world_config(aversion.WORLD))
+    why = aversion.hazard_refusal(world_cfg)
+    if why:
+        raise SystemExit(f"the world does not suit the pairs: {why}")
+    holes = aversion.hole_rectangles(world_cfg)
     pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
     study = [sg for seed in STUDY_SEEDS for sg in aversion.crossing_pairs(20, seed)]
     near = min(max(float(np.hypot(*(a[:2] - c[:2]))), float(np.hypot(*(b[:2] - d[:2]))))
@@ -98,10 +112,10 @@ def main(argv=None) -> int:
     provenance.current().add_data([args.model])
     provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
     model = load_model(args.model)
-    base = mppi_preset(args.params)
+    base = replace(mppi_preset(args.params), hazards=tuple(v for h in holes for v in h))
     schedule = gamma_schedule(args.params)
     rows = []
-    with PushWorld(world_config(aversion.WORLD), seed=args.world_seed) as world:
+    with PushWorld(world_cfg, seed=args.world_seed) as world:
         kin, ws = kinematics_for(world)
         plan = plan_config_for(world)
         try:
@@ -118,30 +132,39 @@ def main(argv=None) -> int:
                            "summary": s, "seconds": round(time.monotonic() - t0, 1)}
                     rows.append(row)
                     LOG.info("gamma %6.1f T %2d: success %d/%d, lost %d, pushes to success %s, "
-                             "final error %.1f mm, pushes in the zone per run %.1f (%.0f s)",
+                             "final error %.1f mm, pushes in the zone per run %.1f%s (%.0f s)",
                              gamma, horizon, s["successes"], s["runs"], s["lost"],
                              "-" if s["pushes_to_success_mean"] is None else
                              f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
-                             s["pushes_in_zone_per_run"], row["seconds"])
+                             s["pushes_in_zone_per_run"],
+                             "" if not holes else
+                             f", near the hole {s['pushes_near_hazard_per_run']:.1f}",
+                             row["seconds"])
         finally:
             kin.close()
     out = {"params": args.params, "model": provenance.relative(Path(args.model)),
            "pairs": [[list(map(float, a)), list(map(float, b))] for a, b in pairs],
            "pair_seed": args.pair_seed, "budget": args.budget,
-           "gamma_pushes": schedule.pushes, "rows": rows}
+           "gamma_pushes": schedule.pushes, "holes": holes, "rows": rows}
     write_json(args.json, out)
     if args.markdown:
+        world_text = ("" if not holes else ", the hazard world (holes "
+                      + ", ".join(f"x {h[0]:g}..{h[1]:g}, y {h[2]:g}..{h[3]:g}" for h in holes)
+                      + f" m; pushes near a hole: box centre within "
+                        f"{aversion.HAZARD_RADIUS * 100:.0f} cm of it)")
         md = [f"# Aversion sweep: config/{args.params}.yaml, {len(pairs)} pairs (seed "
-              f"{args.pair_seed}), budget {args.budget}, model {out['model']}", "",
+              f"{args.pair_seed}), budget {args.budget}, model {out['model']}{world_text}", "",
               "| gamma | T | success | lost | pushes to success | final error mm | "
-              "pushes in the zone per run |", "|---|---|---|---|---|---|---|"]
+              "pushes in the zone per run |" + (" pushes near a hole per run |" if holes else ""),
+              "|---|---|---|---|---|---|---|" + ("---|" if holes else "")]
         for r in rows:
             s = r["summary"]
             md.append(f"| {r['gamma']:g} | {r['horizon']} | {s['successes']}/{s['runs']} | "
                       f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
                                           f"{s['pushes_to_success_mean']:.1f}")
                       + f" | {1e3 * s['final_error_mean']:.1f} | "
-                      f"{s['pushes_in_zone_per_run']:.1f} |")
+                      f"{s['pushes_in_zone_per_run']:.1f} |"
+                      + (f" {s['pushes_near_hazard_per_run']:.1f} |" if holes else ""))
         provenance.write_markdown(args.markdown, "\n".join(md) + "\n",
                                   provenance.current().record())
     return 0

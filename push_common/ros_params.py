@@ -42,6 +42,8 @@ def from_ros(name: str, value, meta: Meta):
     if meta.none_as is not None and not isinstance(value, (list, tuple)) \
             and type(value) is type(meta.none_as) and value == meta.none_as:
         return None
+    if meta.kind == "floats" and meta.length is None and value is None:
+        return ()   # a list of any length set to [] arrives unset
     if meta.kind in ("floats", "strs") and value is not None \
             and not isinstance(value, (str, bytes)):
         value = list(value)
@@ -77,8 +79,12 @@ def declare(node, config, prefix: str = "", skip: Iterable[str] = ()):
     for f, meta in settings_of(instance):
         if f.name in skipped:
             continue
-        node.declare_parameter(prefix + f.name, to_ros(getattr(instance, f.name), meta),
-                               descriptor(meta))
+        value, desc = to_ros(getattr(instance, f.name), meta), descriptor(meta)
+        if meta.kind == "floats" and meta.length is None:
+            # A list of any length: [] has no ROS type, so it is declared unset and dynamic.
+            desc.dynamic_typing = True
+            value = value or None
+        node.declare_parameter(prefix + f.name, value, desc)
     return read(node, type(instance), prefix=prefix, base=instance, skip=skipped)
 
 

@@ -74,10 +74,11 @@ def _kind_of(default) -> str:
 def setting(default, doc: str, *, lo: Optional[float] = None, hi: Optional[float] = None,
             lo_open: bool = False, choices: Optional[Sequence] = None,
             length: Optional[int] = None, none_as: Any = None, kind: Optional[str] = None,
-            read_only: bool = False):
+            read_only: bool = False, any_length: bool = False):
     """A dataclass field with its description and range in the metadata (see module docstring).
 
-    Tuple defaults are frozen to tuples; ``length`` defaults to the default's length.
+    Tuple defaults are frozen to tuples; ``length`` defaults to the default's length, unless
+    ``any_length`` (a list of any length, ``[]`` included: ROS declares it dynamically typed).
     """
     if default is None:
         if none_as is None or kind is None:
@@ -87,7 +88,10 @@ def setting(default, doc: str, *, lo: Optional[float] = None, hi: Optional[float
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if kind == "floats":
         default = None if default is None else tuple(float(v) for v in default)
-        length = len(default) if length is None and default is not None else length
+        if any_length:
+            length = None
+        elif length is None and default is not None:
+            length = len(default)
     if kind == "strs":
         default = tuple(str(v) for v in default)
     meta = Meta(doc=doc, kind=kind, lo=lo, hi=hi, lo_open=lo_open,

@@ -25,7 +25,9 @@ The planar world (``world_config("planar")``, Experiments 1, 3 and 4 as in the p
 simulation): no Baxter; a free pusher on a Cartesian gantry (joints pusher_x, pusher_y,
 pusher_z: the tip's world position) over a 1.2 x 1.0 m table centred at the origin, top at
 z = 0; the unpredictable zone x, y -0.16 .. 0.16 (32 x 32 cm) in the middle, which the straight
-line from (-0.35, 0) to (0.35, 0) crosses; a friction patch (0.9) over y 0.28 .. 0.44.
+line from (-0.35, 0) to (0.35, 0) crosses; a friction patch (0.9) over y 0.28 .. 0.44. The planar
+hazard world (``surface=PLANAR_HAZARD_SURFACE``) adds a hole in the table top in the zone's
+lower half (PLANAR_HAZARD_HOLE): a box whose centre comes over it is lost.
 
 Box workspace: the region of box centres from which the right arm, starting from its home pose,
 reaches the four face-centre pushes (push length 0.05 m) at every box yaw tried (0, 45, 90,
@@ -38,7 +40,7 @@ Cartesian workspace (x >= 0.40).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 from push_common.settings import check_settings, setting
@@ -176,6 +178,16 @@ class FrictionPatch:
 
 
 @dataclass(frozen=True)
+class Hole:
+    """A hole in the table top (a bin sunk into it, say): the table has no top over ``region``,
+    so a box whose centre comes over it tips in and falls to the floor, and is lost
+    (PushResult.STATUS_BOX_OFF_TABLE). A hazard: the planner may know where it is
+    (MPPIConfig.hazards), but not where a push that goes wrong sends the box."""
+
+    region: Rectangle
+
+
+@dataclass(frozen=True)
 class SurfaceConfig:
     """Friction of the table top, tile by tile (push_sim.surface.TableSurface).
 
@@ -188,8 +200,11 @@ class SurfaceConfig:
     pads (WorldConfig.pad_grid), and each pad takes the friction of the tile under its centre at
     every physics step, so the friction under each part of the box changes during a push.
 
+    ``holes`` (Hole) cut the table top away; the simulator builds the top from slabs around them.
+
     ``zones`` (UnpredictableZone) must not overlap one another or a patch; ``patches``
-    (FrictionPatch) must not overlap one another.
+    (FrictionPatch) must not overlap one another; ``holes`` (Hole) must not overlap one another
+    and may lie in a zone or a patch.
     """
 
     tile_size: float = setting(0.04, "Edge of a friction tile of the table top (m); tiles are "
@@ -201,12 +216,14 @@ class SurfaceConfig:
                                   "seed).", lo=0, hi=2**31 - 1)
     zones: tuple = ()
     patches: tuple = ()
+    holes: tuple = ()
 
     def __post_init__(self):
         check_config(self)
         _check_interval("SurfaceConfig.tile_friction", self.tile_friction, strict=False)
         for kind, items, cls in (("zones", self.zones, UnpredictableZone),
-                                 ("patches", self.patches, FrictionPatch)):
+                                 ("patches", self.patches, FrictionPatch),
+                                 ("holes", self.holes, Hole)):
             if not all(isinstance(z, cls) for z in items):
                 raise TypeError(f"SurfaceConfig.{kind} must hold {cls.__name__} objects, got "
                                 f"{[type(z).__name__ for z in items]}")
@@ -217,13 +234,44 @@ class SurfaceConfig:
                 if ra.overlaps(rb):
                     raise ValueError(f"{ka} {na} {ra} overlaps {kb} {nb} {rb}: zones and patches "
                                      f"must not overlap")
+        # A hole may lie in a zone or a patch (the table around it keeps their friction).
+        for i, a in enumerate(self.holes):
+            for j, b in enumerate(self.holes[i + 1:], i + 1):
+                if a.region.overlaps(b.region):
+                    raise ValueError(f"hole {i} {a.region} overlaps hole {j} {b.region}: holes "
+                                     f"must not overlap")
 
     def check_on_table(self, table: Rectangle) -> None:
-        """ValueError if a zone or patch does not lie entirely on ``table``."""
-        for kind, items in (("zone", self.zones), ("patch", self.patches)):
+        """ValueError if a zone, patch or hole does not lie entirely on ``table``."""
+        for kind, items in (("zone", self.zones), ("patch", self.patches), ("hole", self.holes)):
             for k, item in enumerate(items):
                 if not table.contains_rectangle(item.region):
                     raise ValueError(f"{kind} {k} {item.region} is not on the table {table}")
+
+
+def table_slabs(table: Rectangle, holes) -> list:
+    """Rectangles that tile ``table`` less the rectangles ``holes`` (on the table, not
+    overlapping): the grid of every hole's edges, cells outside the holes, merged along x in
+    each row of the grid. ``[table]`` without holes."""
+    holes = [h for h in holes]
+    if not holes:
+        return [table]
+    xs = sorted({*table.x, *(v for h in holes for v in h.x)})
+    ys = sorted({*table.y, *(v for h in holes for v in h.y)})
+    slabs = []
+    for y0, y1 in zip(ys, ys[1:]):
+        run = None
+        for x0, x1 in zip(xs, xs[1:]):
+            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+            if any(h.contains(cx, cy) for h in holes):
+                if run is not None:
+                    slabs.append(Rectangle(run, (y0, y1)))
+                run = None
+            else:
+                run = (run[0], x1) if run is not None else (x0, x1)
+        if run is not None:
+            slabs.append(Rectangle(run, (y0, y1)))
+    return slabs
 
 
 WORLD_NAMES = ("baxter", "planar")
@@ -234,6 +282,13 @@ BAXTER_SURFACE = SurfaceConfig(
 PLANAR_SURFACE = SurfaceConfig(
     zones=(UnpredictableZone(Rectangle((-0.16, 0.16), (-0.16, 0.16))),),
     patches=(FrictionPatch(Rectangle((-0.40, 0.40), (0.28, 0.44)), 0.9),))
+#: The planar hazard world's hole (``world_config("planar", surface=PLANAR_HAZARD_SURFACE)``):
+#: a bin 16 x 7 cm in the lower half of the unpredictable zone, its upper edge 7 cm below the
+#: zone's middle line: the straight lines of the crossing pairs (y within 6.4 cm of the middle)
+#: pass 0.6-13 cm above it, inside the zone, where a push that goes astray can take the box
+#: in; the way round above the zone keeps 25 cm from it.
+PLANAR_HAZARD_HOLE = Rectangle((-0.08, 0.08), (-0.14, -0.07))
+PLANAR_HAZARD_SURFACE = replace(PLANAR_SURFACE, holes=(Hole(PLANAR_HAZARD_HOLE),))
 
 
 # Joint positions (rad) the arms start in (found with push_sim.kinematics, yaw -90 deg): the right

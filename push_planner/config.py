@@ -92,6 +92,15 @@ class MPPIConfig:
                                 choices=CONTACT_MODES)
     box_half_extents: tuple = setting((0.08, 0.05), "(a, b) of the box, m, for contact_mode "
                                       "'centre'.", lo=0.0, lo_open=True)
+    hazards: tuple = setting((), "Where the box is lost (holes in the table, a bin), 4 numbers "
+                             "per rectangle [x_min, x_max, y_min, y_max, ...] (m, world): "
+                             "every predicted box centre inside one (grown by hazard_margin) "
+                             "costs hazard_cost; [] for none (not in the paper).",
+                             kind="floats", any_length=True)
+    hazard_cost: float = setting(10.0, "Cost of one predicted state in a hazard (Q's units: "
+                                 "Q = 1.5 makes a 1 m error cost 1.5).", lo=0.0)
+    hazard_margin: float = setting(0.0, "Hazards grow by this on every side for the planner "
+                                   "(m).", lo=0.0, hi=0.5)
 
     def __post_init__(self):
         self.validate()
@@ -103,6 +112,14 @@ class MPPIConfig:
         if not lo <= hi:
             raise ValueError(f"push_length_range must be [shortest, longest], got "
                              f"{self.push_length_range}")
+        if len(self.hazards) % 4:
+            raise ValueError(f"hazards needs 4 numbers per rectangle [x_min, x_max, y_min, "
+                             f"y_max], got {len(self.hazards)}: {self.hazards}")
+        for k in range(0, len(self.hazards), 4):
+            x0, x1, y0, y1 = self.hazards[k:k + 4]
+            if not (x0 < x1 and y0 < y1):
+                raise ValueError(f"hazard {k // 4} must have x_min < x_max and y_min < y_max, "
+                                 f"got {self.hazards[k:k + 4]}")
         s, alpha, length = self.u_init
         if not all(math.isfinite(v) for v in self.u_init):
             raise ValueError(f"u_init must be three finite numbers (s, alpha, L), got "

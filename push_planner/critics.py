@@ -6,7 +6,8 @@ sums the scores of its critics into the cost ``S`` that Eq. pi_weight weights
 (push_planner.path_integral):
 
 * MPPI, Eq. cost_to_go with the running cost of Eq. mppi_cost and the final cost of Eq.
-  mppi_final_cost: ``S = GoalCost + UncertaintyCost(gamma) + ActionCost``.
+  mppi_final_cost: ``S = GoalCost + UncertaintyCost(gamma) + ActionCost`` (+ ``HazardCost``
+  where the table has holes: not in the paper).
 * Algorithm 2, Eq. sigma_cost plus an optional smoothness term:
   ``S = UncertaintyCost(alpha or alpha / P) + SmoothnessCost``.
 
@@ -133,6 +134,33 @@ class UncertaintyCost(Critic):
         total = r.sigma.sum(0)
         total *= self.weight
         return total
+
+
+class HazardCost(Critic):
+    """``weight`` at every step whose state's (x, y) lies in one of ``rectangles`` (not in the
+    paper): where the box would be lost (a hole in the table), which the planner knows as it
+    knows the goal. MPPI's states only; reads ``r.states`` [T, ..., 3] (torch).
+
+    Args:
+        rectangles: [(x_min, x_max, y_min, y_max), ...] (m), already grown by any margin.
+        weight: the cost of one state inside.
+    """
+
+    def __init__(self, rectangles: Sequence[Sequence[float]], weight: float,
+                 dtype: torch.dtype = torch.float64, device: Optional[torch.device] = None):
+        self.bounds = torch.tensor([tuple(r) for r in rectangles], dtype=dtype,
+                                   device=device).reshape(-1, 4)
+        self.weight = float(weight)
+
+    def inside(self, states) -> torch.Tensor:
+        """[T, ...] bool: the state lies in a hazard."""
+        x, y = states[..., 0:1], states[..., 1:2]
+        b = self.bounds
+        hit = (x >= b[:, 0]) & (x <= b[:, 1]) & (y >= b[:, 2]) & (y <= b[:, 3])
+        return hit.any(-1)
+
+    def terms(self, r: Rollouts) -> torch.Tensor:
+        return self.inside(r.states).to(r.states.dtype) * self.weight
 
 
 class SmoothnessCost(Critic):

@@ -111,7 +111,15 @@ import torch
 from push_models.base import ForwardModel, resolve_device
 from push_models.features import push_contact_t
 from push_planner.config import GammaSchedule, MPPIConfig
-from push_planner.critics import ActionCost, Critic, GoalCost, Rollouts, UncertaintyCost, total_cost
+from push_planner.critics import (
+    ActionCost,
+    Critic,
+    GoalCost,
+    HazardCost,
+    Rollouts,
+    UncertaintyCost,
+    total_cost,
+)
 from push_planner.path_integral import path_integral_weights
 
 logger = logging.getLogger(__name__)
@@ -258,6 +266,11 @@ class MPPI:
             self._goal_cost = GoalCost(config.q_diag, dt, dev)
             self._action_cost = (ActionCost(config.r_diag, dt, dev)
                                  if any(v != 0.0 for v in config.r_diag) else None)
+            m, h = config.hazard_margin, config.hazards
+            self._hazard_cost = (HazardCost([(h[k] - m, h[k + 1] + m, h[k + 2] - m, h[k + 3] + m)
+                                             for k in range(0, len(h), 4)],
+                                            config.hazard_cost, dt, dev)
+                                 if h and config.hazard_cost > 0.0 else None)
             self._scales = [float(e) * config.noise_scale for e in config.eta_schedule()]
             self._unit = torch.tensor(config.action_scale, dtype=dt, device=dev)   # [3]
             self._lo = torch.tensor([-math.inf, -config.max_push_angle,
@@ -280,12 +293,15 @@ class MPPI:
 
     def critics(self, gamma: float) -> list[Critic]:
         """The cost terms whose sum is S (Eq. cost_to_go) when the uncertainty weight is
-        ``gamma``: goal, uncertainty (if gamma != 0) and action (if R != 0)."""
+        ``gamma``: goal, uncertainty (if gamma != 0), action (if R != 0) and hazards (if
+        there are any)."""
         out: list[Critic] = [self._goal_cost]
         if gamma != 0.0:
             out.append(UncertaintyCost(gamma))
         if self._action_cost is not None:
             out.append(self._action_cost)
+        if self._hazard_cost is not None:
+            out.append(self._hazard_cost)
         return out
 
     # -- state --------------------------------------------------------------------------------

@@ -65,6 +65,7 @@ from push_common.runtime import run_node
 from push_common.settings import Meta, setting
 from push_common.world_config import (
     FrictionPatch,
+    Hole,
     Rectangle,
     SurfaceConfig,
     UnpredictableZone,
@@ -140,17 +141,21 @@ class SimSettings:
 
 # What may change while the node runs; every other parameter is read once, at start-up.
 RUN_TIME = ("real_time_factor", "idle_real_time_factor", "pose_rate", "clock_rate")
-# The table's zones and patches as flat lists (4 and 5 numbers per item).
+# The table's zones, patches and holes as flat lists (4, 5 and 4 numbers per item).
 ZONES = Meta(doc="Unpredictable zones, 4 numbers each [x_min, x_max, y_min, y_max, ...] (m, "
                  "world, on the table, not overlapping): their tiles' friction is redrawn for "
                  "every push; [] for none.", kind="floats")
 PATCHES = Meta(doc="Deterministic friction patches, 5 numbers each [x_min, x_max, y_min, y_max, "
                    "friction, ...] (m, world; friction > 0); [] for none.", kind="floats")
+HOLES = Meta(doc="Holes in the table top, 4 numbers each [x_min, x_max, y_min, y_max, ...] (m, "
+                 "world, on the table, overlapping no zone, patch or other hole): a box whose "
+                 "centre comes over one falls in and is lost; [] for none.", kind="floats")
 
 
-def _flat_surface(surface: SurfaceConfig) -> tuple[list, list]:
+def _flat_surface(surface: SurfaceConfig) -> tuple[list, list, list]:
     return ([v for z in surface.zones for v in (*z.region.x, *z.region.y)],
-            [v for p in surface.patches for v in (*p.region.x, *p.region.y, p.friction)])
+            [v for p in surface.patches for v in (*p.region.x, *p.region.y, p.friction)],
+            [v for h in surface.holes for v in (*h.region.x, *h.region.y)])
 
 
 class SimNode(Node):
@@ -216,19 +221,23 @@ class SimNode(Node):
 
     def _declare_surface(self, surface: SurfaceConfig) -> SurfaceConfig:
         """The table's friction layout (SurfaceConfig) from its parameters: its settings, the
-        zones and patches as flat lists, and the zones' settings as zone_friction and
+        zones, patches and holes as flat lists, and the zones' settings as zone_friction and
         zone_cell_size. ValueError naming the bad one."""
-        tiles = declare(self, surface, skip=("zones", "patches"))
-        zones, patches = _flat_surface(surface)
+        tiles = declare(self, surface, skip=("zones", "patches", "holes"))
+        zones, patches, holes = _flat_surface(surface)
         declare_list(self, "zones", zones, ZONES)
         declare_list(self, "patches", patches, PATCHES)
+        declare_list(self, "holes", holes, HOLES)
         # The zones' shared settings (zone_friction, zone_cell_size), on a stand-in region.
         template = surface.zones[0] if surface.zones else UnpredictableZone(Rectangle((0, 1),
                                                                                       (0, 1)))
         template = declare_parts(self, template, prefix="zone_")
         zones, patches = read_list(self, "zones", ZONES), read_list(self, "patches", PATCHES)
+        holes = read_list(self, "holes", HOLES)
         if len(zones) % 4:
             raise ValueError(f"zones needs 4 numbers per zone, got {len(zones)}")
+        if len(holes) % 4:
+            raise ValueError(f"holes needs 4 numbers per hole, got {len(holes)}")
         if len(patches) % 5:
             raise ValueError(f"patches needs 5 numbers per patch, got {len(patches)}")
         return replace(
@@ -236,7 +245,9 @@ class SimNode(Node):
             zones=tuple(replace(template, region=Rectangle(zones[k:k + 2], zones[k + 2:k + 4]))
                         for k in range(0, len(zones), 4)),
             patches=tuple(FrictionPatch(Rectangle(patches[k:k + 2], patches[k + 2:k + 4]),
-                                        patches[k + 4]) for k in range(0, len(patches), 5)))
+                                        patches[k + 4]) for k in range(0, len(patches), 5)),
+            holes=tuple(Hole(Rectangle(holes[k:k + 2], holes[k + 2:k + 4]))
+                        for k in range(0, len(holes), 4)))
 
     # --- parameters -----------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:

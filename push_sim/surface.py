@@ -121,6 +121,8 @@ class TableSurface:
         return self.in_zone(pts).reshape(len(s), -1).mean(axis=1)
 
     def regions(self) -> list[tuple[str, Rectangle]]:
-        """("zone" | "patch", Rectangle) of every zone and patch, for figures and docs."""
+        """("zone" | "patch" | "hole", Rectangle) of every zone, patch and hole, for figures
+        and docs."""
         return ([("zone", z.region) for z in self.config.zones]
-                + [("patch", p.region) for p in self.config.patches])
+                + [("patch", p.region) for p in self.config.patches]
+                + [("hole", h.region) for h in self.config.holes])

@@ -4,8 +4,8 @@ transforms.
 ``/sim/markers`` (visualization_msgs/MarkerArray, latched, frame ``world``):
 
 * ``table``: the table top (its true size and height);
-* ``zones`` / ``patches``: the unpredictable zones (red) and fixed friction patches (blue), flat
-  on the table;
+* ``zones`` / ``patches`` / ``holes``: the unpredictable zones (red), fixed friction patches
+  (blue) and holes in the table top (black), flat on the table;
 * ``box``: the box at its pose, of its true size, coloured by the predicted uncertainty
   sigma-hat of the planner's last push (green 0 mm to red at ``SIGMA_RED`` and above; grey
   before the first push);
@@ -44,8 +44,8 @@ def _marker(ns: str, kind: int, stamp, mid: int = 0) -> Marker:
 
 
 def scene_markers(config, regions: Sequence, stamp) -> list[Marker]:
-    """The table and the zones/patches (``regions``: TableSurface.regions()) of WorldConfig
-    ``config``."""
+    """The table and the zones/patches/holes (``regions``: TableSurface.regions()) of
+    WorldConfig ``config``."""
     table = _marker("table", Marker.CUBE, stamp)
     (cx, cy), (sx, sy) = config.table_center, config.table_size
     t = config.table_thickness
@@ -54,8 +54,9 @@ def scene_markers(config, regions: Sequence, stamp) -> list[Marker]:
     table.color = ColorRGBA(r=0.55, g=0.42, b=0.3, a=1.0)
     out = [table]
     colours = {"zone": ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.45),
-               "patch": ColorRGBA(r=0.1, g=0.3, b=0.9, a=0.35)}
-    names = {"zone": "zones", "patch": "patches"}
+               "patch": ColorRGBA(r=0.1, g=0.3, b=0.9, a=0.35),
+               "hole": ColorRGBA(r=0.02, g=0.02, b=0.02, a=1.0)}
+    names = {"zone": "zones", "patch": "patches", "hole": "holes"}
     for k, (kind, region) in enumerate(regions):
         m = _marker(names[kind], Marker.CUBE, stamp, k)
         m.pose.position = Point(x=float(sum(region.x) / 2), y=float(sum(region.y) / 2),

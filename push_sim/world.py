@@ -40,7 +40,7 @@ import numpy as np
 
 from push_common.geometry import yaw_from_quaternion
 from push_common.quiet import quiet_c
-from push_common.world_config import WorldConfig
+from push_common.world_config import WorldConfig, table_slabs
 from push_sim import baxter_model, gantry
 from push_sim.kinematics import close_bullet
 from push_sim.surface import TableSurface
@@ -131,22 +131,29 @@ class PushWorld:
         c, cfg = self.client, self.config
         floor_shape = c.createCollisionShape(pybullet.GEOM_PLANE)
         self.floor_id = c.createMultiBody(0.0, floor_shape, -1, [0.0, 0.0, cfg.floor_height])
-        half = [cfg.table_size[0] / 2, cfg.table_size[1] / 2, cfg.table_thickness / 2]
-        table_shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
-        table_visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half,
-                                           rgbaColor=[0.6, 0.45, 0.3, 1.0])
-        centre = [cfg.table_center[0], cfg.table_center[1],
-                  cfg.table_height - cfg.table_thickness / 2]
-        self.table_id = c.createMultiBody(0.0, table_shape, table_visual, centre)
+        # The top as slabs round the holes (one slab without holes), all of them static.
+        z = cfg.table_height - cfg.table_thickness / 2
+        self.table_ids = []
+        for slab in table_slabs(cfg.table_rectangle, [h.region for h in cfg.surface.holes]):
+            half = [(slab.x[1] - slab.x[0]) / 2, (slab.y[1] - slab.y[0]) / 2,
+                    cfg.table_thickness / 2]
+            shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+            visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half,
+                                         rgbaColor=[0.6, 0.45, 0.3, 1.0])
+            self.table_ids.append(c.createMultiBody(0.0, shape, visual, [sum(slab.x) / 2,
+                                                                         sum(slab.y) / 2, z]))
+        self.table_id = self.table_ids[0]
         colours = {"zone": [0.75, 0.2, 0.15, 1.0], "patch": [0.25, 0.25, 0.3, 1.0]}
         for kind, region in self.surface.regions():
+            if kind == "hole":   # nothing to draw: the table has no top there
+                continue
             phalf = [(region.x[1] - region.x[0]) / 2, (region.y[1] - region.y[0]) / 2, 0.0005]
             pvis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=phalf,
                                        rgbaColor=colours[kind])
             # Visual only (no collision shape): their physics is the pads' friction.
             c.createMultiBody(0.0, -1, pvis, [sum(region.x) / 2, sum(region.y) / 2,
                                               cfg.table_height + 0.0002])
-        for body in (self.floor_id, self.table_id):
+        for body in (self.floor_id, *self.table_ids):
             c.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.0,
                              rollingFriction=0.0, restitution=0.0)
 
@@ -288,6 +295,16 @@ class PushWorld:
             return (f"box at [{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}] would not lie on the "
                     f"table (x {table.x[0]:.2f}..{table.x[1]:.2f}, y {table.y[0]:.2f}.."
                     f"{table.y[1]:.2f}): corner ({outside[0][0]:.3f}, {outside[0][1]:.3f}) is off")
+        # Over a hole: any point of the footprint (its outline and a grid inside it) in one.
+        u = np.linspace(-1.0, 1.0, 9)
+        lx, ly = np.meshgrid(u * a, u * b)
+        px = pose[0] + c * lx - s * ly
+        py = pose[1] + s * lx + c * ly
+        for hole in self.config.surface.holes:
+            r = hole.region
+            if np.any((px >= r.x[0]) & (px <= r.x[1]) & (py >= r.y[0]) & (py <= r.y[1])):
+                return (f"box at [{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}] would lie over "
+                        f"the hole {r}")
         return None
 
     def reset_box(self, pose: Sequence[float], settle_steps: int = 24) -> np.ndarray:
@@ -353,11 +370,14 @@ class PushWorld:
         return self.box_at_rest(linear, angular) and bool(np.max(np.abs(qd)) < joint)
 
     def box_on_table(self) -> bool:
-        """False once the box has left the table (centre outside it, or dropped)."""
+        """False once the box has left the table (centre outside it or over a hole, or
+        dropped)."""
         pos, _ = self.box_pose_3d()
         cfg = self.config
         dropped = pos[2] < cfg.table_height + cfg.box_size[2] / 2 - OFF_TABLE_DROP
-        return bool(cfg.table_rectangle.contains(pos[0], pos[1]) and not dropped)
+        over_hole = any(h.region.contains(pos[0], pos[1]) for h in cfg.surface.holes)
+        return bool(cfg.table_rectangle.contains(pos[0], pos[1]) and not dropped
+                    and not over_hole)
 
     # --- arm ------------------------------------------------------------------------------------
     def arm_joint_names(self, arm: Optional[str] = None) -> list[str]:

@@ -128,6 +128,56 @@ def pads_in_zone(poses, world: str = WORLD) -> np.ndarray:
     return inside
 
 
+#: A push counts as near a hazard when the box centre lay this close to a hole (m) before or
+#: after it: about the box's half width, so that one surprise can take the box in.
+HAZARD_RADIUS = 0.05
+
+
+def hole_rectangles(world_cfg) -> list:
+    """The holes of a WorldConfig as (x0, x1, y0, y1) in m."""
+    return [(*h.region.x, *h.region.y) for h in world_cfg.surface.holes]
+
+
+def near_hazard(poses, holes: Sequence, radius: float = HAZARD_RADIUS) -> np.ndarray:
+    """[K] whether each box centre of ``poses`` [K, 3] lies within ``radius`` of a hole
+    (x0, x1, y0, y1)."""
+    p = np.atleast_2d(np.asarray(poses, float))
+    out = np.zeros(p.shape[0], bool)
+    for x0, x1, y0, y1 in holes:
+        dx = np.maximum(np.maximum(x0 - p[:, 0], p[:, 0] - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - p[:, 1], p[:, 1] - y1), 0.0)
+        out |= np.hypot(dx, dy) <= radius
+    return out
+
+
+def hazard_refusal(world_cfg, margin: float = 0.10) -> Optional[str]:
+    """Why the holes of ``world_cfg`` do not suit :func:`crossing_pairs` (None when they do):
+    a hole that a box at a start or goal of the distribution (any such pose, yaw 0, plus
+    HAZARD_RADIUS) would touch."""
+    holes = hole_rectangles(world_cfg)
+    if not holes:
+        return None
+    zones = [(z.region.x[0], z.region.x[1], z.region.y[0], z.region.y[1])
+             for z in world_cfg.surface.zones]
+    if not zones:
+        return "the world has holes but no unpredictable zone to cross"
+    zx0, zx1, zy0, zy1 = zones[0]
+    w = world_cfg.box_workspace
+    a, b = world_cfg.half_extents
+    half = world_cfg.box_size[0] / 2.0
+    ylo, yhi = zy0 + 0.3 * (zy1 - zy0), zy1 - 0.3 * (zy1 - zy0)
+    ends = [(w.x[0] + half, zx0 - margin), (zx1 + margin, w.x[1] - half)]
+    grow = HAZARD_RADIUS
+    for k, (hx0, hx1, hy0, hy1) in enumerate(holes):
+        for ex0, ex1 in ends:
+            if (hx0 < ex1 + a + grow and ex0 - a - grow < hx1
+                    and hy0 < yhi + b + grow and ylo - b - grow < hy1):
+                return (f"hole {k} (x {hx0:.3f}..{hx1:.3f}, y {hy0:.3f}..{hy1:.3f}) lies within "
+                        f"{grow * 100:.0f} cm of a box at a start or goal of the pairs (x "
+                        f"{ex0:.3f}..{ex1:.3f}, y {ylo:.3f}..{yhi:.3f}): move it")
+    return None
+
+
 def outside_prediction(model, before, actions, after, radius: float = OUTSIDE_RADIUS):
     """[K] whether each push's outcome fell outside the model's ``radius``-sigma prediction of
     the box position ((x, y) Mahalanobis distance with the predicted per-axis sigma), and the
@@ -146,7 +196,7 @@ def outside_prediction(model, before, actions, after, radius: float = OUTSIDE_RA
 
 
 def run_measures(poses, actions, goal, model=None, budget: Optional[int] = None,
-                 world: str = WORLD) -> dict:
+                 world: str = WORLD, holes: Sequence = ()) -> dict:
     """One run's measures. ``poses`` [K + 1, 3] (start and after every executed push),
     ``actions`` [K, 3] the pushes executed, ``goal`` [3]; ``model`` (a ForwardModel) for the
     outcomes outside its 2-sigma prediction.
@@ -156,7 +206,9 @@ def run_measures(poses, actions, goal, model=None, budget: Optional[int] = None,
     ``pushes_to_success`` (first such pose's index, else None), ``final_error`` (m) and
     ``final_angle_error`` (rad) at the last pose, ``pushes``, ``pushes_in_zone`` (pushes whose
     box touched the zone at their start or end), ``outside_2sigma`` and ``n_predicted`` (pushes
-    whose outcome fell outside the model's prediction, of those checked).
+    whose outcome fell outside the model's prediction, of those checked); with ``holes``
+    (x0, x1, y0, y1), ``pushes_near_hazard`` (pushes whose box centre lay within HAZARD_RADIUS
+    of one at their start or end).
     """
     p = np.atleast_2d(np.asarray(poses, float))
     g = np.asarray(goal, float)
@@ -171,6 +223,9 @@ def run_measures(poses, actions, goal, model=None, budget: Optional[int] = None,
            "success_position": bool(near.any()),
            "final_error": float(pos[-1]), "final_angle_error": float(ang[-1]),
            "pushes_in_zone": int(np.sum(zone[:-1] | zone[1:])) if k else 0}
+    if holes:
+        hz = near_hazard(p, holes)
+        out["pushes_near_hazard"] = int(np.sum(hz[:-1] | hz[1:])) if k else 0
     if model is not None and k:
         outside, dist = outside_prediction(model, p[:-1], actions, p[1:])
         out.update(outside_2sigma=int(outside.sum()), n_predicted=int(outside.size),
@@ -229,6 +284,9 @@ def summarise(runs: Sequence[dict]) -> dict:
         "pushes": pushes, "pushes_in_zone": zone,
         "zone_fraction": zone / pushes if pushes else None,
         "pushes_in_zone_per_run": zone / n if n else None,
+        "pushes_near_hazard_per_run": (sum(r["pushes_near_hazard"] for r in runs) / n
+                                       if n and all("pushes_near_hazard" in r for r in runs)
+                                       else None),
     }
 
 

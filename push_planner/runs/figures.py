@@ -4,9 +4,9 @@
 * :func:`paths_over_heatmap`: executed paths (and waypoints) over an uncertainty heat map.
 * :func:`lesion_figure`: data next to the uncertainty heat map, one row per lesion.
 
-Every top-down figure draws the world's unpredictable zones (orange hatched) and friction patches
-(grey hatched): ``surface`` is a list of ("zone" | "patch", (x_min, x_max, y_min, y_max)), as
-from :func:`surface_regions`.
+Every top-down figure draws the world's unpredictable zones (orange hatched), friction patches
+(grey hatched) and holes (black): ``surface`` is a list of ("zone" | "patch" | "hole", (x_min,
+x_max, y_min, y_max)), as from :func:`surface_regions`.
 """
 from __future__ import annotations
 
@@ -27,7 +27,9 @@ DEFAULT_BOX = (0.16, 0.10)
 _SURFACE_STYLE = {"zone": dict(fc=(1.0, 0.55, 0.1, 0.18), ec="darkorange", hatch="//",
                                label="unpredictable zone"),
                   "patch": dict(fc=(0.3, 0.3, 0.3, 0.12), ec="dimgrey", hatch="..",
-                                label="friction patch")}
+                                label="friction patch"),
+                  "hole": dict(fc=(0.0, 0.0, 0.0, 0.85), ec="black", hatch=None,
+                               label="hole (box lost)")}
 
 
 def _png_provenance() -> dict:
@@ -35,13 +37,14 @@ def _png_provenance() -> dict:
     return provenance.png_metadata(provenance.current().record())
 
 
-def surface_regions(world: str = "baxter") -> list:
-    """[("zone" | "patch", (x_min, x_max, y_min, y_max))] of a world's table
-    (push_common.world_config)."""
+def surface_regions(world="baxter") -> list:
+    """[("zone" | "patch" | "hole", (x_min, x_max, y_min, y_max))] of a world's table: ``world``
+    a name (push_common.world_config) or a WorldConfig."""
     from push_common.world_config import world_config
-    cfg = world_config(world).surface
+    cfg = (world_config(world) if isinstance(world, str) else world).surface
     return ([("zone", (*z.region.x, *z.region.y)) for z in cfg.zones]
-            + [("patch", (*p.region.x, *p.region.y)) for p in cfg.patches])
+            + [("patch", (*p.region.x, *p.region.y)) for p in cfg.patches]
+            + [("hole", (*h.region.x, *h.region.y)) for h in cfg.holes])
 
 
 def draw_surface(ax, surface: Optional[Sequence] = None) -> None:

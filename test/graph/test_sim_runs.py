@@ -87,6 +87,26 @@ def test_box_pushed_off_small_table_reported(launch, graph):
     assert sim.alive() and ex.alive()
 
 
+def test_a_hole_set_as_a_parameter_swallows_the_box(launch, graph):
+    """sim_node's ``holes``: a reset over the hole is refused with the reason; a push that
+    takes the box centre over it ends with STATUS_BOX_OFF_TABLE."""
+    on_table = graph.collect(Bool, "/sim/box_on_table", LATCHED)
+    results = graph.collect(PushResult, "/push_result")
+    pub = graph.publisher(PushCommand, "/push_command")
+    client = graph.client(ResetBox, "/sim/reset_box")
+    sim, ex = start_pair(launch, {"holes": [0.66, 0.80, -0.32, -0.18],
+                                  "initial_box_pose": [0.57, -0.25, 0.0]}, "hole")
+    assert on_table.wait_for(lambda m: m and m[-1].data, timeout=30.0), sim.log()[-2000:]
+    assert wait_until(lambda: pub.get_subscription_count() == 1, 30.0), ex.log()[-2000:]
+    over = reset(graph, client, [0.62, -0.25, 0.0])
+    assert not over.success and "over the hole" in over.message
+    assert reset(graph, client, [0.57, -0.25, 0.0]).success
+    res = push(graph, results, pub, 1, (1.0, 0.0, 0.5), length=0.12)
+    assert res.status == PushResult.STATUS_BOX_OFF_TABLE and not res.success, res.message
+    assert on_table.wait_for(lambda m: not m[-1].data, timeout=10.0)
+    assert sim.alive() and ex.alive()
+
+
 @pytest.mark.parametrize("sigint_ignored", [False, True])
 def test_launch_script_starts_and_stops_both_nodes(launch, graph, sigint_ignored):
     # sigint_ignored: started as a CI runner or a background shell starts it, with SIGINT

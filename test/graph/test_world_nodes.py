@@ -27,6 +27,8 @@ def _exits_with(proc, code, text, timeout=30.0):
     ({"tile_friction": [0.5, 0.2]}, "tile_friction must be"),
     ({"zones": [0.6, 0.7, -0.3]}, "zones needs 4 numbers per zone"),
     ({"patches": [0.44, 0.60, -0.60, -0.44, -1.0]}, "FrictionPatch.friction must be"),
+    ({"holes": [0.66, 0.80, -0.32]}, "holes needs 4 numbers per hole"),
+    ({"holes": [1.0, 1.3, -0.3, -0.2]}, "hole 0 (x 1.000..1.300, y -0.300..-0.200) is not on"),
 ])
 def test_sim_node_refuses_bad_world_settings(launch, params, text):
     _exits_with(launch.start("sim_node", params=params, name="sim_bad"), 2,

@@ -74,3 +74,34 @@ def test_summary_counts_and_intervals():
     md = aversion.study_markdown({"x": s}, {"x": "planner x"}, "setup")
     assert "| planner x | 2/3 (67 %" in md and "| 1/3 | 2/3 |" in md
     assert aversion.wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_hazard_measures_and_refusal():
+    """near_hazard: box centres within HAZARD_RADIUS of a hole (distance to the rectangle);
+    run_measures counts the pushes that start or end there; hazard_refusal refuses a hole that
+    a box at a start or goal of the pairs would touch, and passes the planar hazard world."""
+    from dataclasses import replace
+
+    from push_common.world_config import (
+        PLANAR_HAZARD_SURFACE,
+        Hole,
+        Rectangle,
+        world_config,
+    )
+    hole = (0.0, 0.1, 0.0, 0.1)
+    poses = np.array([[0.05, 0.05, 0.0], [0.13, 0.05, 1.0], [0.16, 0.05, 0.0],
+                      [0.13, 0.13, 0.0], [-0.05, -0.05, 0.0], [-0.1, 0.0, 0.0]])
+    # distances 0, 0.03, 0.06, hypot(0.03, 0.03) = 0.042, hypot(0.05, 0.05) = 0.071, 0.1
+    near = [True, True, False, True, False, False]
+    assert aversion.near_hazard(poses, [hole]).tolist() == near
+    m = aversion.run_measures(poses, np.zeros((5, 3)), np.zeros(3), holes=[hole])
+    assert m["pushes_near_hazard"] == 4            # all but 4 -> 5, which starts and ends far
+    assert "pushes_near_hazard" not in aversion.run_measures(poses, np.zeros((5, 3)),
+                                                             np.zeros(3))
+    assert aversion.hazard_refusal(world_config("planar")) is None
+    assert aversion.hazard_refusal(world_config("planar", surface=PLANAR_HAZARD_SURFACE)) is None
+    start = aversion.crossing_pairs(1, seed=0)[0][0]
+    at_start = replace(PLANAR_HAZARD_SURFACE, holes=(Hole(Rectangle(
+        (start[0] - 0.02, start[0] + 0.02), (start[1] + 0.09, start[1] + 0.12))),))
+    why = aversion.hazard_refusal(world_config("planar", surface=at_start))
+    assert why is not None and "start or goal" in why

@@ -82,3 +82,15 @@ def test_totals_sum_the_critics():
     np.testing.assert_allclose(total_cost(critics, r).numpy(), [expected], rtol=1e-12)
     np.testing.assert_allclose(total_terms(critics, r)[:, 0].numpy(),
                                [1.0 + 1.0 + 3.0, 4.0 + 2.0 + 0.0], rtol=1e-12)
+
+
+def test_hazard_cost_hand_computed():
+    """HazardCost charges its weight for every step whose (x, y) lies in a rectangle (edges
+    included), whatever the yaw, and sums over the steps."""
+    from push_planner.critics import HazardCost
+    c = HazardCost([(0.0, 0.1, 0.0, 0.1), (0.5, 0.6, -0.1, 0.0)], 10.0)
+    states = torch.tensor([[[0.05, 0.05, 3.0], [0.2, 0.05, 0.0]],
+                           [[0.5, -0.1, 0.0], [0.3, 0.3, 0.0]]], dtype=torch.float64)  # [T2, N2]
+    r = Rollouts(states=states)
+    assert c.terms(r).tolist() == [[10.0, 0.0], [10.0, 0.0]]
+    assert c(r).tolist() == [20.0, 0.0]

@@ -509,3 +509,23 @@ def test_set_config_to_an_equal_config_keeps_the_warm_start():
     np.testing.assert_array_equal(b.action_sequence, a.action_sequence)
     np.testing.assert_array_equal(b.step([0.05, 0, 0], [0.3, 0.2, 0]),
                                   a.step([0.05, 0, 0], [0.3, 0.2, 0]))
+
+
+def test_a_hazard_on_the_straight_line_is_passed_round_and_the_goal_reached():
+    """With a hole across the lower part of the straight line (MPPIConfig.hazards), no pose
+    of the executed path has its centre in it and the goal is still reached; without it, the
+    same planner's path crosses that rectangle."""
+    model = FieldPushModel()
+    start, goal = (0.0, 0.0, 0.0), np.array([0.4, 0.0, 0.0])
+    hole = (0.15, 0.25, -0.3, 0.02)
+
+    def inside(p):
+        return (p[:, 0] >= hole[0]) & (p[:, 0] <= hole[1]) & (p[:, 1] >= hole[2]) & \
+            (p[:, 1] <= hole[3])
+    paths = {}
+    for hazards in ((), hole):
+        mppi = MPPI(model, MPPIConfig(seed=0, hazards=hazards))
+        paths[hazards], _, _ = run_closed_loop(model, mppi, start, goal, budget=60, tol=0.02)
+    assert inside(paths[()]).any()
+    assert not inside(paths[hole]).any()
+    assert np.hypot(*(paths[hole][-1, :2] - goal[:2])) < 0.02

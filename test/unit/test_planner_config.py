@@ -138,3 +138,32 @@ def test_path_optimizer_node_parameters_take_the_bounds_from_the_workspace():
     assert (config.x_min, config.x_max, config.patience) == ((0.5, -0.4), (1.0, 0.1), 3)
     with pytest.raises(ValueError, match="weighting"):
         read_parameters(node, {"weighting": "local"})
+
+
+def test_hazards_a_list_of_any_length_through_a_real_rclpy_node():
+    """MPPIConfig.hazards is a ROS double array of any length: declared unset (an empty list
+    has no ROS type), read as (); a parameter file's list arrives whole; a bad length is refused
+    with its name."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from push_planner.mppi_node import declare_parameters, read_parameters
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=97)
+    try:
+        bare = Node("hazards_bare", context=ctx)
+        declare_parameters(bare)
+        assert read_parameters(bare)[1].hazards == ()
+        hole = [-0.08, 0.08, -0.14, -0.07]
+        node = Node("hazards_set", context=ctx,
+                    parameter_overrides=[Parameter("hazards", value=hole)])
+        declare_parameters(node)
+        assert read_parameters(node)[1].hazards == tuple(hole)
+        with pytest.raises(ValueError, match="hazards needs 4 numbers"):
+            read_parameters(node, {"hazards": hole[:3]})
+        assert read_parameters(node, {"hazards": []})[1].hazards == ()
+        bare.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

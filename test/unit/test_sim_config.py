@@ -26,7 +26,8 @@ CONFIGS = (WorldConfig, SurfaceConfig, NoiseConfig, PusherSpec, PushPlanConfig, 
            UnpredictableZone, FrictionPatch, CollectionConfig, KinematicsConfig, GantryConfig,
            Workspace)
 # The fields that are parts (configs or values of their own), not settings.
-PARTS = {"box_workspace", "pusher", "noise", "surface", "zones", "patches", "region", "avoid"}
+PARTS = {"box_workspace", "pusher", "noise", "surface", "zones", "patches", "holes", "region",
+         "avoid"}
 
 
 @pytest.mark.parametrize("cls", CONFIGS, ids=lambda c: c.__name__)
@@ -79,3 +80,34 @@ def test_collection_config_validates_its_settings_and_regions():
     ok = CollectionConfig(pushes=5, start_region=[0.56, 0.70, -0.45, -0.05])
     ok.validate()
     assert ok.start_region == (0.56, 0.70, -0.45, -0.05)
+
+
+def test_holes_tile_the_table_and_bad_holes_are_refused():
+    """table_slabs covers the table less the holes exactly (area, and no slab reaches into a
+    hole); a hole off the table or two overlapping holes are refused with the reason; a hole
+    may lie inside a zone (the planar hazard world's does)."""
+    from push_common.world_config import (
+        PLANAR_HAZARD_SURFACE,
+        Hole,
+        Rectangle,
+        SurfaceConfig,
+        table_slabs,
+    )
+    table = world_config("planar").table_rectangle
+    holes = [Rectangle((-0.1, 0.1), (-0.05, 0.05)), Rectangle((0.3, 0.6), (0.2, 0.5))]
+    slabs = table_slabs(table, holes)
+
+    def area(r):
+        return (r.x[1] - r.x[0]) * (r.y[1] - r.y[0])
+    assert sum(area(s) for s in slabs) == pytest.approx(area(table) - sum(map(area, holes)))
+    assert not any(s.overlaps(h) for s in slabs for h in holes)
+    assert not any(a.overlaps(b) for i, a in enumerate(slabs) for b in slabs[i + 1:])
+    assert table_slabs(table, []) == [table]
+    with pytest.raises(ValueError, match="hole 0 .* is not on the table"):
+        world_config("planar", surface=SurfaceConfig(holes=(Hole(Rectangle((0.5, 0.7),
+                                                                           (0, 0.1))),)))
+    with pytest.raises(ValueError, match="hole 0 .* overlaps hole 1"):
+        SurfaceConfig(holes=(Hole(holes[0]), Hole(Rectangle((0.0, 0.2), (0.0, 0.2)))))
+    hazard = world_config("planar", surface=PLANAR_HAZARD_SURFACE)
+    zone = hazard.surface.zones[0].region
+    assert zone.contains_rectangle(hazard.surface.holes[0].region)

@@ -160,3 +160,23 @@ def test_box_pushed_off_a_small_table_is_detected(kin):
         assert not out.box_on_table and not w.box_on_table()
         w.step(480)
         assert w.box_pose_3d()[0][2] < cfg.table_height
+
+
+def test_a_hole_in_the_table_swallows_the_box_and_refuses_resets_over_it(kin):
+    """The table top is built as slabs round the hole (they tile the table less the hole); a
+    reset with the box over the hole is refused with the reason; a box pushed until its centre
+    comes over the hole falls through and is off the table."""
+    from push_common.world_config import Hole
+    hole = Rectangle((0.66, 0.80), (-0.32, -0.18))
+    cfg = replace(QUIET, surface=SurfaceConfig(holes=(Hole(hole),)),
+                  initial_box_pose=(0.57, -0.25, 0.0))
+    with PushWorld(cfg) as w:
+        assert len(w.table_ids) == 4
+        with pytest.raises(ValueError, match="over the hole"):
+            w.reset_box([0.60, -0.25, 0.0])       # its far edge, x 0.68, over the hole
+        w.reset_box([0.57, -0.25, 0.0])
+        assert w.box_on_table()
+        out = push(w, kin, [1.0, 0.0, 0.5], length=0.12)
+        assert not out.box_on_table and not w.box_on_table()
+        w.step(480)
+        assert w.box_pose_3d()[0][2] < cfg.table_height
