@@ -16,7 +16,7 @@ With ``--hazard`` the world is the planar hazard world (a hole beside the zone,
 push_common.world_config.PLANAR_HAZARD_HOLE) and the planner knows the hole (MPPIConfig.hazards).
 
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
-[--pairs 10] [--hazard] [--json out.json] [--markdown out.md]``
+[--pairs 10] [--hazard] [--json out.json] [--markdown out.md] [--figure out.png]``
 """
 from __future__ import annotations
 
@@ -66,6 +66,7 @@ def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
     m = aversion.run_measures(np.array(poses), np.array(actions).reshape(-1, 3), goal,
                               budget=budget, holes=aversion.hole_rectangles(world.config))
     m["lost"] = lost
+    m["poses"] = np.array(poses).tolist()
     return m
 
 
@@ -85,6 +86,9 @@ def main(argv=None) -> int:
                         "(MPPIConfig.hazards)")
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
+    p.add_argument("--figure", type=Path,
+                   help="PNG: every run's path per gamma (the first horizon) over the model's "
+                        "heat map of general pushes, with the zone, patch and holes")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     from push_common.world_config import PLANAR_HAZARD_SURFACE, world_config
@@ -147,6 +151,15 @@ def main(argv=None) -> int:
            "pair_seed": args.pair_seed, "budget": args.budget,
            "gamma_pushes": schedule.pushes, "holes": holes, "rows": rows}
     write_json(args.json, out)
+    if args.figure:
+        from push_planner.runs.figures import study_figure, surface_regions
+        from push_planner.runs.planar_runs import heatmap
+        grid, xs, ys = heatmap(model, 40, 64, seed=0, through_centre=False)
+        first = [r for r in rows if r["horizon"] == args.horizons[0]]
+        study_figure(args.figure, grid, xs, ys,
+                     {f"gamma {r['gamma']:g}": r["runs"] for r in first},
+                     {f"gamma {r['gamma']:g}": f"gamma {r['gamma']:g}, T {r['horizon']}"
+                      for r in first}, surface=surface_regions(world_cfg))
     if args.markdown:
         world_text = ("" if not holes else ", the hazard world (holes "
                       + ", ".join(f"x {h[0]:g}..{h[1]:g}, y {h[2]:g}..{h[3]:g}" for h in holes)
