@@ -592,10 +592,21 @@ class SimNode(Node):
             return response
         try:
             pose = [float(v) for v in request.pose]
+            seed = int(request.seed)
+            if seed < -1:
+                response.message = f"refused: seed must be -1 (keep) or >= 0, got {seed}"
+                response.pose = [float(v) for v in self.world.box_pose()]
+                self.get_logger().warning(f"reset_box: {response.message}")
+                return response
 
             def run():
                 self._settle_world()
                 try:
+                    if seed >= 0:
+                        why = self.world.pose_on_table(pose)   # refused before anything moves
+                        if why:
+                            raise ValueError(why)
+                        self.world.reseed(seed)
                     after = self.world.reset_box(pose)
                     self._settle_world()
                     after = self.world.box_pose()
@@ -607,8 +618,9 @@ class SimNode(Node):
             ok, why, after = self._submit(run)
             response.success = ok
             response.pose = [float(v) for v in after]
-            response.message = (f"box at {np.round(after, 4).tolist()}" if ok
-                                else f"refused: {why}")
+            response.message = ((f"box at {np.round(after, 4).tolist()}"
+                                 + (f", world seed {seed}, robot at home" if seed >= 0 else ""))
+                                if ok else f"refused: {why}")
             if ok:
                 self.get_logger().info(f"reset_box {np.round(pose, 4).tolist()}: "
                                        f"{response.message}")

@@ -125,6 +125,9 @@ class PushWorld:
         self._pad_mu = np.full(len(self._pad_xy), np.nan)
         self._apply_noise(self.noise)
         self.reset_box(config.initial_box_pose)
+        # The world as built (bodies, joints, contacts): reseed() starts from it again.
+        self._home_targets = dict(self._targets)
+        self._initial_state = c.saveState()
 
     # --- construction -------------------------------------------------------------------------
     def _build_floor_and_table(self) -> None:
@@ -445,6 +448,25 @@ class PushWorld:
                 targetVelocity=float(np.clip(self._target_velocities[n], -vmax, vmax)),
                 positionGain=POSITION_GAIN, velocityGain=VELOCITY_GAIN, force=effort * scale,
                 maxVelocity=vmax)
+
+    def reseed(self, seed: int) -> None:
+        """Start again from ``seed``: the random generator, the per-push noise nominal, the
+        zones' friction at their layout, and every body, joint and contact as the world was
+        built (robot at home, box at its initial pose, at rest), whatever ran before, so that
+        what follows depends on the seed alone. ValueError for a negative seed."""
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
+        c = self.client
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        c.restoreState(self._initial_state)
+        self._targets = dict(self._home_targets)
+        self._target_velocities = {name: 0.0 for name in self.movable_joints}
+        self._apply_motors()
+        self.surface.restore()
+        self.noise = PushNoise(1.0, self.config.pusher_box_friction, (0.0, 0.0), 0.0, 0)
+        self._robot_offset = None   # _apply_noise puts the robot's base back at the origin
+        self._apply_noise(self.noise)
 
     # --- per-push randomness --------------------------------------------------------------------
     def begin_push(self) -> PushNoise:

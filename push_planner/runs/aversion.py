@@ -7,7 +7,8 @@ there says so with a larger sigma-hat. This module holds what the experiments ne
 whether planning around that sigma-hat pays:
 
 * :func:`crossing_pairs`: start/goal pairs whose straight line crosses the zone;
-* :data:`PLANNERS`: the three planners compared, each a parameter file under ``config/``;
+* :data:`PLANNERS`: the planners compared, each a parameter file under ``config/``
+  (:data:`STUDY_PLANNERS` the study's four);
 * :func:`run_measures`: one run's numbers (success, pushes, final error, outcomes outside the
   model's 2-sigma prediction, pushes in the zone);
 * :func:`summarise` and :func:`study_markdown`: the table over pairs, with confidence intervals.
@@ -58,7 +59,11 @@ PLANNERS = (
             "planar_averse_h2.yaml", False),
     Planner("alg2_smooth", "Algorithm 2 with a smoothness term, then Algorithm 1 (gamma = 0)",
             "planar_alg2_smooth.yaml", True),
+    Planner("alg2_averse", "Algorithm 2, then Algorithm 1 with gamma > 0 (both)",
+            "planar_alg2_averse.yaml", True),
 )
+#: The study's four planners (issue: gamma = 0, averse Algorithm 1, Algorithm 2, and both).
+STUDY_PLANNERS = ("gamma0", "averse", "alg2", "alg2_averse")
 
 
 def zone_rectangles(world: str = WORLD) -> list:
@@ -298,10 +303,12 @@ def _ci(ci, scale: float = 1.0, fmt: str = "{:.1f}") -> str:
 
 def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
     """The study's table: one row per planner (``summaries``: key -> :func:`summarise`)."""
+    hazard = any(s.get("pushes_near_hazard_per_run") is not None for s in summaries.values())
     md = ["# What uncertainty aversion buys", "", setup, "",
           "| planner | success (95 % CI) | boxes lost | within 2 cm, any yaw | pushes to success | "
           "final error, mean (mm) | final error, 90th pct. (mm) | outcomes outside 2 sigma | "
-          "pushes in the zone per run |", "|---|---|---|---|---|---|---|---|---|"]
+          "pushes in the zone per run |" + (" pushes near the hole per run |" if hazard else ""),
+          "|---|---|---|---|---|---|---|---|---|" + ("---|" if hazard else "")]
     for key, s in summaries.items():
         pts = ("-" if s["pushes_to_success_mean"] is None else
                f"{s['pushes_to_success_mean']:.1f}{_ci(s['pushes_to_success_ci'])}")
@@ -315,7 +322,7 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
                   f"{_ci(s['final_error_ci'], 1e3)} | {1e3 * s['final_error_p90']:.1f}"
                   f"{_ci(s['final_error_p90_ci'], 1e3)} | {out} | "
                   f"{s['pushes_in_zone_per_run']:.1f} ({100 * s['zone_fraction']:.0f} % of "
-                  "pushes) |")
+                  "pushes) |" + (f" {s['pushes_near_hazard_per_run']:.1f} |" if hazard else ""))
     md += ["", f"Success: within {POSITION_TOLERANCE * 100:.0f} cm and {ANGLE_TOLERANCE} rad of "
            "the goal at some pose inside the push budget (95 % Wilson interval). Boxes lost: runs "
            "in which a push sent the box off the table (the run ends there). Final error: "
@@ -324,5 +331,7 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
            "sigma: the push's outcome lies more than 2 predicted sigmas from the predicted "
            f"position ((x, y) Mahalanobis distance; {100 * EXPECTED_OUTSIDE:.1f} % for a "
            "calibrated Gaussian prediction). In the zone: pushes whose box had a foot pad in the "
-           "zone before or after the push."]
+           "zone before or after the push."
+           + (f" Near the hole: pushes whose box centre lay within {HAZARD_RADIUS * 100:.0f} cm "
+              "of a hole before or after the push." if hazard else "")]
     return "\n".join(md) + "\n"

@@ -268,9 +268,12 @@ class EpisodeClient(BackgroundNode):
             raise TimeoutError(f"no answer from {client.srv_name} within {timeout} s")
         return future.result()
 
-    def reset_box(self, pose: Sequence[float], timeout: float = 30.0) -> np.ndarray:
-        r = self._call(self.reset_client, ResetBox.Request(pose=[float(v) for v in pose]),
-                       timeout)
+    def reset_box(self, pose: Sequence[float], timeout: float = 30.0,
+                  seed: Optional[int] = None) -> np.ndarray:
+        """Put the box at ``pose``; with ``seed`` also start the simulated world again from it
+        (push_interfaces/srv/ResetBox: generator, noise and robot)."""
+        r = self._call(self.reset_client, ResetBox.Request(
+            pose=[float(v) for v in pose], seed=-1 if seed is None else int(seed)), timeout)
         if not r.success:
             raise RuntimeError(f"reset_box refused: {r.message}")
         # Wait until /box/pose shows the new pose.
@@ -309,16 +312,18 @@ class EpisodeClient(BackgroundNode):
     def run(self, start: Sequence[float], goal: Sequence[float], timeout: float = 600.0,
             reset: bool = True, planner: str = "mppi_node",
             also_listening: Sequence[str] = (), executor: Optional[str] = "executor_node",
-            on_push: Optional[Callable[[PlannerStatus], None]] = None) -> Episode:
-        """Reset the box to ``start`` (unless ``reset`` is false), send ``goal`` once node
+            on_push: Optional[Callable[[PlannerStatus], None]] = None,
+            world_seed: Optional[int] = None) -> Episode:
+        """Reset the box to ``start`` (unless ``reset`` is false; with ``world_seed`` the
+        simulated world starts again from that seed, so that the episode depends on it alone),
+        send ``goal`` once node
         ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens and
         we hear the planner's /planner/status and ``executor``'s /push_result (None: no check),
         record until the planner reports a final phase for this goal. ``on_push`` is called
         with every ``pushing`` status of the episode as it arrives (progress lines)."""
         goal = np.asarray(goal, float)
-        if reset:
-            self.reset_box(start)
-        start_pose = self.pose()
+        # the pose the simulator settled the box at (the latest /box/pose may be older)
+        start_pose = self.reset_box(start, seed=world_seed) if reset else self.pose()
         for name in (planner, *also_listening):
             if not self.wait(lambda node=name: self.planner_listening(node), 60.0):
                 raise TimeoutError(f"{name} does not subscribe to /goal_pose (is it running?)")

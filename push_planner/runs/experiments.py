@@ -428,59 +428,108 @@ def _paths_md(title, runs, baselines: dict, out: dict) -> str:
 
 
 # --- What aversion buys ---------------------------------------------------------------------
+def study_world(name: str):
+    """(WorldConfig, sim_node parameters, mppi_node hazards) of the study's world: "planar",
+    or "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner). ValueError
+    when its holes do not suit the pairs (aversion.hazard_refusal)."""
+    from push_common.world_config import PLANAR_HAZARD_SURFACE, world_config
+    cfg = (world_config(WORLD, surface=PLANAR_HAZARD_SURFACE) if name == "hazard"
+           else world_config(WORLD))
+    why = aversion.hazard_refusal(cfg)
+    if why:
+        raise ValueError(f"the {name} world does not suit the study's pairs: {why}")
+    flat = [float(v) for h in aversion.hole_rectangles(cfg) for v in h]
+    return cfg, ({"holes": flat} if flat else {}), flat
+
+
+def study_chunks(args, folder: Path, model_path, heat, planners) -> list:
+    """The study's episodes (every planner x seed x pair) as parallel.Chunk, one per planner
+    and seed (split further when there are fewer of those than workers). Pairs: seed s draws
+    ``crossing_pairs(args.pairs, s)``; the episode of pair i under seed s has world seed
+    1000 s + i and planner seed s."""
+    from push_planner.runs import parallel
+    _, sim_params, hazards = study_world(args.study_world)
+    common = {"push_budget": args.study_budget,
+              "position_tolerance": aversion.POSITION_TOLERANCE,
+              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    if hazards:
+        common["hazards"] = hazards
+    groups = [(p, s) for p in planners for s in args.seeds]
+    parts = max(1, -(-args.workers // len(groups)))
+    chunks = []
+    for planner, seed in groups:
+        eps = [parallel.Episode(key=f"{planner.key}/seed{seed}/pair{i}", start=tuple(st),
+                                goal=tuple(g), world_seed=1000 * seed + i, pair=i, seed=seed)
+               for i, (st, g) in enumerate(aversion.crossing_pairs(args.pairs, seed))]
+        for k, part in enumerate(parallel.split(eps, parts)):
+            chunks.append(parallel.Chunk(
+                planner.key, planner.params_file, planner.path_optimiser,
+                dict(common, seed=seed), sim_params,
+                str(folder / "logs" / planner.key / f"seed{seed}-part{k}"), str(model_path),
+                tuple(np.asarray(a) for a in heat), tuple(part)))
+    return chunks
+
+
 def study(args, shared=None) -> dict:
+    from push_planner.runs import parallel
     from push_planner.runs.figures import study_figure, surface_regions
     folder = Path(args.out) / "study"
     folder.mkdir(parents=True, exist_ok=True)
+    cfg, sim_params, hazards = study_world(args.study_world)  # refused before any work
+    if args.ray:
+        parallel.connect_ray(args.ray)
     model_path, model, heat = shared or _study_model(args, folder)
-    pairs = aversion.crossing_pairs(args.pairs, args.seed)
-    common = {"push_budget": args.study_budget, "seed": args.seed,
-              "position_tolerance": aversion.POSITION_TOLERANCE,
-              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    planners = [p for p in aversion.PLANNERS if p.key in args.planners]
+    pairs = {s: [[list(map(float, a)), list(map(float, b))]
+                 for a, b in aversion.crossing_pairs(args.pairs, s)] for s in args.seeds}
     runs, labels = {}, {}
     earlier = folder / "study.json"
-    if earlier.exists():   # keep the runs of planners not run again, if on the same pairs
+    if earlier.exists():   # keep the runs of planners not run again, if on the same episodes
         old = json.loads(earlier.read_text())
-        if (old.get("pairs") == [[list(map(float, s)), list(map(float, g))] for s, g in pairs]
-                and old.get("budget") == args.study_budget
+        if (old.get("pairs") == {str(s): v for s, v in pairs.items()}
+                and old.get("budget") == args.study_budget and old.get("holes") == hazards
                 and old.get("model") == provenance.relative(model_path)):
             runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
             labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
-    for planner in aversion.PLANNERS:
-        if planner.key not in args.planners:
-            continue
-        say(f"study: {planner.label} ({planner.params_file}) on {len(pairs)} pairs")
+    chunks = study_chunks(args, folder, model_path, heat, planners)
+    where = (f"on the Ray cluster at {args.ray}" if args.ray
+             else f"on {args.workers} graph{'s' if args.workers > 1 else ''} at once")
+    say(f"study: {len(planners)} planners x {len(args.seeds)} seeds x {args.pairs} pairs = "
+        f"{sum(len(c.episodes) for c in chunks)} episodes {where}")
+    results = parallel.run_chunks(chunks, args.workers, args.ray,
+                                  progress=lambda done, total, line: say(f"study: {line}"))
+    for planner in planners:
         labels[planner.key] = planner.label
-        runs[planner.key] = planar_runs.run_pairs(
-            folder / "logs" / planner.key, model_path, model, heat, planner.params_file, common,
-            pairs, args.seed, optimiser=planner.path_optimiser, label=f"study {planner.key}",
-            say=say, through_centre=False)
+        runs[planner.key] = [r for c, recs in zip(chunks, results) if c.planner == planner.key
+                             for r in recs]
     order = [p.key for p in aversion.PLANNERS if p.key in runs]
     runs, labels = {k: runs[k] for k in order}, {k: labels[k] for k in order}
     summaries = {k: aversion.summarise(v) for k, v in runs.items()}
     for k, v in runs.items():
         summaries[k]["mean_uncertainty_along_path"] = float(np.mean(
             [r["mean_uncertainty"] for r in v]))
-    setup = (f"Planar world; {len(pairs)} start/goal pairs (push_planner.runs.aversion."
-             f"crossing_pairs, seed {args.seed}) whose straight line crosses the unpredictable "
-             f"zone {ZONES[0]}; push budget {args.study_budget}; model: the hybrid (analytic + "
-             f"E-MDN M = 10, 3 x 20, {args.epochs} epochs) on {model_path.name}; every planner "
-             "plans general pushes (contact_mode free) as the data were collected. "
-             + _zone_line(heat)
+    n_runs = len(args.seeds) * args.pairs
+    setup = (f"Planar world{' with a hole in the zone (hazard world)' if hazards else ''}; "
+             f"{args.pairs} start/goal pairs per seed, seeds {', '.join(map(str, args.seeds))} "
+             f"({n_runs} episodes per planner; push_planner.runs.aversion.crossing_pairs) whose "
+             f"straight line crosses the unpredictable zone {ZONES[0]}; push budget "
+             f"{args.study_budget}; model: the hybrid (analytic + E-MDN M = 10, 3 x 20, "
+             f"{args.epochs} epochs) on {model_path.name}; every planner plans general pushes "
+             "(contact_mode free) as the data were collected. " + _zone_line(heat)
              + " Parameter files "
-             + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS
-                         if p.key in runs) + ".")
+             + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS if p.key in runs)
+             + ".")
     md = aversion.study_markdown(summaries, labels, setup)
     md += "\n| planner | mean sigma-hat along the path (mm) |\n|---|---|\n" + "".join(
         f"| {labels[k]} | {1e3 * s['mean_uncertainty_along_path']:.2f} |\n"
         for k, s in summaries.items())
-    study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(WORLD))
-    out = {"study": "aversion", "seed": args.seed, "world": WORLD, "pairs": [
-        [list(map(float, s)), list(map(float, g))] for s, g in pairs],
-        "budget": args.study_budget, "model": provenance.relative(model_path),
-        "zone_ratio": zone_ratio(heat),
-        "summaries": summaries,
-        "runs": runs}
+    study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(cfg))
+    out = {"study": "aversion", "seeds": list(args.seeds), "world": WORLD,
+           "study_world": args.study_world, "holes": hazards,
+           "pairs": {str(s): v for s, v in pairs.items()},
+           "budget": args.study_budget, "model": provenance.relative(model_path),
+           "zone_ratio": zone_ratio(heat), "workers": args.workers, "ray": bool(args.ray),
+           "summaries": summaries, "runs": runs}
     write_results(folder, "study", out, md)
     return out
 
@@ -494,17 +543,26 @@ def main(argv=None) -> int:
     p.add_argument("--data", default=str(ROOT / "data"))
     p.add_argument("--pushes", type=int, default=800,
                    help="planar pushes to collect for exp1, exp3, exp4 and the study")
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2,
+                   help="simulators at once: collection workers, and the study's episodes "
+                        "(each graph in its own ROS domain)")
     p.add_argument("--epochs", type=int, default=3000, help="E-MDN epochs (the paper's 3000)")
     p.add_argument("--budget", type=int, default=200,
                    help="exp3/exp4 push budget (past the paper's gamma switch at 150)")
     p.add_argument("--study-budget", type=int, default=60,
                    help="the study's push budget (general pushes, position and yaw)")
-    p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs")
-    p.add_argument("--planners", nargs="+", default=[q.key for q in aversion.PLANNERS],
+    p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs per seed")
+    p.add_argument("--planners", nargs="+", default=list(aversion.STUDY_PLANNERS),
                    choices=[q.key for q in aversion.PLANNERS], help="the study's planners")
+    p.add_argument("--study-world", default="planar", choices=("planar", "hazard"),
+                   help="the study's world: the planar world, or the same with a hole in the "
+                        "zone (push_common.world_config.PLANAR_HAZARD_HOLE)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run the study's episodes on the Ray cluster at ADDRESS (HOST:PORT of "
+                        "its head; 'local' starts one here) instead of --workers graphs here")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="exp2's seeds")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                   help="exp2's seeds, and the study's (pairs, planner and world seeds)")
     p.add_argument("--exp2-pushes", type=int, default=160, help="exp2: Baxter pushes (the demo's)")
     p.add_argument("--exp2-budget", type=int, default=30, help="exp2: push budget (the demo's)")
     p.add_argument("--prior-scale", type=float, default=0.0,
@@ -513,6 +571,15 @@ def main(argv=None) -> int:
     p.add_argument("--resolution", type=int, default=30, help="heat-map cells per axis")
     p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
     args = p.parse_args(argv)
+    from push_planner.runs import parallel
+    try:   # refused at start-up, before anything is started
+        parallel.check_workers(args.workers)
+        if args.which in ("study", "all"):
+            study_world(args.study_world)
+            if args.ray:
+                parallel.connect_ray(args.ray)
+    except (ValueError, RuntimeError) as exc:
+        p.error(str(exc))
     Path(args.out).mkdir(parents=True, exist_ok=True)
     provenance.begin(seeds={"seed": args.seed, "exp2_seeds": list(args.seeds)})
     try:

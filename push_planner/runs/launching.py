@@ -56,8 +56,14 @@ class NodeProcess:
         self.name = name
         self.log_path = log_path
         self._log = open(log_path, "wb")
-        self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=env,
-                                      start_new_session=True, cwd=str(ROOT))
+        # A child inherits the starting thread's blocked signals: a Ray worker blocks SIGINT,
+        # and a node started from it could then not be stopped with SIGINT.
+        mask = _signal.pthread_sigmask(_signal.SIG_UNBLOCK, {_signal.SIGINT, _signal.SIGTERM})
+        try:
+            self.popen = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT,
+                                          env=env, start_new_session=True, cwd=str(ROOT))
+        finally:
+            _signal.pthread_sigmask(_signal.SIG_SETMASK, mask)
         self.pid = self.popen.pid
         self._stopped = False
 

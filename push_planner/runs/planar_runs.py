@@ -110,13 +110,15 @@ def path_numbers(poses, heat, goal) -> dict:
             "final_position_error": float(np.hypot(*(p[-1, :2] - np.asarray(goal)[:2])))}
 
 
-def record(ep, heat, model, params: dict, budget: int) -> dict:
-    """One executed run: the study's measures, the path's heat-map numbers, poses, planner
-    parameters and the predicted sigma-hat of every push."""
+def record(ep, heat, model, params: dict, budget: int, holes: Sequence[float] = ()) -> dict:
+    """One executed run: the study's measures (with the pushes near ``holes``, sim_node's flat
+    list, if any), the path's heat-map numbers, poses, planner parameters and the predicted
+    sigma-hat of every push."""
     from push_common.commands import command_action
     half = box_half_extents(model)
     actions = [command_action(r.command, half).tolist() for r in ep.executed]
-    rec = aversion.run_measures(ep.poses, actions, ep.goal, model, budget)
+    rects = [tuple(holes[k:k + 4]) for k in range(0, len(holes), 4)]
+    rec = aversion.run_measures(ep.poses, actions, ep.goal, model, budget, holes=rects)
     rec.update(path_numbers(ep.poses, heat, ep.goal), reached=ep.reached, lost=ep.lost,
                final_phase=ep.final_phase, push_records=ep.push_records(half),
                attempts=ep.attempts, poses=ep.poses.tolist(), start=ep.start.tolist(),
@@ -127,13 +129,14 @@ def record(ep, heat, model, params: dict, budget: int) -> dict:
 
 def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, seed: int,
                 optimiser: bool = False, optimiser_params: Optional[dict] = None,
-                through_centre: bool = True) -> Launcher:
-    """sim_node and executor_node in the planar world; mppi_node with ``config/mppi_file`` and
-    ``mppi_params`` over it, planning with the model file in-process; with ``optimiser``,
-    path_optimizer_node with the same file's section, PLANAR_OPTIMISER and
-    ``optimiser_params``, on the same model file."""
+                through_centre: bool = True, sim_params: Optional[dict] = None) -> Launcher:
+    """sim_node (with ``sim_params``, e.g. holes) and executor_node in the planar world;
+    mppi_node with ``config/mppi_file`` and ``mppi_params`` over it, planning with the model
+    file in-process; with ``optimiser``, path_optimizer_node with the same file's section,
+    PLANAR_OPTIMISER and ``optimiser_params``, on the same model file."""
     launcher = Launcher(log_dir)
-    launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0, "world": WORLD})
+    launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0, "world": WORLD,
+                                       **(sim_params or {})})
     launcher.start("executor_node", params={"world": WORLD})
     params_file = ["--ros-args", "--params-file", str(ROOT / "config" / mppi_file)]
     launcher.start("mppi_node", args=params_file,

@@ -180,3 +180,37 @@ def test_a_hole_in_the_table_swallows_the_box_and_refuses_resets_over_it(kin):
         assert not out.box_on_table and not w.box_on_table()
         w.step(480)
         assert w.box_pose_3d()[0][2] < cfg.table_height
+
+
+def test_reseed_makes_an_episode_independent_of_what_ran_before():
+    """Two planar worlds with noise on: one pushes three times first, the other not; after
+    reseed(7) and the same reset, the same pushes give bit-equal poses in both, and another
+    seed gives other poses. A negative seed is refused."""
+    from push_common.world_config import world_config
+    from push_sim.direct import kinematics_for, plan_config_for, push_once
+    cfg = world_config("planar")
+    pushes = [[0.5, 0.1, 0.05], [0.6, -0.2, 0.04], [1.5, 0.0, 0.03]]
+
+    def episode(world, kin, ws, plan, seed):
+        world.reseed(seed)
+        world.reset_box([-0.05, 0.02, 0.1])    # on the zone: its friction is drawn every push
+        return [push_once(world, kin, ws, a, plan)[1].tolist() for a in pushes]
+    runs = []
+    for warm_up in (True, False):
+        with PushWorld(cfg, seed=3) as w:
+            kin, ws = kinematics_for(w)
+            plan = plan_config_for(w)
+            try:
+                if warm_up:
+                    w.reset_box([0.2, -0.2, 0.0])
+                    for a in pushes:
+                        push_once(w, kin, ws, a, plan)
+                runs.append(episode(w, kin, ws, plan, 7))
+                if not warm_up:
+                    other = episode(w, kin, ws, plan, 8)
+                with pytest.raises(ValueError, match="seed must be"):
+                    w.reseed(-1)
+            finally:
+                kin.close()
+    assert runs[0] == runs[1]
+    assert other != runs[1]

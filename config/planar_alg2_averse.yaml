@@ -1,0 +1,32 @@
+# The study's fourth planner in the planar world, both kinds of aversion: Algorithm 2
+# (path_optimizer_node, as config/planar_alg2.yaml) plans waypoints over the uncertainty heat
+# map, and mppi_node follows them with the averse Algorithm 1 of config/planar_averse.yaml
+# (gamma 5 for the first 22 pushes of a goal, horizon 8).
+#   ros2 run push_planner path_optimizer_node --ros-args --params-file config/planar_alg2_averse.yaml
+#   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2_averse.yaml
+# General pushes (face, contact, angle and length planned; the hybrid model of general pushes).
+mppi_node:
+  ros__parameters:
+    q_diag: [1.5, 1.5, 0.01]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 5.0
+    gamma_pushes: 22
+    horizon: 8
+    num_samples: 150
+    decay_steps: 20
+    temperature: 1.0
+    rho: 1.0
+    dt: 0.05
+    contact_mode: free
+    workspace: [-0.55, 0.55, -0.45, 0.45]
+    wait_for_waypoints: 120.0
+    waypoint_tolerance: 0.04
+path_optimizer_node:
+  ros__parameters:
+    num_waypoints: 20
+    num_samples: 30
+    alpha: 1.0
+    smoothness_weight: 0.0
+    workspace: [-0.45, 0.45, -0.35, 0.35]
+    resolution: 0.02
+    through_centre: false
