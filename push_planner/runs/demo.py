@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import csv
 import logging
+import math
 import os
 import subprocess
 import sys
@@ -209,36 +210,66 @@ def table1_text() -> str:
             f"{100 * p['position_tolerance']:g} cm and {p['angle_tolerance']:g} rad of the goal")
 
 
+def table_measures(r: dict) -> dict:
+    """What a Table I row shows beside the cost ratio, which the stopping rule bounds (a run
+    that reaches stops at a cost of at most 1.5 x 0.02^2 + 0.01 x 0.2^2 = 0.001): the final
+    position error (mm) and yaw error (deg) and, where the paper gives its step count k, the
+    final / initial cost after k pushes (the last pose if the run was shorter)."""
+    poses, goal = np.asarray(r["poses"], float), np.asarray(r["goal"], float)
+    p = PAPER.get((r["treatment"], r["pose"]))
+    out = {"final_position_error_mm": 1e3 * float(np.hypot(*(poses[-1, :2] - goal[:2]))),
+           "final_yaw_error_deg": math.degrees(abs(math.remainder(poses[-1, 2] - goal[2],
+                                                                  2 * math.pi))),
+           "paper_steps": None if p is None else int(p[2]), "ratio_at_paper_steps": None}
+    if p is not None:
+        at = poses[min(int(p[2]), len(poses) - 1)]
+        out["ratio_at_paper_steps"] = weighted_cost(at, goal, Q_TABLE) / r["initial_cost"]
+    return out
+
+
 def write_table(rows: list, out: Path) -> str:
     record = provenance.current().record()
     with open(out / "table.csv", "w", newline="") as fh:
         fh.write(provenance.csv_header(record))
         w = csv.writer(fh)
         w.writerow(["treatment", "start_pose", "initial_cost", "final_cost", "final_over_initial",
-                    "pushes", "reached", "paper_initial_cost", "paper_final_cost",
+                    "pushes", "reached", "final_position_error_mm", "final_yaw_error_deg",
+                    "over_initial_at_paper_steps", "paper_initial_cost", "paper_final_cost",
                     "paper_final_over_initial", "paper_pushes"])
         for r in rows:
             p = PAPER.get((r["treatment"], r["pose"]), (None, None, None))
+            m = table_measures(r)
             w.writerow([r["treatment"], r["pose"], f"{r['initial_cost']:.3f}",
                         f"{r['final_cost']:.3f}", f"{r['final_cost'] / r['initial_cost']:.3f}",
-                        r["pushes"], r["reached"], p[0], p[1],
+                        r["pushes"], r["reached"], f"{m['final_position_error_mm']:.1f}",
+                        f"{m['final_yaw_error_deg']:.1f}",
+                        None if m["ratio_at_paper_steps"] is None
+                        else f"{m['ratio_at_paper_steps']:.3f}", p[0], p[1],
                         None if p[0] is None else f"{p[1] / p[0]:.3f}", p[2]])
-    lines = ["| Treatment | Starting pose | Final / initial cost | Initial cost | Final cost "
-             "| Steps | Reached | Paper: final / initial | Paper: initial / final / steps |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| Treatment | Starting pose | Reached | Steps | Final position error (mm) | "
+             "Final yaw error (deg) | Final / initial after the paper's steps | Final / initial "
+             "cost | Initial cost | Final cost | Paper: final / initial | Paper: initial / "
+             "final / steps |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         p = PAPER.get((r["treatment"], r["pose"]))
+        m = table_measures(r)
         paper = f"{p[0]:.3f} / {p[1]:.3f} / {p[2]}" if p else "-"
         ratio = f"{p[1] / p[0]:.3f}" if p else "-"
-        lines.append(f"| {r['treatment']} | {r['pose']} | "
-                     f"**{r['final_cost'] / r['initial_cost']:.3f}** | {r['initial_cost']:.3f} | "
-                     f"{r['final_cost']:.3f} | {r['pushes']} | {'yes' if r['reached'] else 'no'} "
-                     f"| {ratio} | {paper} |")
+        at_paper = ("-" if m["ratio_at_paper_steps"] is None else
+                    f"{m['ratio_at_paper_steps']:.3f} ({m['paper_steps']})")
+        lines.append(f"| {r['treatment']} | {r['pose']} | {'yes' if r['reached'] else 'no'} | "
+                     f"{r['pushes']} | {m['final_position_error_mm']:.1f} | "
+                     f"{m['final_yaw_error_deg']:.1f} | {at_paper} | "
+                     f"{r['final_cost'] / r['initial_cost']:.3f} | {r['initial_cost']:.3f} | "
+                     f"{r['final_cost']:.3f} | {ratio} | {paper} |")
     table = "\n".join(lines) + "\n"
     provenance.write_markdown(out / "table.md",
         "Table I of this run: cost = (x - x_goal)^T Q (x - x_goal) with Q = diag"
-        f"{tuple(Q_TABLE)} (m^2, rad^2); steps = pushes executed; the headline is final / "
-        "initial cost (the paper's best: 0.072, MPPI-E-MDN Pose 1).\n\n" + table, record)
+        f"{tuple(Q_TABLE)} (m^2, rad^2); steps = pushes executed. A run stops within 2 cm and "
+        "0.2 rad of the goal, where the cost is at most 0.001, so a reached run's final / "
+        "initial cost is small whatever the planner: the pushes, the final errors and the cost "
+        "after the paper's number of steps are what the rule does not fix (the paper's best "
+        "final / initial: 0.072, MPPI-E-MDN Pose 1).\n\n" + table, record)
     return table
 
 
@@ -267,7 +298,8 @@ def run_episodes(args, out: Path, models: dict, launcher: Launcher) -> list:
                                      surface=surface_regions(args.world),
                                      title=f"{name}, {pose_name}: cost {c0:.3f} -> {c1:.3f} in "
                                            f"{ep.pushes} pushes")
-                rows.append({"treatment": name, "pose": pose_name, "initial_cost": c0,
+                rows.append({"treatment": name, "pose": pose_name, "goal": list(goal),
+                             "initial_cost": c0,
                              "final_cost": c1, "pushes": ep.pushes, "attempts": ep.attempts,
                              "reached": ep.reached, "message": ep.message,
                              "poses": ep.poses.tolist(), "seconds": ep.wall_time,

@@ -28,10 +28,12 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence
 
 #: ROS domains of the workers: base + k (k < MAX_WORKERS), base = $PUSH_WORKER_DOMAIN_BASE or
-#: BASE_DOMAIN, clear of the scripts' own (scripts/python_job.sh's 71-78) and the test
-#: sessions' (1-101); two studies at once on one machine need bases MAX_WORKERS apart.
-BASE_DOMAIN = 120
+#: BASE_DOMAIN: 80-95, inside Linux's safe range (0-101: higher domains' ports can meet the
+#: ephemeral ports) and clear of the scripts' own (scripts/python_job.sh's 71-78). Two studies at
+#: once on one machine need bases MAX_WORKERS apart.
+BASE_DOMAIN = 80
 MAX_WORKERS = 16
+MAX_DOMAIN = 101
 
 
 def base_domain() -> int:
@@ -41,9 +43,9 @@ def base_domain() -> int:
         base = int(text)
     except ValueError:
         base = -1
-    if not 0 <= base <= 232 - MAX_WORKERS:   # Fast DDS's ports allow domains up to 232
+    if not 0 <= base <= MAX_DOMAIN + 1 - MAX_WORKERS:
         raise ValueError(f"PUSH_WORKER_DOMAIN_BASE must be a whole number from 0 to "
-                         f"{232 - MAX_WORKERS}, got {text!r}")
+                         f"{MAX_DOMAIN + 1 - MAX_WORKERS}, got {text!r}")
     return base
 
 

@@ -13,8 +13,9 @@ from push_models.io import save_model
 from push_models.quasistatic import QuasiStaticPushModel
 from push_planner.runs import aversion, parallel
 
-# Worker domains clear of this session's own and of another session's workers.
-os.environ.setdefault("PUSH_WORKER_DOMAIN_BASE", str(102 + os.getpid() % 100))
+# Worker domains (base .. base + 15) clear of this session's own (test/conftest.py: 1-100).
+_SESSION = int(os.environ["ROS_DOMAIN_ID"])
+os.environ.setdefault("PUSH_WORKER_DOMAIN_BASE", str(_SESSION % 80 + 3))
 FAST = {"push_budget": 3, "num_samples": 32, "decay_steps": 3, "seed": 5,
         "position_tolerance": aversion.POSITION_TOLERANCE,
         "angle_tolerance": aversion.ANGLE_TOLERANCE}

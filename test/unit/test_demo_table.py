@@ -1,0 +1,31 @@
+"""Table I's measures beside the cost ratio (push_planner.runs.demo.table_measures): what the
+stopping rule does not fix, hand-computed."""
+import math
+
+import pytest
+
+from push_planner.runs.demo import Q_TABLE, table_measures, write_table
+from push_planner.runs.episodes import weighted_cost
+
+
+def test_final_errors_and_the_ratio_after_the_papers_steps(tmp_path):
+    goal = [0.5, 0.0, 0.0]
+    # ten pushes along x; the paper's MPPI-E-MDN Pose 1 took 8 steps
+    poses = [[0.4 + 0.01 * k, 0.0, 0.02 * k] for k in range(11)]
+    poses[-1] = [0.497, 0.004, math.radians(10.0)]
+    c0 = weighted_cost(poses[0], goal, Q_TABLE)
+    row = {"treatment": "MPPI-E-MDN", "pose": "Pose 1", "goal": goal, "poses": poses,
+           "initial_cost": c0, "final_cost": weighted_cost(poses[-1], goal, Q_TABLE),
+           "pushes": 10, "reached": True}
+    m = table_measures(row)
+    assert m["final_position_error_mm"] == pytest.approx(5.0)
+    assert m["final_yaw_error_deg"] == pytest.approx(10.0)
+    assert m["paper_steps"] == 8
+    assert m["ratio_at_paper_steps"] == pytest.approx(weighted_cost(poses[8], goal, Q_TABLE) / c0)
+    # a run shorter than the paper's steps: its last pose
+    short = dict(row, poses=poses[:4], pushes=3)
+    assert table_measures(short)["ratio_at_paper_steps"] == pytest.approx(
+        weighted_cost(poses[3], goal, Q_TABLE) / c0)
+    table = write_table([row], tmp_path)
+    assert "| MPPI-E-MDN | Pose 1 | yes | 10 | 5.0 | 10.0 |" in table
+    assert "0.001" in (tmp_path / "table.md").read_text()   # the stopping rule's bound, said
