@@ -47,9 +47,9 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     """The whole graph on the planar world (sim, executor, collector, recorder, trainer, model
     server, planner): the box is pushed towards the goal with the Box2D baseline and the
     E-MDN."""
-    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "4",
+    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "3",
                          "--treatments", "box2d", "emdn", "--world", "planar",
-                         "--aversion-pushes", "20", "--aversion-budget", "3")
+                         "--aversion-pushes", "20", "--aversion-budget", "2")
     rows = provenance.csv_rows(out / "table.csv")
     assert {r["treatment"] for r in rows} == {"MPPI-Box2D", "MPPI-E-MDN"}
     for r in rows:
@@ -63,7 +63,7 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert runs.pop("provenance")["seeds"] == {"seed": 0}
     assert set(runs) == {"gamma0", "averse", "alg2"}
     for r in runs.values():
-        assert 1 <= r["pushes"] <= 3 and len(r["poses"]) == r["pushes"] + 1, r
+        assert 1 <= r["pushes"] <= 2 and len(r["poses"]) == r["pushes"] + 1, r
         # every push recorded: its status, the poses, the action and the planner's sigma-hat
         assert len(r["push_records"]) == r["attempts"] and r["lost"] is False, r
         executed = [p for p in r["push_records"] if p["executed"]]

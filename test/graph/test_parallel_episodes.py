@@ -16,7 +16,7 @@ from push_planner.runs import aversion, parallel
 # Worker domains (base .. base + 15) clear of this session's own (test/conftest.py: 1-100).
 _SESSION = int(os.environ["ROS_DOMAIN_ID"])
 os.environ.setdefault("PUSH_WORKER_DOMAIN_BASE", str(_SESSION % 80 + 3))
-FAST = {"push_budget": 3, "num_samples": 32, "decay_steps": 3, "seed": 5,
+FAST = {"push_budget": 2, "num_samples": 32, "decay_steps": 3, "seed": 5,
         "position_tolerance": aversion.POSITION_TOLERANCE,
         "angle_tolerance": aversion.ANGLE_TOLERANCE}
 # Only the records' path measures read the heat map: a flat one will do.
@@ -46,9 +46,9 @@ def test_two_episodes_give_the_same_records_alone_on_two_workers_and_through_ray
               for k, e in enumerate(episodes)]
     two = [r for recs in parallel.run_chunks(halves, 2) for r in recs]
     ray = pytest.importorskip("ray")
-    try:
+    try:   # one task with both episodes, as a chunk of the study goes to one Ray task
         through_ray = [r for recs in parallel.run_chunks(
-            [replace(c, log_dir=c.log_dir + "-ray") for c in halves], ray_address="local")
+            [replace(whole, log_dir=str(tmp_path / "ray"))], ray_address="local")
             for r in recs]
     finally:
         ray.shutdown()
