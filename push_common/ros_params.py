@@ -79,13 +79,29 @@ def declare(node, config, prefix: str = "", skip: Iterable[str] = ()):
     for f, meta in settings_of(instance):
         if f.name in skipped:
             continue
-        value, desc = to_ros(getattr(instance, f.name), meta), descriptor(meta)
         if meta.kind == "floats" and meta.length is None:
-            # A list of any length: [] has no ROS type, so it is declared unset and dynamic.
-            desc.dynamic_typing = True
-            value = value or None
-        node.declare_parameter(prefix + f.name, value, desc)
+            declare_list(node, prefix + f.name, getattr(instance, f.name), meta)
+        else:
+            node.declare_parameter(prefix + f.name, to_ros(getattr(instance, f.name), meta),
+                                   descriptor(meta))
     return read(node, type(instance), prefix=prefix, base=instance, skip=skipped)
+
+
+def declare_list(node, name: str, value, meta: Meta) -> None:
+    """Declare ``name``, a double array of any length (``meta.length`` None), at ``value``:
+    ``[]`` has no ROS type, so an empty list is declared unset and dynamically typed (and
+    :func:`from_ros` reads it back as ``()``)."""
+    desc = descriptor(meta)
+    desc.dynamic_typing = True
+    node.declare_parameter(name, to_ros(tuple(value), meta) or None, desc)
+
+
+def read_list(node, name: str, meta: Meta, changed: Optional[Mapping[str, Any]] = None) -> tuple:
+    """The list ``name`` (with ``changed`` applied first) as a tuple of floats.
+    ValueError/TypeError naming it."""
+    changed = changed or {}
+    value = changed[name] if name in changed else node.get_parameter(name).value
+    return from_ros(name, value, meta)
 
 
 def changes(params) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from push_common.commands import fill_command
 from push_common.graph import executor_missing
-from push_common.ros_params import changes, declare, read
+from push_common.ros_params import changes, declare, declare_list, read, read_list
 from push_common.runtime import run_node
 from push_common.settings import Meta, setting
 from push_common.world_config import WorldChoice, world_config
@@ -51,7 +51,7 @@ from push_sim.collection import (
     protocol_config,
     regions_from_flat,
 )
-from push_sim.node_params import declare_list, read_list, refuse, refuse_fixed, startup_only
+from push_sim.node_params import refuse, refuse_fixed, startup_only
 
 HEARTBEAT_MARGIN = 0.05  # s: a result this much older than a recorder heartbeat is on its disk
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

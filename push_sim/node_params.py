@@ -1,5 +1,5 @@
 """What sim_node, executor_node and collector_node add to push_common.ros_params: parameters that
-are set at start-up only, and lists of any length.
+are set at start-up only.
 
 push_common.ros_params declares and reads the settings of config dataclasses. What it does not
 cover is needed here:
@@ -8,11 +8,10 @@ cover is needed here:
   own parts (:func:`declare_parts`, which ``ros_params.declare`` now does itself);
 * a setting the node reads once (the world it builds, the arm it loads) must refuse a change at
   run time, with the reason, instead of being accepted and ignored: :func:`refuse_fixed`;
-* a list whose length varies (zones, patches, avoided regions: 4 or 5 numbers per item, any
-  number of items) has no ``setting`` kind. Its description lives in a
-  :class:`push_common.settings.Meta` with ``length=None``; it is declared with dynamic typing, so
-  that ``[]`` (no item) and integer lists are accepted and read here (:func:`declare_list`,
-  :func:`read_list`).
+* a list whose length varies (zones, patches, holes, avoided regions: 4 or 5 numbers per item,
+  any number of items) is declared with push_common.ros_params.declare_list and read with
+  read_list (a :class:`push_common.settings.Meta` with ``length=None``), as the settings made
+  with ``any_length`` are.
 """
 from __future__ import annotations
 
@@ -20,8 +19,7 @@ from typing import Iterable, Mapping, Optional
 
 from rcl_interfaces.msg import SetParametersResult
 
-from push_common.ros_params import declare, descriptor, from_ros, to_ros
-from push_common.settings import Meta
+from push_common.ros_params import declare
 
 
 def declare_parts(node, config, prefix: str = "", skip: Iterable[str] = ()):
@@ -46,18 +44,3 @@ def refuse_fixed(changed: Mapping, fixed: Iterable[str]) -> Optional[SetParamete
     if named:
         return refuse(f"{', '.join(named)} can only be set at start-up")
     return None
-
-
-def declare_list(node, name: str, value, meta: Meta) -> None:
-    """Declare ``name``, a double array of any length (``meta.length`` None), at ``value``."""
-    desc = descriptor(meta)
-    desc.dynamic_typing = True
-    node.declare_parameter(name, to_ros(tuple(value), meta) or None, desc)  # None: unset, []
-
-
-def read_list(node, name: str, meta: Meta, changed: Optional[Mapping] = None) -> tuple:
-    """The list ``name`` (with ``changed`` applied first) as a tuple of floats; an empty
-    parameter (``[]`` arrives unset) is the empty tuple. ValueError/TypeError naming it."""
-    changed = changed or {}
-    value = changed[name] if name in changed else node.get_parameter(name).value
-    return from_ros(name, [] if value is None else value, meta)

@@ -60,7 +60,7 @@ from std_msgs.msg import Bool, String
 from visualization_msgs.msg import MarkerArray
 
 from push_common.qos import LATCHED
-from push_common.ros_params import changes, declare, read
+from push_common.ros_params import changes, declare, declare_list, read, read_list
 from push_common.runtime import run_node
 from push_common.settings import Meta, setting
 from push_common.world_config import (
@@ -75,14 +75,7 @@ from push_common.world_config import (
 from push_interfaces.msg import BoxInfo, PlannerStatus
 from push_interfaces.srv import ExecuteTrajectory, ResetBox
 from push_sim import visuals
-from push_sim.node_params import (
-    declare_list,
-    declare_parts,
-    read_list,
-    refuse,
-    refuse_fixed,
-    startup_only,
-)
+from push_sim.node_params import declare_parts, refuse, refuse_fixed, startup_only
 from push_sim.world import PushWorld
 
 WORLD_FRAME = "world"

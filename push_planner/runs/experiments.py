@@ -442,13 +442,13 @@ def study_world(name: str):
     return cfg, ({"holes": flat} if flat else {}), flat
 
 
-def study_chunks(args, folder: Path, model_path, heat, planners) -> list:
+def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dict,
+                 hazards: list) -> list:
     """The study's episodes (every planner x seed x pair) as parallel.Chunk, one per planner
     and seed (split further when there are fewer of those than workers). Pairs: seed s draws
     ``crossing_pairs(args.pairs, s)``; the episode of pair i under seed s has world seed
     1000 s + i and planner seed s."""
     from push_planner.runs import parallel
-    _, sim_params, hazards = study_world(args.study_world)
     common = {"push_budget": args.study_budget,
               "position_tolerance": aversion.POSITION_TOLERANCE,
               "angle_tolerance": aversion.ANGLE_TOLERANCE}
@@ -476,8 +476,6 @@ def study(args, shared=None) -> dict:
     folder = Path(args.out) / "study"
     folder.mkdir(parents=True, exist_ok=True)
     cfg, sim_params, hazards = study_world(args.study_world)  # refused before any work
-    if args.ray:
-        parallel.connect_ray(args.ray)
     model_path, model, heat = shared or _study_model(args, folder)
     planners = [p for p in aversion.PLANNERS if p.key in args.planners]
     pairs = {s: [[list(map(float, a)), list(map(float, b))]
@@ -491,7 +489,7 @@ def study(args, shared=None) -> dict:
                 and old.get("model") == provenance.relative(model_path)):
             runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
             labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
-    chunks = study_chunks(args, folder, model_path, heat, planners)
+    chunks = study_chunks(args, folder, model_path, heat, planners, sim_params, hazards)
     where = (f"on the Ray cluster at {args.ray}" if args.ray
              else f"on {args.workers} graph{'s' if args.workers > 1 else ''} at once")
     say(f"study: {len(planners)} planners x {len(args.seeds)} seeds x {args.pairs} pairs = "

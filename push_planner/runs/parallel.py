@@ -2,13 +2,13 @@
 tasks on an existing Ray cluster (the study's ``--workers K`` and ``--ray ADDRESS``).
 
 An episode is one start/goal pair pushed by one planner (:class:`Episode`). Episodes of the same
-planner and planner seed form a :class:`Chunk`; a worker starts one graph per chunk (sim_node,
+planner and planner seed form a :class:`Chunk`; a worker runs a chunk on one graph (sim_node,
 executor_node, mppi_node and, for Algorithm 2, path_optimizer_node:
-:func:`push_planner.runs.planar_runs.start_graph`) in a ROS domain of its own and pushes its
-episodes in turn. Every episode starts with ``/sim/reset_box`` and the episode's world seed
-(push_interfaces/srv/ResetBox: generator, per-push noise and robot start again), and mppi_node
-re-seeds its planner for every goal, so an episode's record depends on its seeds alone: the same
-seeds give the same records with one worker, with K, or through Ray.
+:func:`push_planner.runs.planar_runs.run_pairs`) in a ROS domain of its own. Every episode starts
+with ``/sim/reset_box`` and the episode's world seed (push_interfaces/srv/ResetBox: generator,
+per-push noise and robot start again), and mppi_node re-seeds its planner for every goal, so an
+episode's record depends on its seeds alone: the same seeds give the same records with one worker,
+with K, or through Ray.
 
 :func:`run_chunks` runs the chunks and returns their records in the chunks' order; ``progress``
 is called with (episodes done, total, a line) after every episode (after every chunk through Ray)
@@ -116,44 +116,28 @@ def eta_line(done: int, total: int, started: float, now: Optional[float] = None)
 
 
 def run_chunk(chunk: Chunk, domain: int, report: Optional[Callable[[str], None]] = None) -> list:
-    """Start the chunk's graph in ROS domain ``domain`` (this process's rclpy too), push every
-    episode, stop the graph. Returns one record per episode (planar_runs.record, with ``key``,
+    """Run the chunk's episodes on one graph (push_planner.runs.planar_runs.run_pairs) in ROS
+    domain ``domain`` (this process's rclpy too). Returns one record per episode (with ``key``,
     ``seed``, ``pair`` and ``world_seed``). ``report`` gets one line per finished episode."""
     os.environ["ROS_DOMAIN_ID"] = str(int(domain))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     from push_models.io import load_model
     from push_planner.runs import planar_runs
-    from push_planner.runs.episodes import EpisodeClient
-    model = load_model(chunk.model_path)
-    budget = int(chunk.mppi_params["push_budget"])
-    launcher = planar_runs.start_graph(Path(chunk.log_dir), chunk.model_path, chunk.params_file,
-                                       chunk.mppi_params, int(chunk.mppi_params.get("seed", 0)),
-                                       optimiser=chunk.optimiser, through_centre=False,
-                                       sim_params=chunk.sim_params)
-    records = []
-    try:
-        with EpisodeClient(f"parallel_client_{domain}") as client:
-            client.pose(timeout=120.0)
-            for ep in chunk.episodes:
-                for proc in launcher.processes:
-                    if not proc.alive():
-                        raise RuntimeError(f"{proc.name} died; its log is {proc.log_path}")
-                run = client.run(ep.start, ep.goal, timeout=budget * 30.0 + 300.0,
-                                 also_listening=(("path_optimizer_node",) if chunk.optimiser
-                                                 else ()), world_seed=ep.world_seed)
-                rec = planar_runs.record(run, chunk.heat, model,
-                                         dict(chunk.mppi_params, file=chunk.params_file), budget,
-                                         holes=chunk.sim_params.get("holes", ()))
-                rec.update(key=ep.key, seed=ep.seed, pair=ep.pair, world_seed=ep.world_seed)
-                records.append(rec)
-                if report is not None:
-                    report(f"{ep.key}: {'reached' if rec['reached'] else 'missed'} in "
-                           f"{rec['pushes']} pushes, final error "
-                           f"{rec['final_error'] * 1e3:.0f} mm"
-                           + (", box lost" if rec["lost"] else ""))
-    finally:
-        launcher.stop_all()
-    return records
+
+    def keyed(i: int, rec: dict) -> None:
+        ep = chunk.episodes[i]
+        rec.update(key=ep.key, seed=ep.seed, pair=ep.pair, world_seed=ep.world_seed)
+        if report is not None:
+            report(f"{ep.key}: {'reached' if rec['reached'] else 'missed'} in "
+                   f"{rec['pushes']} pushes, final error {rec['final_error'] * 1e3:.0f} mm"
+                   + (", box lost" if rec["lost"] else ""))
+    return planar_runs.run_pairs(
+        Path(chunk.log_dir), chunk.model_path, load_model(chunk.model_path), chunk.heat,
+        chunk.params_file, chunk.mppi_params, [(ep.start, ep.goal) for ep in chunk.episodes],
+        int(chunk.mppi_params.get("seed", 0)), optimiser=chunk.optimiser,
+        say=lambda line: None, through_centre=False,
+        world_seeds=[ep.world_seed for ep in chunk.episodes], sim_params=chunk.sim_params,
+        on_record=keyed)
 
 
 # --- K workers on this machine -------------------------------------------------------------------

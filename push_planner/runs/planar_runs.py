@@ -152,16 +152,22 @@ def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, se
 def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_params: dict,
               pairs, seed: int, optimiser: bool = False, label: str = "",
               say: Callable = print, keep_rollouts: bool = False,
-              through_centre: bool = True) -> list:
+              through_centre: bool = True, world_seeds: Optional[Sequence[int]] = None,
+              sim_params: Optional[dict] = None,
+              on_record: Optional[Callable[[int, dict], None]] = None) -> list:
     """Start the graph, push from every (start, goal) of ``pairs`` in turn, stop the graph.
     ``through_centre``: Algorithm 2's heat map of pushes through the centre (else general).
+    ``world_seeds``: one per pair, given to /sim/reset_box, so that each run depends on its
+    seeds alone; ``sim_params``: sim_node's (holes: counted in the records); ``on_record(i,
+    record)`` is called after every run.
 
     Raises RuntimeError when a node dies and TimeoutError when a run does not finish.
     """
     from push_planner.runs.episodes import EpisodeClient, push_lines
     budget = int(mppi_params["push_budget"])
+    holes = (sim_params or {}).get("holes", ())
     launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser,
-                           through_centre=through_centre)
+                           through_centre=through_centre, sim_params=sim_params)
     records = []
     try:
         with EpisodeClient("planar_runs_client") as client:
@@ -173,8 +179,10 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
                 # Algorithm 2's node must have the goal too, or it plans no path for it
                 ep = client.run(start, goal, timeout=budget * 30.0 + 300.0,
                                 also_listening=("path_optimizer_node",) if optimiser else (),
-                                on_push=push_lines(budget, say, indent=f"{label} {i + 1}: "))
-                rec = record(ep, heat, model, dict(mppi_params, file=mppi_file), budget)
+                                on_push=push_lines(budget, say, indent=f"{label} {i + 1}: "),
+                                world_seed=None if world_seeds is None else world_seeds[i])
+                rec = record(ep, heat, model, dict(mppi_params, file=mppi_file), budget,
+                             holes=holes)
                 if keep_rollouts:
                     rec["rollouts"] = ep.rollouts
                 if optimiser:
@@ -184,6 +192,8 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
                         rec["waypoints"] = None
                         say(f"{label} {i + 1}/{len(pairs)}: Algorithm 2 published no path")
                 records.append(rec)
+                if on_record is not None:
+                    on_record(i, rec)
                 say(f"{label} {i + 1}/{len(pairs)}: {'reached' if rec['reached'] else 'missed'}"
                     f" in {rec['pushes']} pushes, final error {rec['final_error'] * 1e3:.0f} mm,"
                     f" {rec['pushes_in_zone']} pushes in the zone, mean sigma-hat along the path"

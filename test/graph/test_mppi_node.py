@@ -28,6 +28,17 @@ def phase_is(*phases):
     return lambda msgs: bool(msgs) and msgs[-1].phase in phases
 
 
+def idle_planner(launch, graph, **params):
+    """mppi_node started with FAST and ``params``, our /goal_pose publisher matched to it and the
+    planner idle: (status collector, planner process, goal publisher)."""
+    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
+    planner = start_planner(launch, **params)
+    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
+    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    return status, planner, goal_pub
+
+
 def test_reaches_goal_and_reports_status(launch, graph):
     world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0))
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
@@ -106,11 +117,7 @@ def test_waits_for_the_model_and_resumes(launch, graph):
 def test_failed_push_is_not_repeated(launch, graph):
     # Pushing along +x in the box frame fails (like an IK failure); the goal lies along +x.
     world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0), fail_directions=[(1.0, 0.0)])
-    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
-    planner = start_planner(launch, push_budget=6)
-    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
-    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
-    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    status, planner, goal_pub = idle_planner(launch, graph, push_budget=6)
     goal_pub.publish(goal_msg(graph.node, 0.90, -0.20, 0.0))
     assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
                                     PlannerStatus.PHASE_BUDGET_EXHAUSTED), 60.0), planner.log()
@@ -128,11 +135,7 @@ def test_a_lost_box_ends_the_goal_and_the_next_goal_is_pursued(launch, graph):
     drops the box ends the goal as failed, naming the loss; nothing more is sent for it; after
     a reset the next goal is reached."""
     world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0), hole=(0.73, 0.80, -0.25, -0.15))
-    status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
-    planner = start_planner(launch, push_budget=20)
-    goal_pub = graph.publisher(PoseStamped, "/goal_pose")
-    assert graph.wait_for_subscribers(goal_pub, 1, 20.0)
-    assert status.wait_for(phase_is(PlannerStatus.PHASE_IDLE), 20.0), planner.log()
+    status, planner, goal_pub = idle_planner(launch, graph, push_budget=20)
     goal_pub.publish(goal_msg(graph.node, 0.90, -0.20, 0.0))
     assert status.wait_for(phase_is(PlannerStatus.PHASE_FAILED), 60.0), planner.log()
     final = status.last
