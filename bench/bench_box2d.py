@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from push_common.geometry import paper_actions
 from push_models.box2d_model import Box2DConfig, Box2DModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
@@ -39,10 +40,17 @@ def print_difference(label: str, r: dict, digits: int, note: str = "") -> None:
     print(f"  {label}: position {pos} mm, angle {ang} deg{note}")
 
 
-def random_actions(n: int, rng: np.random.Generator) -> np.ndarray:
-    """[n, 3] pushes: direction uniform on the circle, contact uniform in [0, 1]."""
+#: The paper's push length (m).
+PAPER_PUSH_LENGTH = 0.05
+
+
+def random_actions(n: int, rng: np.random.Generator, config: Box2DConfig) -> np.ndarray:
+    """[n, 3] actions (s, alpha, L) of the paper's pushes: direction uniform on the circle,
+    contact uniform in [0, 1] on the face it implies, 5 cm long."""
     phi = rng.uniform(-np.pi, np.pi, n)
-    return np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n)])
+    rows = np.column_stack([np.cos(phi), np.sin(phi), rng.uniform(0.0, 1.0, n)])
+    half = (config.box_size[0] / 2, config.box_size[1] / 2)
+    return paper_actions(rows, PAPER_PUSH_LENGTH, half)
 
 
 def difference(a: np.ndarray, b: np.ndarray) -> dict:
@@ -77,7 +85,7 @@ def main(argv=None) -> int:
           f"{config.friction_points}^2, pusher {config.pusher_speed} m/s, settle "
           f"{config.settle_time} s")
     for n in args.sizes:
-        a = random_actions(n, rng)
+        a = random_actions(n, rng, config)
         s = np.column_stack([rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
         st = torch.tensor(s, dtype=torch.float32)
         at = torch.tensor(a, dtype=torch.float32)
@@ -90,7 +98,7 @@ def main(argv=None) -> int:
         ok = results["latency_ms"]["150"] <= TARGET_S * 1e3
         results["target_150_ok"] = ok
         print(f"  target N=150 <= {TARGET_S * 1e3:.0f} ms: {'met' if ok else 'MISSED'}")
-    a = random_actions(args.n_accuracy, rng)
+    a = random_actions(args.n_accuracy, rng, config)
     coarse = model.simulate_delta(a)
     fine_cfg = dataclasses.replace(config, time_step=1.0 / 240.0, velocity_iterations=50,
                                    position_iterations=50)

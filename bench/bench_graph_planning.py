@@ -16,6 +16,12 @@ this process before the graph starts (MPPI.step on the loaded file, no ROS, noth
 running), and every row is printed as a ratio to it,
 measured in the same run, at the paper's setting (N = 150, T = 2, L = 20) and at N = 1000,
 T = 10 (L = 20).
+
+The goal's route (``--route-rounds``, at the paper's setting, model source mirror): one
+mppi_node takes goals in turn from the ``/push_box`` action and from ``/goal_pose``; the cost
+of a push is the time from one ``pushing`` status to the next (PlannerStatus stamps: planning,
+the push, its result and every message in between), median over the pushes after the first of
+each goal. Target: the action within 10 % of /goal_pose.
 """
 from __future__ import annotations
 
@@ -40,6 +46,9 @@ START, GOAL = (-0.30, 0.0, 0.0), (0.40, 0.30, 0.0)  # planar world; far: never r
 SETTINGS = {"paper N=150 T=2 L=20": {"num_samples": 150, "horizon": 2, "decay_steps": 20},
             "N=1000 T=10 L=20": {"num_samples": 1000, "horizon": 10, "decay_steps": 20}}
 SOURCES = ("file", "mirror", "service")
+ROUTES = ("action", "topic")
+#: The action may cost at most this much more per push than /goal_pose.
+ROUTE_TARGET = 1.10
 
 
 def in_process_step(path: str, params: dict) -> float:
@@ -70,11 +79,40 @@ def graph_steps(launcher, client, path: str, source: str, params: dict, pushes: 
         proc.stop()
 
 
+def push_cycles(episode_statuses: list) -> list:
+    """Seconds between consecutive ``pushing`` statuses (their stamps), the first left out."""
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in episode_statuses]
+    return [b - a for a, b in zip(stamps, stamps[1:])][1:]
+
+
+def route_cycles(launcher, client, path: str, params: dict, pushes: int, rounds: int) -> dict:
+    """Per-push cycle times of one mirroring mppi_node, goals alternately through the action
+    and on /goal_pose: {route: [s, ...]}."""
+    node = dict(params, push_budget=pushes, result_timeout=60.0, publish_rollouts=False,
+                workspace=[-0.6, 0.6, -0.5, 0.5], position_tolerance=0.001)
+    proc = launcher.start("mppi_node", params=node, name="mppi_node_routes")
+    cycles: dict = {r: [] for r in ROUTES}
+    try:
+        if not client.status_seen(lambda m: m.model.startswith("mirror "), 60.0):
+            raise RuntimeError("mppi_node did not mirror the served model: " + proc.log()[-800:])
+        for _ in range(rounds):
+            for route in ROUTES:
+                seen: list = []
+                client.run(START, GOAL, timeout=pushes * 120.0 + 120.0,
+                           planner="mppi_node_routes", via=route, on_push=seen.append)
+                cycles[route] += push_cycles(seen)
+        return cycles
+    finally:
+        proc.stop()
+
+
 def main(argv=None) -> int:
     exit_on_sigterm()
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--pushes", type=int, default=8, help="pushes per planner (default 8)")
     p.add_argument("--settings", nargs="+", choices=list(SETTINGS), default=list(SETTINGS))
+    p.add_argument("--route-rounds", type=int, default=2,
+                   help="goals per route for the action-versus-/goal_pose row (0: none)")
     p.add_argument("--json", type=Path, help="also write the numbers to this file")
     args = p.parse_args(argv)
     if args.pushes < 2:
@@ -116,6 +154,22 @@ def main(argv=None) -> int:
                     print(f"  mppi_node, model_source {source:<8}: median {med * 1e3:8.1f} ms "
                           f"= {med / ref:5.2f}x in-process ({len(times)} pushes)")
                 numbers["rows"][label] = row
+            first = args.settings[0]
+            if args.route_rounds > 0:
+                cycles = route_cycles(launcher, client, path, SETTINGS[first], args.pushes,
+                                      args.route_rounds)
+                med = {r: statistics.median(c) for r, c in cycles.items()}
+                ratio = med["action"] / med["topic"]
+                numbers["goal_route"] = {
+                    "setting": first, "rounds": args.route_rounds,
+                    "push_cycle_ms": {r: m * 1e3 for r, m in med.items()},
+                    "pushes": {r: len(c) for r, c in cycles.items()},
+                    "ratio_action_to_topic": ratio, "target": ROUTE_TARGET,
+                    "target_met": ratio <= ROUTE_TARGET}
+                print(f"{first}: a push through the /push_box action {med['action'] * 1e3:.1f} ms,"
+                      f" on /goal_pose {med['topic'] * 1e3:.1f} ms: {ratio:.3f}x "
+                      f"(target <= {ROUTE_TARGET:.2f}x: "
+                      f"{'met' if ratio <= ROUTE_TARGET else 'MISSED'})")
         write_json(args.json, numbers)
         return 0
     finally:

@@ -55,7 +55,7 @@ def measure(name: str, repeats: int, speed: float, seed: int = 0) -> list[dict]:
                 ends, fractions = [], []
                 for _ in range(repeats):
                     w.reset_box(pose)
-                    _, end = push_once(w, kin, ws, action, 0.05, plan_cfg)
+                    _, end = push_once(w, kin, ws, action, plan_cfg)
                     fractions.append(w.noise.zone_fraction)
                     ends.append(end)
                 row = {"world": name, "where": label, "pose": list(pose), "action": list(action),

@@ -321,9 +321,22 @@ def section_graph_planning(d) -> list[str]:
                         f"{_verdict(r['ratio'] <= targets[label])}")
             out.append(f"| {label} | {name} | {r['median_ms']:.1f} ms | {r['ratio']:.2f}x | "
                        f"{goal} |")
-    return out + ["", "`mirror` (the default) loads model_server's announced file in-process; "
-                  "`service` sends each of the T (L + 1) calls over `/forward_model/predict`; "
-                  "`file` is the planner's own model_path."]
+    out += ["", "`mirror` (the default) loads model_server's announced file in-process; "
+            "`service` sends each of the T (L + 1) calls over `/forward_model/predict`; "
+            "`file` is the planner's own model_path."]
+    route = d.get("goal_route")
+    if route:
+        ms = route["push_cycle_ms"]
+        out += ["", f"The goal's route ({route['setting']}, model source mirror, one mppi_node, "
+                f"{route['rounds']} goals per route in turn): time from one `pushing` status to "
+                "the next (planning, the push, its result and the messages between), median "
+                "over the pushes after each goal's first.", "",
+                "| route | median push cycle | pushes | target (issue 25) |", "|---|---|---|---|",
+                f"| `/goal_pose` topic | {ms['topic']:.1f} ms | {route['pushes']['topic']} | |",
+                f"| `/push_box` action | {ms['action']:.1f} ms | {route['pushes']['action']} | "
+                f"{route['ratio_action_to_topic']:.3f}x; <= {route['target']:.2f}x: "
+                f"{_verdict(route['target_met'])} |"]
+    return out
 
 
 def section_mppi(d) -> list[str]:

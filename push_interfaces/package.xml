@@ -3,7 +3,7 @@
 <package format="3">
   <name>push_interfaces</name>
   <version>0.1.0</version>
-  <description>Messages and services of the uncertainty-averse push planner: push commands and results, batched forward-model predictions, planner status, box reset and arm trajectory execution.</description>
+  <description>Messages and services of the uncertainty-averse push planner: push commands and results, batched forward-model predictions, planner status, model announcements, box reset, arm trajectory execution and the PushBox action.</description>
   <maintainer email="maintainers@push-planner.org">Push planner maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -13,6 +13,8 @@
   <depend>std_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>trajectory_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -2,9 +2,10 @@
 
 Service ``/forward_model/predict`` (push_interfaces/PredictPush): N states and actions in, the
 model's mean next state, total and epistemic sigma and the scalar uncertainty out. Topic
-``/forward_model/info`` (std_msgs/String, JSON, latched): the loaded model's description, with
-what a planner needs to mirror it in-process (mppi_node's ``model_source: mirror``): the file's
-absolute path, its SHA-256 and a version that counts the models this server has loaded.
+``/forward_model/info`` (push_interfaces/ModelInfo, latched): the loaded model, with what a
+planner needs to mirror it in-process (mppi_node's ``model_source: mirror``): the file's path,
+its SHA-256, a version that counts the models this server has loaded, the model's kind and box
+size, and its description (JSON).
 
 Parameter ``model_path``: a model file written by push_train, ``box2d`` for the built-in Box2D
 baseline (nominal parameters), or ``physics`` for the pybullet physics model (the world's own
@@ -14,6 +15,7 @@ atomically when it loaded; a bad file is refused with the reason and the old mod
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -23,14 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from std_msgs.msg import String
 
 from push_common.qos import LATCHED, PREDICT_QOS
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node
 from push_common.settings import setting
+from push_interfaces.msg import ModelInfo
 from push_interfaces.srv import PredictPush
-from push_models.base import place_model, resolve_device, set_torch_threads
+from push_models.base import box_half_extents, place_model, resolve_device, set_torch_threads
 from push_models.io import load_forward_model, sha256_of
 from push_models.predict_request import MAX_ROWS, RequestError, parse_request, to_field
 
@@ -75,7 +77,7 @@ class ModelServer(Node):
         self._stats_since = time.monotonic()
         self._stats_timer = None
 
-        self._info_pub = self.create_publisher(String, "/forward_model/info", LATCHED)
+        self._info_pub = self.create_publisher(ModelInfo, "/forward_model/info", LATCHED)
         self._device, note = resolve_device(self.settings.device)
         if note:
             self.get_logger().warning(f"device: {note}")
@@ -138,15 +140,21 @@ class ModelServer(Node):
             self._stats_timer = self.create_timer(period, self._log_stats)
 
     def _publish_info(self, error: str = "") -> None:
-        info = {"model_path": self._model_path, "loaded": self._model is not None,
-                "name": self._model_name, "version": self._version, "sha256": self._sha256,
-                "error": error}
-        if self._model is not None:
+        model = self._model
+        info = ModelInfo(loaded=model is not None, model_path=self._model_path,
+                         sha256=self._sha256, version=self._version,
+                         name=self._model_name or "", error=error,
+                         box_half_extents=[math.nan, math.nan])
+        info.header.stamp = self.get_clock().now().to_msg()
+        if model is not None:
+            info.model_kind = str(getattr(model, "model_type", type(model).__name__))
+            half = box_half_extents(model, default=(math.nan, math.nan))
+            info.box_half_extents = [float(v) for v in half]
             try:
-                info["description"] = self._model.describe()
+                info.description = json.dumps(model.describe(), default=str)
             except Exception as exc:  # noqa: BLE001 - the info topic reports it, serving goes on
-                info["description_error"] = str(exc)
-        self._info_pub.publish(String(data=json.dumps(info, default=str)))
+                info.description = json.dumps({"description_error": str(exc)})
+        self._info_pub.publish(info)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         """The whole change is checked first (the settings, and a new model_path loaded);

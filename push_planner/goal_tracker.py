@@ -13,6 +13,7 @@ Times are the caller's monotonic clock, so the class is tested without waiting.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -35,6 +36,27 @@ BOX_LOST = "box_lost"                   # the box left the table: the goal is gi
 
 # A waypoint path belongs to a goal when it ends within this distance of it (m).
 PATH_END_TOLERANCE = 1e-3
+# How long a PushBox goal that asks for planned waypoints waits for them when the node's
+# wait_for_waypoints is 0 (s).
+PLANNED_PATH_WAIT = 30.0
+
+
+def _either(value, default):
+    """A goal's own setting, else the node's."""
+    return default if value is None else value
+
+
+@dataclass(frozen=True)
+class GoalOptions:
+    """What a PushBox goal sets besides its target (0: the node's setting): waypoints
+    ([3] arrays, None for one that could not be read), whether to plan them with
+    path_optimizer_node, the push budget and the tolerances."""
+
+    waypoints: tuple = ()
+    plan_waypoints: bool = False
+    push_budget: int = 0
+    position_tolerance: float = 0.0
+    angle_tolerance: float = 0.0
 
 
 @dataclass
@@ -49,6 +71,12 @@ class GoalTask:
     attempts: int = 0                              # pushes sent
     done: bool = False
     started: bool = False                          # the planner was reset for it
+    # Per-goal settings (a PushBox goal's); None: the node's MPPINodeSettings.
+    push_budget: Optional[int] = None
+    position_tolerance: Optional[float] = None
+    angle_tolerance: Optional[float] = None
+    waypoint_wait: Optional[float] = None          # s to wait for planned waypoints
+    follow_planned: bool = True                    # take paths from /planner/waypoints
 
 
 @dataclass(frozen=True)
@@ -111,21 +139,59 @@ class GoalTracker:
         return self.task is not None and not self.task.done
 
     # --- inputs -----------------------------------------------------------------------------
-    def offer_goal(self, goal: Optional[np.ndarray], now: float) -> tuple[bool, str]:
-        """A goal arrived (None: it had non-finite values or a zero quaternion). Returns
-        (accepted, the status message, which starts with "goal #k ")."""
+    def offer_goal(self, goal: Optional[np.ndarray], now: float,
+                   options: Optional["GoalOptions"] = None) -> tuple[bool, str]:
+        """A goal arrived (None: it had non-finite values or a zero quaternion), with a PushBox
+        goal's ``options`` (None: a /goal_pose goal, the node's settings). Returns (accepted,
+        the status message, which starts with "goal #k "). An accepted goal replaces the
+        current one."""
         self.goals_received += 1
         k = self.goals_received
-        if goal is None:
-            return False, f"goal #{k} refused: non-finite values or a zero quaternion"
-        if not in_workspace(self.settings.workspace, goal[0], goal[1]):
-            return False, (f"goal #{k} refused: ({goal[0]:.3f}, {goal[1]:.3f}) lies outside "
-                           f"the workspace {self._workspace_text()}")
+        why = self.refusal(goal, options)
+        if why is not None:
+            return False, f"goal #{k} refused: {why}"
         goal = np.asarray(goal, float)
-        self.task = GoalTask(goal=goal, received=now,
-                             waypoints=waypoints_for(goal, self._waypoints))
+        task = GoalTask(goal=goal, received=now)
+        if options is None:
+            task.waypoints = waypoints_for(goal, self._waypoints)
+        else:
+            task.push_budget = options.push_budget or None
+            task.position_tolerance = options.position_tolerance or None
+            task.angle_tolerance = options.angle_tolerance or None
+            if options.waypoints:
+                task.waypoints = [np.asarray(w, float) for w in options.waypoints]
+                task.follow_planned, task.waypoint_wait = False, 0.0
+            elif options.plan_waypoints:
+                task.waypoint_wait = self.settings.wait_for_waypoints or PLANNED_PATH_WAIT
+            else:
+                task.follow_planned, task.waypoint_wait = False, 0.0
+        self.task = task
         return True, (f"goal #{k} accepted: x={goal[0]:.3f} y={goal[1]:.3f} "
                       f"theta={goal[2]:.3f}")
+
+    def refusal(self, goal: Optional[np.ndarray],
+                options: Optional["GoalOptions"] = None) -> Optional[str]:
+        """Why ``goal`` (with ``options``) cannot be taken, None when it can."""
+        if goal is None or not np.all(np.isfinite(goal)):
+            return "non-finite values or a zero quaternion"
+        if not in_workspace(self.settings.workspace, goal[0], goal[1]):
+            return (f"({goal[0]:.3f}, {goal[1]:.3f}) lies outside the workspace "
+                    f"{self._workspace_text()}")
+        if options is None:
+            return None
+        if options.push_budget < 0:
+            return f"push_budget {options.push_budget} is negative (0: the node's)"
+        for name in ("position_tolerance", "angle_tolerance"):
+            v = getattr(options, name)
+            if not math.isfinite(v) or v < 0:
+                return f"{name} {v} must be finite and not negative (0: the node's)"
+        for i, w in enumerate(options.waypoints):
+            if w is None or not np.all(np.isfinite(w)):
+                return f"waypoint {i} has non-finite values or a zero quaternion"
+            if not in_workspace(self.settings.workspace, w[0], w[1]):
+                return (f"waypoint {i} of {len(options.waypoints)} ({w[0]:.3f}, {w[1]:.3f}) "
+                        f"lies outside the workspace {self._workspace_text()}")
+        return None
 
     def offer_waypoints(self, points: list) -> Optional[str]:
         """A waypoint path arrived (its last pose is the goal it belongs to). Returns None when
@@ -140,7 +206,7 @@ class GoalTracker:
                     f"{self._workspace_text()}; not followed")
         self._waypoints = list(points)
         task = self.task
-        if task is not None and not task.done:
+        if task is not None and not task.done and task.follow_planned:
             task.waypoints = waypoints_for(task.goal, self._waypoints)
             task.index = 0
         return None
@@ -170,14 +236,17 @@ class GoalTracker:
             return Decision(kind, target, index, goal_cost(pose, task.goal, self.q_diag),
                             task.pushes, task.goal, message)
 
-        if index < 0 and pos_err <= s.position_tolerance and ang_err <= s.angle_tolerance:
+        position_tolerance = _either(task.position_tolerance, s.position_tolerance)
+        angle_tolerance = _either(task.angle_tolerance, s.angle_tolerance)
+        if index < 0 and pos_err <= position_tolerance and ang_err <= angle_tolerance:
             task.done = True
             return decision(REACHED, f"goal reached in {task.pushes} pushes: {gaps}")
-        if task.attempts >= s.push_budget:
+        if task.attempts >= _either(task.push_budget, s.push_budget):
             task.done = True
             return decision(BUDGET_EXHAUSTED, f"push budget of {task.attempts} used up; {gaps}")
-        if (not task.waypoints and task.attempts == 0 and s.wait_for_waypoints > 0
-                and now - task.received < s.wait_for_waypoints):
+        wait = _either(task.waypoint_wait, s.wait_for_waypoints)
+        if (not task.waypoints and task.attempts == 0 and wait > 0
+                and now - task.received < wait):
             return decision(WAIT_FOR_WAYPOINTS)
         return decision(PUSH)
 

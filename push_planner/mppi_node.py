@@ -1,9 +1,14 @@
 """mppi_node: pushes the box to a goal with MPPI (the paper's Algorithm 1), replanning after
 every push.
 
-Subscribes ``/box/pose`` (PoseStamped), ``/goal_pose`` (PoseStamped), ``/planner/waypoints``
-(nav_msgs/Path, latched) and ``/push_result``; publishes ``/push_command``, ``/planner/status``
-(latched) and ``/planner/rollouts`` (MarkerArray). Predictions come from model_server's model:
+Goals arrive on the ``/push_box`` action (push_interfaces/action/PushBox: target, waypoints or
+"plan them", push budget and tolerances; feedback as it goes, a result with the outcome; cancel
+stops after the push in flight; a new goal preempts the running one) or on ``/goal_pose``
+(PoseStamped, RViz's 2D Goal Pose tool: the same path with the node's settings). Subscribes
+``/box/pose`` (PoseStamped), ``/planner/waypoints`` (nav_msgs/Path, latched) and
+``/push_result``; publishes ``/push_command``, ``/planner/status`` (latched, for dashboards),
+``/planner/path_request`` (latched: the target of a goal that asks path_optimizer_node for
+waypoints) and ``/planner/rollouts`` (MarkerArray). Predictions come from model_server's model:
 by default mirrored in-process (``model_source: mirror``: the file announced on
 ``/forward_model/info`` is loaded here and swapped before the next push when a new one is
 announced; ``/forward_model/predict`` answers until the first has loaded), or through
@@ -24,12 +29,14 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
@@ -40,12 +47,13 @@ from push_common.graph import executor_missing
 from push_common.qos import LATCHED
 from push_common.ros_params import changes, declare, read
 from push_common.runtime import run_node, stop_worker
+from push_interfaces.action import PushBox
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_models.base import set_torch_threads
 from push_planner import goal_tracker as gt
 from push_planner.config import GammaSchedule, MPPIConfig, MPPINodeSettings
 from push_planner.mppi import MPPI
-from push_planner.ros_conversions import pose_to_state, rollout_markers
+from push_planner.ros_conversions import pose_to_state, rollout_markers, state_to_pose_stamped
 from push_planner.service_model import (
     ModelMirror,
     ModelUnavailable,
@@ -59,6 +67,37 @@ NAN3 = [math.nan] * 3
 GAMMA_PREFIX = "gamma_"
 _ENDS_GOAL = {gt.REACHED: PlannerStatus.PHASE_REACHED,
               gt.BUDGET_EXHAUSTED: PlannerStatus.PHASE_BUDGET_EXHAUSTED}
+R = PushBox.Result
+#: The frame of every PushBox pose.
+WORLD_FRAME = "world"
+
+
+@dataclass
+class GoalRecord:
+    """One goal the node took, from the action (``handle``) or from /goal_pose (None), and how
+    it ended: ``outcome`` is set once (a PushBox.Result OUTCOME_ value) and ``ended`` wakes
+    the action's execute callback."""
+
+    task: Optional[gt.GoalTask]  # None: the goal was refused
+    handle: object = None
+    number: int = 0
+    cancel: bool = False
+    outcome: str = ""
+    message: str = ""
+    ended: threading.Event = field(default_factory=threading.Event)
+
+
+def goal_options(request) -> tuple[Optional[np.ndarray], gt.GoalOptions, str]:
+    """(target state, GoalOptions, '' or why the frames are wrong) of a PushBox goal."""
+    frames = [request.target.header.frame_id] + [w.header.frame_id for w in request.waypoints]
+    bad = [f for f in frames if f != WORLD_FRAME]
+    why = (f"frame '{bad[0]}' is not '{WORLD_FRAME}'" if bad else "")
+    options = gt.GoalOptions(
+        waypoints=tuple(pose_to_state(w.pose) for w in request.waypoints),
+        plan_waypoints=bool(request.plan_waypoints), push_budget=int(request.push_budget),
+        position_tolerance=float(request.position_tolerance),
+        angle_tolerance=float(request.angle_tolerance))
+    return pose_to_state(request.target.pose), options, why
 
 
 def declare_parameters(node) -> None:
@@ -100,7 +139,10 @@ class MPPINode(Node):
                                      waypoint_index=-1)
 
         self._cb = ReentrantCallbackGroup()
+        self._goal: Optional[GoalRecord] = None  # the goal being pursued (or the last one)
         self._cmd_pub = self.create_publisher(PushCommand, "/push_command", 10)
+        self._path_request_pub = self.create_publisher(PoseStamped, "/planner/path_request",
+                                                       LATCHED)
         self._status_pub = self.create_publisher(PlannerStatus, "/planner/status", LATCHED)
         self._marker_pub = self.create_publisher(MarkerArray, "/planner/rollouts", 1)
         self.create_subscription(PoseStamped, "/box/pose", self._on_pose, 10,
@@ -130,7 +172,13 @@ class MPPINode(Node):
         self._publish_status()
         self._thread = threading.Thread(target=self._loop, name="mppi_loop", daemon=True)
         self._thread.start()
-        self.get_logger().info("mppi_node ready: send a goal on /goal_pose")
+        # Its execute callbacks wait for their goal's end (in threads of the executor: see main)
+        self._action = ActionServer(
+            self, PushBox, "/push_box", execute_callback=self._execute,
+            goal_callback=self._on_action_goal, handle_accepted_callback=self._on_accepted,
+            cancel_callback=self._on_cancel, callback_group=ReentrantCallbackGroup())
+        self.get_logger().info("mppi_node ready: send a goal to the /push_box action "
+                               "(or a pose on /goal_pose)")
 
     # --- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -244,19 +292,135 @@ class MPPINode(Node):
             self._wake.notify_all()
 
     def _on_goal(self, msg: PoseStamped) -> None:
-        goal = pose_to_state(msg.pose)
+        """/goal_pose: a goal with the node's settings, taken as an action goal is."""
+        self._take_goal(pose_to_state(msg.pose), None, None)
+
+    def _take_goal(self, goal: Optional[np.ndarray], options: Optional[gt.GoalOptions],
+                   handle) -> GoalRecord:
+        """Offer a goal to the tracker; an accepted one preempts the goal being pursued. The
+        record of a refused goal has ended (outcome failed) with the reason."""
         with self._lock:
-            accepted, message = self._tracker.offer_goal(goal, time.monotonic())
+            accepted, message = self._tracker.offer_goal(goal, time.monotonic(), options)
+            # a refused goal has no task (the tracker's is still the running goal's)
+            record = GoalRecord(task=self._tracker.task if accepted else None, handle=handle,
+                                number=self._tracker.goals_received)
+            previous = None
             if accepted:
-                waypoints = len(self._tracker.task.waypoints)
+                previous, self._goal = self._goal, record
+                waypoints = len(record.task.waypoints)
                 self._wake.notify_all()
         if not accepted:
             self.get_logger().warning(message)
             self._set_status(PlannerStatus.PHASE_REFUSED_GOAL, message)
-            return
-        self.get_logger().info(f"new goal x={goal[0]:.3f} y={goal[1]:.3f} "
-                               f"theta={goal[2]:.3f} with {waypoints} waypoints")
-        self._set_status(PlannerStatus.PHASE_PLANNING, message, goal=[float(v) for v in goal])
+            self._end(record, R.OUTCOME_FAILED, message)
+            return record
+        if previous is not None:
+            self._end(previous, R.OUTCOME_PREEMPTED,
+                      f"goal #{previous.number} preempted by goal #{record.number}")
+        self.get_logger().info(f"goal #{record.number} accepted: x={goal[0]:.3f} "
+                               f"y={goal[1]:.3f} theta={goal[2]:.3f}, {waypoints} waypoints"
+                               + (" (asking path_optimizer_node for them)"
+                                  if record.task.waypoint_wait else ""))
+        if options is not None and record.task.waypoint_wait:
+            self._path_request_pub.publish(
+                state_to_pose_stamped(goal, self.get_clock().now().to_msg()))
+        self._set_status(PlannerStatus.PHASE_PLANNING, message, goal=[float(v) for v in goal],
+                         pushes=0)
+        return record
+
+    def _end(self, record: GoalRecord, outcome: str, message: str) -> None:
+        """End ``record`` (once: a later call changes nothing) and wake its execute callback."""
+        with self._lock:
+            if record.outcome:
+                return
+            record.outcome, record.message = outcome, message
+            if record.task is not None:
+                record.task.done = True
+        record.ended.set()
+
+    # --- the /push_box action -----------------------------------------------------------------
+    def _on_action_goal(self, request) -> GoalResponse:
+        """Reject at once a goal that cannot be pursued, with the reason on /planner/status."""
+        goal, options, why = goal_options(request)
+        if not why:
+            with self._lock:
+                why = self._tracker.refusal(goal, options) or ""
+        if why:
+            message = f"/push_box goal rejected: {why}"
+            self.get_logger().warning(message)
+            self._set_status(PlannerStatus.PHASE_REFUSED_GOAL, message)
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_accepted(self, handle) -> None:
+        goal, options, _ = goal_options(handle.request)
+        handle.record = self._take_goal(goal, options, handle)
+        handle.execute()
+
+    def _on_cancel(self, handle) -> CancelResponse:
+        """Cancel: the push in flight ends first (never mid-stroke), then the goal ends."""
+        record = getattr(handle, "record", None)
+        with self._lock:
+            if record is None or record.outcome:
+                return CancelResponse.REJECT
+            record.cancel = True
+            self._wake.notify_all()
+        self.get_logger().info(f"cancel requested for goal #{record.number}")
+        return CancelResponse.ACCEPT
+
+    def _execute(self, handle) -> PushBox.Result:
+        """Wait until the goal ends (the planning loop, a preemption or shutdown ends it)."""
+        record = handle.record
+        while not record.ended.wait(0.5):
+            if self._stop.is_set():
+                self._end(record, R.OUTCOME_FAILED, "mppi_node is shutting down")
+        result = self._result(record)
+        if record.outcome == R.OUTCOME_REACHED:
+            handle.succeed()
+        elif record.outcome == R.OUTCOME_CANCELLED and handle.is_cancel_requested:
+            handle.canceled()
+        else:
+            handle.abort()
+        self.get_logger().info(f"goal #{record.number} ended: {record.outcome}: "
+                               f"{record.message}")
+        return result
+
+    def _result(self, record: GoalRecord) -> PushBox.Result:
+        with self._lock:
+            pose = None if self._pose is None else self._pose.copy()
+        task = record.task
+        result = PushBox.Result(outcome=record.outcome, message=record.message)
+        if task is not None:
+            result.pushes_sent, result.pushes_succeeded = task.attempts, task.pushes
+        if pose is not None and task is not None:
+            result.final_pose = [float(v) for v in pose]
+            result.position_error, result.yaw_error = gt.pose_gap(pose, task.goal)
+        else:
+            result.final_pose = NAN3
+            result.position_error = result.yaw_error = math.nan
+        return result
+
+    def _feedback(self) -> None:
+        """Feedback for the action goal being pursued, from the status just published."""
+        with self._lock:
+            record, st = self._goal, self._status
+            if record is None or record.handle is None or record.outcome:
+                return
+            pose = None if self._pose is None else self._pose.copy()
+            fb = PushBox.Feedback(phase=st.phase, pushes_sent=record.task.attempts,
+                                  cost=float(st.cost),
+                                  last_uncertainty=(float(st.last_uncertainty)
+                                                    if record.task.attempts else math.nan),
+                                  waypoint_index=int(st.waypoint_index), model=st.model)
+        if pose is None:
+            fb.pose, fb.distance_to_go, fb.yaw_to_go = NAN3, math.nan, math.nan
+        else:
+            fb.pose = [float(v) for v in pose]
+            fb.distance_to_go, fb.yaw_to_go = gt.pose_gap(pose, record.task.goal)
+        try:
+            record.handle.publish_feedback(fb)
+        except Exception as exc:  # noqa: BLE001 - a goal that ended meanwhile: nothing to say
+            self.get_logger().debug(f"feedback not sent: {exc}")
 
     def _on_waypoints(self, msg: Path) -> None:
         points = []
@@ -303,6 +467,7 @@ class MPPINode(Node):
             self._status.header.frame_id = "world"
             msg = self._status
             self._status_pub.publish(msg)
+        self._feedback()
 
     # --- the planning loop ------------------------------------------------------------------
     def _wait(self, predicate, timeout: float) -> bool:
@@ -324,10 +489,33 @@ class MPPINode(Node):
                 self._set_status(PlannerStatus.PHASE_FAILED, f"internal error: {exc}")
                 time.sleep(0.5)
 
+    def _cancelled(self, task: gt.GoalTask) -> bool:
+        """End ``task``'s goal if its cancel was requested (between pushes); True if so."""
+        with self._lock:
+            record = self._goal
+            if record is None or record.task is not task or not record.cancel:
+                return False
+        message = f"cancelled after {task.attempts} pushes"
+        self._set_status(PlannerStatus.PHASE_CANCELLED, f"goal #{record.number} {message}")
+        self.get_logger().info(f"goal #{record.number} {message}")
+        self._end(record, R.OUTCOME_CANCELLED, message)
+        return True
+
+    def _end_task(self, task: gt.GoalTask, outcome: str, message: str) -> None:
+        """End the record of ``task`` (the tracker already marked the task done)."""
+        with self._lock:
+            record = self._goal
+        if record is not None and record.task is task:
+            self._end(record, outcome, message)
+
     def _loop_once(self) -> None:
         tracker = self._tracker
         self._follow_mirror()  # while idle too: the first push does not wait for the load
         if not self._wait(lambda: tracker.active, 0.5):
+            return
+        with self._lock:
+            task = tracker.task
+        if self._cancelled(task):
             return
         self._wait(lambda: self._pose_count > self._fresh_after, 0.5)
         self._apply_parameters()
@@ -350,6 +538,7 @@ class MPPINode(Node):
         if decision.kind in _ENDS_GOAL:
             self._set_status(_ENDS_GOAL[decision.kind], decision.message, **common)
             self.get_logger().info(decision.message)
+            self._end_task(task, decision.kind, decision.message)
             return
         if decision.kind == gt.WAIT_FOR_WAYPOINTS:
             self._set_status(PlannerStatus.PHASE_PLANNING,
@@ -365,10 +554,11 @@ class MPPINode(Node):
         missing = executor_missing(self, self._cmd_pub, self._result_sub)
         if missing:
             if self._status.phase != PlannerStatus.PHASE_WAITING_FOR_EXECUTOR:
-                self.get_logger().info(f"waiting for {missing} before the first push")
+                self.get_logger().info(f"waiting for {missing} before the next push")
             self._set_status(PlannerStatus.PHASE_WAITING_FOR_EXECUTOR, f"waiting for {missing}",
                              **common)
-            self._wait(lambda: tracker.task is not task, 0.2)
+            self._wait(lambda: tracker.task is not task
+                       or (self._goal is not None and self._goal.cancel), 0.2)
             return
         self._push(task, pose, decision.target, common, settings)
 
@@ -405,6 +595,10 @@ class MPPINode(Node):
         with self._lock:
             if self._tracker.task is not task:  # a new goal arrived while planning
                 return
+            cancel = self._goal is not None and self._goal.cancel
+        if cancel:  # not sent: the goal ends before its next push
+            self._mppi.retract_push()
+            return
 
         command_id = self._next_id
         self._next_id += 1
@@ -444,6 +638,7 @@ class MPPINode(Node):
                        "given up (reset the box for the next one)")
             self._set_status(PlannerStatus.PHASE_FAILED, message, **common)
             self.get_logger().error(message)
+            self._end_task(task, R.OUTCOME_LOST_BOX, message)
             return
         self.get_logger().warning(f"push {command_id} failed ({result.status}): "
                                   f"{result.message}; replanning without that action")
@@ -464,9 +659,15 @@ class MPPINode(Node):
 
     def shutdown(self) -> None:
         stop_worker(self._thread, self._wake, self._stop)
+        with self._lock:
+            record = self._goal
+        if record is not None:
+            self._end(record, R.OUTCOME_FAILED, "mppi_node is shutting down")
 
 
 def main(args=None):
     set_torch_threads()
-    # Every callback is short: one thread is enough.
-    return run_node(MPPINode, "mppi_node", num_threads=1, args=args)
+    # The callbacks are short but the action's execute callbacks, which wait for their goal's
+    # end: one of them at a time, two for a moment while one preempts the other, beside the
+    # subscriptions and services.
+    return run_node(MPPINode, "mppi_node", num_threads=4, args=args)

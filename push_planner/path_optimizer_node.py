@@ -1,8 +1,9 @@
 """path_optimizer_node: the paper's Algorithm 2 on a live graph.
 
-On every new goal (``/goal_pose``) it computes the uncertainty heat map through the forward model
-(``/forward_model/predict``, or in-process from ``model_path``), optimises a low-uncertainty path
-of waypoints from the box's current position to the goal, and publishes it on
+On every new goal (``/goal_pose``, or ``/planner/path_request``: mppi_node's, latched, for a
+``/push_box`` goal that asks for planned waypoints) it computes the uncertainty heat map through
+the forward model (``/forward_model/predict``, or in-process from ``model_path``), optimises a
+low-uncertainty path of waypoints from the box's current position to the goal, and publishes it on
 ``/planner/waypoints`` (nav_msgs/Path, latched; the last pose is the goal) and the heat map on
 ``/planner/heatmap`` (nav_msgs/OccupancyGrid, latched, uncertainty scaled to 0-100 for RViz).
 mppi_node follows such a path when its last pose is its goal.
@@ -89,6 +90,9 @@ class PathOptimizerNode(Node):
         cb = ReentrantCallbackGroup()
         self.create_subscription(PoseStamped, "/box/pose", self._on_pose, 10, callback_group=cb)
         self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, 10, callback_group=cb)
+        # mppi_node's requests for the /push_box goals that ask for planned waypoints
+        self.create_subscription(PoseStamped, "/planner/path_request", self._on_goal, LATCHED,
+                                 callback_group=cb)
         self._service_model, self._model = model_sources(self, settings,
                                                           MutuallyExclusiveCallbackGroup())
         self._lock = threading.Condition()

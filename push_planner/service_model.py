@@ -7,14 +7,13 @@ thread for this reason).
 """
 from __future__ import annotations
 
-import json
 import threading
 
 import numpy as np
 import torch
-from std_msgs.msg import String
 
 from push_common.qos import LATCHED, PREDICT_QOS
+from push_interfaces.msg import ModelInfo
 from push_interfaces.srv import PredictPush
 from push_models.base import ForwardModel, Prediction
 from push_models.predict_request import from_field, to_field
@@ -111,12 +110,12 @@ class ModelMirror:
     model (the paper's MPPI makes T (L + 1) model calls per push; through the service each is a
     round trip).
 
-    Subscribes ``info_topic`` (model_server's latched ``/forward_model/info``); an announcement
-    of a model the mirror does not hold yet is kept as pending, and :meth:`poll`, called by the
-    planning thread before every step, loads it there, so a model announced before a push is
-    planned is the one that plans it. The file must have the SHA-256 that the server announced
-    (a newer file in its place is not the served model); a file that is missing, has another
-    digest or does not load is refused with the reason, and the last good model stays.
+    Subscribes ``info_topic`` (model_server's latched ``/forward_model/info``, ModelInfo); an
+    announcement of a model the mirror does not hold yet is kept as pending, and :meth:`poll`,
+    called by the planning thread before every step, loads it there, so a model announced before
+    a push is planned is the one that plans it. The file must have the SHA-256 that the server
+    announced (a newer file in its place is not the served model); a file that is missing, has
+    another digest or does not load is refused with the reason, and the last good model stays.
     """
 
     def __init__(self, node, info_topic: str = "/forward_model/info", callback_group=None):
@@ -126,16 +125,12 @@ class ModelMirror:
         self.announced: dict = {}  # the info of ``model``
         self.error = ""            # why the last announcement was not taken ("" when it was)
         self.info_topic = info_topic
-        node.create_subscription(String, info_topic, self._on_info, LATCHED,
+        node.create_subscription(ModelInfo, info_topic, self._on_info, LATCHED,
                                  callback_group=callback_group)
 
     def _on_info(self, msg) -> None:
-        try:
-            info = json.loads(msg.data)
-            if not isinstance(info, dict):
-                raise ValueError("not a JSON object")
-        except ValueError as exc:  # reported by poll as an announcement of no model
-            info = {"loaded": False, "error": f"unreadable {self.info_topic}: {exc}"}
+        info = {"loaded": bool(msg.loaded), "model_path": msg.model_path, "sha256": msg.sha256,
+                "version": int(msg.version), "error": msg.error, "model_kind": msg.model_kind}
         with self._lock:
             self._pending = info
 

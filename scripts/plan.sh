@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Push the box to a goal with mppi_node against a running sim and model server.
+# Push the box to a goal with mppi_node against a running sim and model server: the goal goes
+# to mppi_node's /push_box action (push_planner.runs.send_goal), which prints its feedback.
 #
 # Usage: scripts/plan.sh --goal X Y THETA [--optimise] [--params FILE] [--timeout S]
 #                        [--param NAME:=VALUE]...   (e.g. --param device:=cuda)
@@ -55,6 +56,8 @@ if [ "$optimise" = 1 ]; then
   echo "plan.sh: path_optimizer_node pid $!"
 fi
 set +e
-python -m push_planner.runs.send_goal "${goal[@]}" --timeout "$timeout_s"
+plan_flag=()
+[ "$optimise" = 0 ] || plan_flag=(--plan-waypoints)
+python -m push_planner.runs.send_goal "${goal[@]}" "${plan_flag[@]}" --timeout "$timeout_s"
 rc=$?
 exit "$rc"

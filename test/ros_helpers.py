@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable
+from typing import Callable, Optional
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -39,6 +39,15 @@ class GraphClient(BackgroundNode):
     def collect(self, msg_type, topic: str, qos: QoSProfile | int = 10) -> "Collector":
         """Subscribe and keep every message received (thread-safe list)."""
         return Collector(self.node, msg_type, topic, qos)
+
+    def push_box(self, timeout: float = 30.0):
+        """An action client of mppi_node's /push_box, its server found (AssertionError if not)."""
+        from rclpy.action import ActionClient
+
+        from push_interfaces.action import PushBox
+        client = ActionClient(self.node, PushBox, "/push_box")
+        assert client.wait_for_server(timeout_sec=timeout), "no /push_box server"
+        return client
 
     def publisher(self, msg_type, topic: str, qos: QoSProfile | int = 10):
         return self.node.create_publisher(msg_type, topic, qos)
@@ -83,10 +92,12 @@ class GraphClient(BackgroundNode):
 class Collector:
     """Messages of one topic, gathered by a subscription."""
 
-    def __init__(self, node: Node, msg_type, topic: str, qos):
+    def __init__(self, node: Optional[Node] = None, msg_type=None, topic: str = "", qos=10):
+        """Subscribes ``topic`` on ``node``; without a node, messages come through _on_msg."""
         self.messages: list = []
         self._cond = threading.Condition()
-        self.subscription = node.create_subscription(msg_type, topic, self._on_msg, qos)
+        self.subscription = (None if node is None else
+                             node.create_subscription(msg_type, topic, self._on_msg, qos))
 
     def _on_msg(self, msg):
         with self._cond:
@@ -130,6 +141,59 @@ class Collector:
     def last(self):
         with self._cond:
             return self.messages[-1] if self.messages else None
+
+
+class GoalRun:
+    """One PushBox goal sent with :func:`send_push_box`: its feedback as it arrives, its handle
+    once answered, its result once it ended."""
+
+    def __init__(self, client, request):
+        self.feedback = Collector()  # PushBox.Feedback messages
+        self._answered, self._ended = threading.Event(), threading.Event()
+        self.handle = self.result = None
+        future = client.send_goal_async(request,
+                                        feedback_callback=lambda m: self.feedback._on_msg(
+                                            m.feedback))
+        future.add_done_callback(self._on_answer)
+
+    def _on_answer(self, future):
+        self.handle = future.result()
+        self._answered.set()
+        if self.handle.accepted:
+            self.handle.get_result_async().add_done_callback(self._on_result)
+        else:
+            self._ended.set()
+
+    def _on_result(self, future):
+        self.result = future.result()  # .status (action_msgs GoalStatus) and .result
+        self._ended.set()
+
+    def accepted(self, timeout: float = 30.0) -> bool:
+        """Whether the server accepted the goal; AssertionError when it did not answer."""
+        assert self._answered.wait(timeout), f"no answer to the goal within {timeout} s"
+        return self.handle.accepted
+
+    def wait(self, timeout: float):
+        """The action's result (GetResult response: .status and .result); None on timeout."""
+        return self.result if self._ended.wait(timeout) else None
+
+    def cancel(self, timeout: float = 10.0):
+        """Ask for a cancel; the CancelGoal response (its goals_canceling)."""
+        done, out = threading.Event(), []
+        self.handle.cancel_goal_async().add_done_callback(
+            lambda f: (out.append(f.result()), done.set()))
+        assert done.wait(timeout), f"no answer to the cancel within {timeout} s"
+        return out[0]
+
+
+def send_push_box(client, target, stamp, **fields) -> GoalRun:
+    """Send a PushBox goal to ``target`` [x, y, theta] (frame "world") with ``fields`` (the
+    goal's other fields; ``frame`` overrides the target's frame)."""
+    from push_planner.runs.episodes import push_box_goal
+    frame = fields.pop("frame", "world")
+    request = push_box_goal(target, stamp, **fields)
+    request.target.header.frame_id = frame
+    return GoalRun(client, request)
 
 
 def wait_until(condition: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:

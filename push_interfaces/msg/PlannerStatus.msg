@@ -15,6 +15,8 @@ string PHASE_WAITING_FOR_EXECUTOR = "waiting_for_executor"
 string PHASE_REACHED = "reached"
 string PHASE_BUDGET_EXHAUSTED = "budget_exhausted"
 string PHASE_FAILED = "failed"
+# The goal's /push_box client cancelled it (after the push in flight ended).
+string PHASE_CANCELLED = "cancelled"
 string PHASE_REFUSED_GOAL = "refused_goal"
 string phase
 

@@ -1,13 +1,12 @@
 """Run planning episodes on a live graph (ROS glue for the demo, the experiments and the tests).
 
 An :class:`EpisodeClient` resets the box with ``/sim/reset_box``, sets parameters of the model
-server and the planner, sends a goal on ``/goal_pose`` and records what happens until the planner
-reports a final phase: every push result, the planner's sampled rollouts before every push and its
-status messages. Every wait has a timeout.
+server and the planner, sends a goal to mppi_node's ``/push_box`` action and records what happens
+until the action's result: every push result, the planner's sampled rollouts before every push,
+its status messages and the action's feedback. Every wait has a timeout.
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -19,10 +18,12 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
 from visualization_msgs.msg import MarkerArray
 
 from push_common.qos import LATCHED
 from push_common.runtime import BackgroundNode
+from push_interfaces.action import PushBox
 from push_interfaces.msg import PlannerStatus, PushResult
 from push_interfaces.srv import ResetBox
 from push_planner.config import mppi_preset
@@ -30,7 +31,17 @@ from push_planner.goal_tracker import goal_cost
 from push_planner.ros_conversions import pose_to_state, state_to_pose_stamped
 
 FINAL_PHASES = (PlannerStatus.PHASE_REACHED, PlannerStatus.PHASE_BUDGET_EXHAUSTED,
-                PlannerStatus.PHASE_FAILED, PlannerStatus.PHASE_REFUSED_GOAL)
+                PlannerStatus.PHASE_FAILED, PlannerStatus.PHASE_REFUSED_GOAL,
+                PlannerStatus.PHASE_CANCELLED)
+#: Episode.final_phase of each PushBox outcome (PlannerStatus phases, as the records keep them).
+OUTCOME_PHASES = {PushBox.Result.OUTCOME_REACHED: PlannerStatus.PHASE_REACHED,
+                  PushBox.Result.OUTCOME_BUDGET_EXHAUSTED: PlannerStatus.PHASE_BUDGET_EXHAUSTED,
+                  PushBox.Result.OUTCOME_LOST_BOX: PlannerStatus.PHASE_FAILED,
+                  PushBox.Result.OUTCOME_FAILED: PlannerStatus.PHASE_FAILED,
+                  PushBox.Result.OUTCOME_CANCELLED: PlannerStatus.PHASE_CANCELLED,
+                  PushBox.Result.OUTCOME_PREEMPTED: "preempted"}
+#: The outcome of a goal the server rejected.
+REJECTED = "rejected"
 
 
 @lru_cache(maxsize=None)
@@ -103,6 +114,8 @@ class Episode:
     final_phase: str = ""
     message: str = ""
     wall_time: float = 0.0
+    outcome: str = ""                  # PushBox.Result.outcome, or REJECTED
+    feedback: list = field(default_factory=list)     # PushBox.Feedback messages
 
     @property
     def pushes(self) -> int:
@@ -190,6 +203,7 @@ class EpisodeClient(BackgroundNode):
         n.create_subscription(MarkerArray, "/planner/rollouts", self._on_rollouts, 10)
         n.create_subscription(PathMsg, "/planner/waypoints", self._on_waypoints, LATCHED)
         self.goal_pub = n.create_publisher(PoseStamped, "/goal_pose", 10)
+        self.action = ActionClient(n, PushBox, "/push_box")
         self.reset_client = n.create_client(ResetBox, "/sim/reset_box")
         self._param_clients: dict = {}
 
@@ -313,20 +327,35 @@ class EpisodeClient(BackgroundNode):
             reset: bool = True, planner: str = "mppi_node",
             also_listening: Sequence[str] = (), executor: Optional[str] = "executor_node",
             on_push: Optional[Callable[[PlannerStatus], None]] = None,
-            world_seed: Optional[int] = None) -> Episode:
+            world_seed: Optional[int] = None, via: str = "action", **goal_fields) -> Episode:
         """Reset the box to ``start`` (unless ``reset`` is false; with ``world_seed`` the
         simulated world starts again from that seed, so that the episode depends on it alone),
-        send ``goal`` once node
-        ``planner`` (and every node of ``also_listening``, e.g. path_optimizer_node) listens and
-        we hear the planner's /planner/status and ``executor``'s /push_result (None: no check),
-        record until the planner reports a final phase for this goal. ``on_push`` is called
-        with every ``pushing`` status of the episode as it arrives (progress lines)."""
+        send ``goal`` to the ``/push_box`` action once its server is up, every node of
+        ``also_listening`` listens (path_optimizer_node: the goal then asks it for waypoints,
+        ``plan_waypoints``) and we hear ``planner``'s /planner/status and ``executor``'s
+        /push_result (None: no check), and record until the action's result. ``on_push`` is
+        called with every ``pushing`` status of the episode as it arrives (progress lines);
+        ``goal_fields`` are PushBox goal fields (push_budget, tolerances, waypoints).
+        ``via="topic"`` sends the goal on /goal_pose instead (as RViz does; the node's own
+        settings, no goal fields) and records until the planner's final status for it."""
+        if via not in ("action", "topic"):
+            raise ValueError(f"via must be 'action' or 'topic', not {via!r}")
+        if via == "topic" and goal_fields:
+            raise ValueError(f"a /goal_pose goal takes no goal fields: {sorted(goal_fields)}")
         goal = np.asarray(goal, float)
         # the pose the simulator settled the box at (the latest /box/pose may be older)
         start_pose = self.reset_box(start, seed=world_seed) if reset else self.pose()
-        for name in (planner, *also_listening):
-            if not self.wait(lambda node=name: self.planner_listening(node), 60.0):
-                raise TimeoutError(f"{name} does not subscribe to /goal_pose (is it running?)")
+        if via == "topic":
+            for name in (planner, *also_listening):
+                if not self.wait(lambda node=name: self.planner_listening(node), 60.0):
+                    raise TimeoutError(f"{name} does not subscribe to /goal_pose")
+        elif not self.action.wait_for_server(timeout_sec=60.0):
+            raise TimeoutError(f"no /push_box action server within 60 s (is {planner} running?)")
+        for name in also_listening if via == "action" else ():
+            if not self.wait(lambda node=name: self.listening(node, "/planner/path_request"),
+                             60.0):
+                raise TimeoutError(f"{name} does not subscribe to /planner/path_request "
+                                   "(is it running?)")
         heard = [(self._status_sub, "/planner/status", planner)]
         if executor is not None:
             heard.append((self._result_sub, "/push_result", executor))
@@ -338,34 +367,26 @@ class EpisodeClient(BackgroundNode):
             n_status, n_results, n_roll = len(self._status), len(self._results), len(
                 self._rollouts)
         t0 = time.monotonic()
-        self.goal_pub.publish(state_to_pose_stamped(goal, self.node.get_clock().now().to_msg()))
-
-        def for_this_goal(m):
-            return all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip(m.goal, goal))
-
-        def finished():
-            return any(m.phase in FINAL_PHASES and (for_this_goal(m) or m.phase ==
-                                                    PlannerStatus.PHASE_REFUSED_GOAL)
-                       for m in self._status[n_status:])
-        deadline = time.monotonic() + timeout
-        seen = n_status
-        while True:
-            done = self.wait(lambda k=seen: finished() or len(self._status) > k,
-                             max(0.0, deadline - time.monotonic()))
-            with self._lock:
-                fresh, seen = self._status[seen:], len(self._status)
-            if on_push is not None:
-                for m in fresh:
-                    if m.phase == PlannerStatus.PHASE_PUSHING:
-                        on_push(m)
-            with self._lock:
-                if finished():
-                    break
-            if not done:
-                raise TimeoutError(f"episode to {goal.tolist()} did not finish within "
-                                   f"{timeout} s")
+        feedback: list = []
+        if via == "topic":
+            final = self._goal_on_topic(goal, timeout, on_push, n_status)
+            outcome_name, message = final.phase, final.message
+            sent = final.pushes
+        else:
+            request = push_box_goal(goal, self.node.get_clock().now().to_msg(),
+                                    plan_waypoints="path_optimizer_node" in also_listening,
+                                    **goal_fields)
+            outcome = self.send(request, timeout, feedback=feedback.append,
+                                on_status=on_push, n_status=n_status)
+            if outcome is None:
+                outcome_name, message, sent = REJECTED, "/push_box rejected the goal", 0
+            else:
+                outcome_name, message, sent = (outcome.outcome, outcome.message,
+                                               outcome.pushes_sent)
+        # The results of the pushes sent travel on /push_result, beside the action's answer:
+        # wait for all of them (each push sent is answered).
+        self.wait(lambda: len(self._results) - n_results >= sent, 10.0)
         with self._lock:
-            final = [m for m in self._status[n_status:] if m.phase in FINAL_PHASES][-1]
             results = list(self._results[n_results:])
             rollouts = list(self._rollouts[n_roll:])
             statuses = list(self._status[n_status:])
@@ -373,5 +394,90 @@ class EpisodeClient(BackgroundNode):
         return Episode(start=start_pose, goal=goal, poses=episode_poses(start_pose, results),
                        results=results,
                        rollouts=rollouts, uncertainty=[m.last_uncertainty for m in pushing],
-                       plan_times=[m.plan_time for m in pushing], final_phase=final.phase,
-                       message=final.message, wall_time=time.monotonic() - t0)
+                       plan_times=[m.plan_time for m in pushing],
+                       final_phase=(outcome_name if via == "topic" else OUTCOME_PHASES.get(
+                           outcome_name, PlannerStatus.PHASE_REFUSED_GOAL)),
+                       message=message, wall_time=time.monotonic() - t0,
+                       outcome=outcome_name, feedback=feedback)
+
+    def _goal_on_topic(self, goal: np.ndarray, timeout: float, on_push, n_status: int):
+        """Publish ``goal`` on /goal_pose; the planner's final PlannerStatus for it."""
+        self.goal_pub.publish(state_to_pose_stamped(goal, self.node.get_clock().now().to_msg()))
+
+        def final(m):
+            return m.phase in FINAL_PHASES and (
+                m.phase == PlannerStatus.PHASE_REFUSED_GOAL
+                or all(abs(a - b) <= 1e-9 for a, b in zip(m.goal, goal)))
+        deadline = time.monotonic() + timeout
+        seen = n_status
+        while True:
+            self.wait(lambda k=seen: len(self._status) > k,
+                      max(0.0, min(1.0, deadline - time.monotonic())))
+            with self._lock:
+                fresh, seen = self._status[seen:], len(self._status)
+            for m in fresh:
+                if on_push is not None and m.phase == PlannerStatus.PHASE_PUSHING:
+                    on_push(m)
+                if final(m):
+                    return m
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"the /goal_pose goal {goal.tolist()} did not finish "
+                                   f"within {timeout} s")
+
+    def listening(self, node_name: str, topic: str) -> bool:
+        """Whether node ``node_name`` subscribes to ``topic``."""
+        return any(i.node_name == node_name
+                   for i in self.node.get_subscriptions_info_by_topic(topic))
+
+    def send(self, request, timeout: float, feedback: Optional[Callable] = None,
+             on_status: Optional[Callable[[PlannerStatus], None]] = None,
+             n_status: Optional[int] = None):
+        """Send a PushBox goal and wait for its result (None when rejected); ``feedback`` gets
+        every feedback message, ``on_status`` every ``pushing`` /planner/status from
+        ``n_status`` on (default: from now). TimeoutError when no result comes in ``timeout``.
+        """
+        with self._lock:
+            seen = len(self._status) if n_status is None else n_status
+        accepted = threading.Event()
+        sent = self.action.send_goal_async(
+            request, feedback_callback=None if feedback is None else (
+                lambda m: feedback(m.feedback)))
+        sent.add_done_callback(lambda _f: accepted.set())
+        if not accepted.wait(30.0):
+            raise TimeoutError("/push_box did not answer the goal within 30 s")
+        handle = sent.result()
+        if not handle.accepted:
+            return None
+        done = threading.Event()
+        result = handle.get_result_async()
+        result.add_done_callback(lambda _f: (done.set(), self._poke()))
+        deadline = time.monotonic() + timeout
+        while not done.is_set():
+            self.wait(lambda k=seen: done.is_set() or len(self._status) > k,
+                      max(0.0, min(1.0, deadline - time.monotonic())))
+            with self._lock:
+                fresh, seen = self._status[seen:], len(self._status)
+            if on_status is not None:
+                for m in fresh:
+                    if m.phase == PlannerStatus.PHASE_PUSHING:
+                        on_status(m)
+            if not done.is_set() and time.monotonic() >= deadline:
+                handle.cancel_goal_async()
+                raise TimeoutError(f"the /push_box goal did not finish within {timeout} s "
+                                   "(cancelled)")
+        return result.result().result
+
+    def _poke(self) -> None:
+        with self._lock:
+            self._lock.notify_all()
+
+
+def push_box_goal(goal: Sequence[float], stamp, waypoints: Sequence[Sequence[float]] = (),
+                  plan_waypoints: bool = False, push_budget: int = 0,
+                  position_tolerance: float = 0.0, angle_tolerance: float = 0.0):
+    """A PushBox goal to ``goal`` [x, y, theta] (frame "world"); 0: the node's setting."""
+    return PushBox.Goal(target=state_to_pose_stamped(goal, stamp),
+                        waypoints=[state_to_pose_stamped(w, stamp) for w in waypoints],
+                        plan_waypoints=bool(plan_waypoints), push_budget=int(push_budget),
+                        position_tolerance=float(position_tolerance),
+                        angle_tolerance=float(angle_tolerance))

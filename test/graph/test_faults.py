@@ -24,11 +24,18 @@ def start_graph(launch, **planner_params):
 
 
 def send_goal(graph, planners: int = 1):
-    """The goal goes out once the planners listen; they wait for the executor themselves
-    (waiting_for_executor, test_start_order.py)."""
+    """One planner: the goal goes to its /push_box action (the GoalRun is returned). Two: on
+    /goal_pose, once both listen (they share no action name). The planners wait for the executor
+    themselves (waiting_for_executor, test_start_order.py)."""
+    if planners == 1:
+        from ros_helpers import send_push_box
+        run = send_push_box(graph.push_box(), GOAL, graph.node.get_clock().now().to_msg())
+        assert run.accepted()
+        return run
     pub = graph.publisher(PoseStamped, "/goal_pose")
     assert graph.wait_for_subscribers(pub, planners, 30.0)
     pub.publish(state_to_pose_stamped(GOAL, graph.node.get_clock().now().to_msg()))
+    return None
 
 
 def test_model_server_dies_and_comes_back(launch, graph):
@@ -78,7 +85,7 @@ def test_executor_dies_mid_push_and_comes_back(launch, graph):
     results = graph.collect(PushResult, "/push_result")
     start_graph(launch)
     executor = launch.processes[1]
-    send_goal(graph)
+    run = send_goal(graph)
     assert commands.wait_count(1, 120.0), launch.processes[3].log()[-2000:]
     executor.stop(sig=signal.SIGKILL)  # the first push never gets its result
     assert status.wait_for(lambda m: "no /push_result" in m[-1].message, 60.0)
@@ -89,6 +96,9 @@ def test_executor_dies_mid_push_and_comes_back(launch, graph):
     ids = [c.id for c in commands.messages]
     assert len(ids) == len(set(ids))
     assert all(r.command.id != commands.messages[0].id for r in results.messages)
+    # the push was retried under the same goal: it is still pursued (or ended with a reason)
+    answer = run.wait(0.0)
+    assert answer is None or answer.result.message, answer
 
 
 def _first_points(markers) -> list:

@@ -7,11 +7,11 @@ import subprocess
 
 import numpy as np
 import pytest
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from push_common.geometry import command_from_action, face_to_msg
 from push_common.qos import LATCHED
+from push_interfaces.msg import ModelInfo
 from push_interfaces.srv import PredictPush
 from push_models.field import FieldPushModel
 from push_models.io import load_model
@@ -183,7 +183,7 @@ def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained,
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    info = graph.collect(String, "/forward_model/info", LATCHED)
+    info = graph.collect(ModelInfo, "/forward_model/info", LATCHED)
     server = launch.start("model_server", params={"model_path": str(trained["emdn"]),
                                                   "max_rows": 5000})
     client = graph.client(PredictPush, "/forward_model/predict")
@@ -229,7 +229,15 @@ def test_model_server_refuses_bad_requests_and_bad_files(launch, graph, trained,
     assert set_model(trained["gp"]).successful
     r = predict(graph, client, np.array([[0.65, -0.25, 0.0]]), np.array([[0.5, 0.0, 0.05]]))
     assert r.success and "gp" in r.model_name
-    assert info.wait_for(lambda m: any(str(trained["gp"]) in x.data for x in m), 10.0)
+    assert info.wait_for(lambda m: any(x.model_path == str(trained["gp"]) and x.loaded
+                                       and x.model_kind == "gp" and len(x.sha256) == 64
+                                       for x in m), 10.0)
+    # ModelInfo, typed: the box the model was built for, the load counter (the refused files
+    # before it loaded nothing: emdn was load 1, gp load 2)
+    gp_info = [x for x in info.messages if x.model_path == str(trained["gp"])][-1]
+    assert gp_info.version == 2 and gp_info.name.endswith("(gp) v2"), gp_info
+    assert all(math.isfinite(v) and v > 0 for v in gp_info.box_half_extents), gp_info
+    assert json.loads(gp_info.description), gp_info.description
     assert server.stop() == 0
 
 
@@ -305,13 +313,13 @@ def test_a_newly_trained_model_reaches_the_mirroring_planner(launch, graph, trai
         planner.log()[-2000:]
     push_with((0.64, -0.25, 0.0), f"mirror {out} v2")
     # Announcements the mirror must refuse: a file that is not there, a file replaced since.
-    info = graph.publisher(String, "/forward_model/info", LATCHED)
+    info = graph.publisher(ModelInfo, "/forward_model/info", LATCHED)
     fake = out.with_name("changed.pt")
     fake.write_bytes(out.read_bytes() + b" ")
     for path, why in ((tmp_path / "gone.pt", "No such file"), (fake, "SHA-256")):
         n = len(status)
-        info.publish(String(data=json.dumps({"model_path": str(path), "loaded": True,
-                                             "version": 7, "sha256": "0" * 64})))
+        info.publish(ModelInfo(model_path=str(path), loaded=True, version=7, sha256="0" * 64,
+                               model_kind="emdn"))
         assert status.wait_for(lambda m, w=why, k=n: any("cannot mirror" in x.message
                                                          and w in x.message for x in m[k:]),
                                30.0), \

@@ -177,3 +177,51 @@ def test_moved_while_planning_uses_both_thresholds():
 def test_goal_cost_is_q_weighted_with_the_angle_wrapped():
     cost = gt.goal_cost([0.1, 0.2, np.pi + 0.1], np.zeros(3), (1.0, 2.0, 3.0))
     assert cost == pytest.approx(0.01 + 2 * 0.04 + 3 * (-np.pi + 0.1) ** 2)
+
+
+def test_a_push_box_goal_brings_its_own_budget_tolerances_and_waypoints():
+    t = tracker(push_budget=40, position_tolerance=0.02, wait_for_waypoints=0.0)
+    w = np.array([0.75, -0.15, 0.0])
+    ok, _ = t.offer_goal(GOAL, 0.0, gt.GoalOptions(waypoints=(w,), push_budget=3,
+                                                    position_tolerance=0.05))
+    task = t.task
+    assert ok and len(task.waypoints) == 1 and not task.follow_planned
+    near = GOAL + [0.04, 0.0, 0.0]                      # 4 cm off: within the goal's 5 cm
+    d = t.decide(task, w.copy(), 0.0)                   # at the waypoint: it is passed
+    assert d.kind == gt.PUSH and d.index == -1
+    assert t.decide(task, near, 0.0).kind == gt.REACHED
+    # a path published for this goal does not replace the waypoints the goal brought
+    t.offer_waypoints([np.array([0.7, 0.0, 0.0]), GOAL.copy()])
+    assert len(task.waypoints) == 1
+    # the goal's budget, not the node's 40
+    ok, _ = t.offer_goal(GOAL, 0.0, gt.GoalOptions(push_budget=3))
+    task = t.task
+    for _ in range(3):
+        t.push_sent(task)
+    assert t.decide(task, GOAL + [0.2, 0.0, 0.0], 0.0).kind == gt.BUDGET_EXHAUSTED
+    # 0: the node's settings; plan_waypoints waits (30 s when the node's wait is 0)
+    ok, _ = t.offer_goal(GOAL, 10.0, gt.GoalOptions(plan_waypoints=True))
+    task = t.task
+    assert task.push_budget is None and task.waypoint_wait == gt.PLANNED_PATH_WAIT
+    far = GOAL + [0.2, 0.0, 0.0]
+    assert t.decide(task, far, 20.0).kind == gt.WAIT_FOR_WAYPOINTS
+    assert t.decide(task, far, 10.0 + gt.PLANNED_PATH_WAIT).kind == gt.PUSH
+    # without waypoints or planning, a stored path for the goal is not taken
+    t.offer_waypoints([np.array([0.7, 0.0, 0.0]), GOAL.copy()])
+    ok, _ = t.offer_goal(GOAL, 0.0, gt.GoalOptions())
+    assert ok and t.task.waypoints == [] and t.decide(t.task, far, 0.0).kind == gt.PUSH
+
+
+@pytest.mark.parametrize("options, words", [
+    (gt.GoalOptions(push_budget=-1), "push_budget -1 is negative"),
+    (gt.GoalOptions(position_tolerance=float("nan")), "position_tolerance nan"),
+    (gt.GoalOptions(angle_tolerance=-0.1), "angle_tolerance -0.1"),
+    (gt.GoalOptions(waypoints=(None,)), "waypoint 0 has non-finite values"),
+    (gt.GoalOptions(waypoints=(np.array([0.7, 0.0, 0.0]), np.array([2.0, 0.0, 0.0]))),
+     "waypoint 1 of 2 (2.000, 0.000) lies outside the workspace"),
+])
+def test_a_push_box_goal_with_a_bad_field_is_refused_and_the_running_goal_stays(options, words):
+    t, task = with_goal()
+    ok, message = t.offer_goal(GOAL, 1.0, options)
+    assert not ok and words in message and message.startswith("goal #2 refused: ")
+    assert t.task is task and t.active
