@@ -19,12 +19,12 @@ def _nodes(infos) -> set:
 def executor_missing(node, command_pub, result_sub=None) -> str:
     """'' when an executor is on the graph and ``command_pub`` (our /push_command publisher) has
     matched every subscriber of /push_command and ``result_sub`` (our /push_result
-    subscription, if any) every publisher of /push_result; else what is missing, for a status
-    line."""
+    subscription, if any) every publisher of /push_result; else what is missing, worded to
+    follow "waiting for " in a status line or log."""
     subscribers = node.get_subscriptions_info_by_topic(COMMAND_TOPIC)
     publishers = node.get_publishers_info_by_topic(RESULT_TOPIC)
     if not _nodes(subscribers) & _nodes(publishers):
-        return (f"no executor on the graph (a node that subscribes {COMMAND_TOPIC} and "
+        return (f"an executor on the graph (a node that subscribes {COMMAND_TOPIC} and "
                 f"publishes {RESULT_TOPIC}, e.g. executor_node)")
     if command_pub.get_subscription_count() < len(subscribers):
         return f"our {COMMAND_TOPIC} publisher matching the executor's subscription"

@@ -38,6 +38,7 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
@@ -85,6 +86,16 @@ class GoalRecord:
     outcome: str = ""
     message: str = ""
     ended: threading.Event = field(default_factory=threading.Event)
+
+
+def mark_executing(handle) -> bool:
+    """Move an accepted goal to EXECUTING without running the execute callback yet (rclpy's
+    ServerGoalHandle.execute() does both); False where this rclpy has no such state update."""
+    update = getattr(handle, "_update_state", None)
+    if update is None or not handle.is_active:
+        return False
+    update(_rclpy.GoalEvent.EXECUTE)
+    return True
 
 
 def goal_options(request) -> tuple[Optional[np.ndarray], gt.GoalOptions, str]:
@@ -172,9 +183,8 @@ class MPPINode(Node):
         self._publish_status()
         self._thread = threading.Thread(target=self._loop, name="mppi_loop", daemon=True)
         self._thread.start()
-        # Its execute callbacks wait for their goal's end (in threads of the executor: see main)
         self._action = ActionServer(
-            self, PushBox, "/push_box", execute_callback=self._execute,
+            self, PushBox, "/push_box", execute_callback=self._finish,
             goal_callback=self._on_action_goal, handle_accepted_callback=self._on_accepted,
             cancel_callback=self._on_cancel, callback_group=ReentrantCallbackGroup())
         self.get_logger().info("mppi_node ready: send a goal to the /push_box action "
@@ -337,6 +347,8 @@ class MPPINode(Node):
             if record.task is not None:
                 record.task.done = True
         record.ended.set()
+        if record.handle is not None and hasattr(record.handle, "deferred"):
+            self._schedule_finish(record.handle)
 
     # --- the /push_box action -----------------------------------------------------------------
     def _on_action_goal(self, request) -> GoalResponse:
@@ -353,9 +365,28 @@ class MPPINode(Node):
         return GoalResponse.ACCEPT
 
     def _on_accepted(self, handle) -> None:
+        """Take the goal; the planning loop pursues it and ``_end`` finishes it.
+
+        The goal is EXECUTING from here on, but rclpy's execute callback (``_finish``) is only
+        scheduled once the goal has ended: a callback that waited for the end would hold the
+        single-threaded executor (and an awaited future makes rclpy's executor spin busily)."""
         goal, options, _ = goal_options(handle.request)
+        handle.finish_scheduled = False
+        handle.deferred = mark_executing(handle)
+        # _finish runs in this thread, so after handle.record is set, even when the goal has
+        # ended before this returns (refused, or ended at once by the planning loop)
         handle.record = self._take_goal(goal, options, handle)
-        handle.execute()
+
+    def _schedule_finish(self, handle) -> None:
+        """Run ``_finish`` in the executor, once (thread-safe: any thread may call it)."""
+        with self._lock:
+            if handle.finish_scheduled:
+                return
+            handle.finish_scheduled = True
+        if handle.deferred:
+            self._action.notify_execute(handle, self._finish)
+        else:  # rclpy without the state update: the goal was only accepted until now
+            handle.execute(self._finish)
 
     def _on_cancel(self, handle) -> CancelResponse:
         """Cancel: the push in flight ends first (never mid-stroke), then the goal ends."""
@@ -368,12 +399,10 @@ class MPPINode(Node):
         self.get_logger().info(f"cancel requested for goal #{record.number}")
         return CancelResponse.ACCEPT
 
-    def _execute(self, handle) -> PushBox.Result:
-        """Wait until the goal ends (the planning loop, a preemption or shutdown ends it)."""
+    def _finish(self, handle) -> PushBox.Result:
+        """The action's execute callback, run once the goal has ended: its terminal state and
+        result."""
         record = handle.record
-        while not record.ended.wait(0.5):
-            if self._stop.is_set():
-                self._end(record, R.OUTCOME_FAILED, "mppi_node is shutting down")
         result = self._result(record)
         if record.outcome == R.OUTCOME_REACHED:
             handle.succeed()
@@ -667,7 +696,8 @@ class MPPINode(Node):
 
 def main(args=None):
     set_torch_threads()
-    # The callbacks are short but the action's execute callbacks, which wait for their goal's
-    # end: one of them at a time, two for a moment while one preempts the other, beside the
-    # subscriptions and services.
-    return run_node(MPPINode, "mppi_node", num_threads=4, args=args)
+    # Every callback is short, the action's too (see _on_accepted): one thread. (rclpy's
+    # MultiThreadedExecutor, which a blocking execute callback would need, made the control
+    # step 1.3-4x slower through the graph, and the service's round trips 5x: measured with
+    # bench/bench_graph_planning.py.)
+    return run_node(MPPINode, "mppi_node", num_threads=1, args=args)

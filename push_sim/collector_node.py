@@ -263,8 +263,7 @@ class CollectorNode(Node):
                     self._start_reset("start")
                 elif now > self._deadline:
                     self._finish(1, f"gave up after {self.settings.startup_timeout:g} s waiting "
-                                    f"for "
-                                    f"{missing}")
+                                    f"for {missing}")
             else:
                 self._log_progress(now)
                 if self.phase == "resetting":

@@ -5,10 +5,11 @@ waypoints given or asked of path_optimizer_node."""
 import math
 
 import numpy as np
-from action_msgs.msg import GoalStatus
+from action_msgs.msg import GoalStatus, GoalStatusArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.action import get_action_names_and_types
+from rclpy.qos import qos_profile_action_status_default
 
 from push_common.qos import LATCHED
 from push_interfaces.action import PushBox
@@ -41,11 +42,21 @@ def test_a_goal_gets_feedback_after_every_push_and_its_result(launch, graph):
     status, planner, client = planner_with_action(launch, graph)
     assert ("/push_box", ["push_interfaces/action/PushBox"]) in \
         get_action_names_and_types(graph.node)
+    states = graph.collect(GoalStatusArray, "/push_box/_action/status",
+                           qos_profile_action_status_default)
     run = send_push_box(client, (0.85, -0.10, 0.0), stamp(graph))
     assert run.accepted()
     answer = run.wait(90.0)
     assert answer is not None, planner.log()[-2000:]
     result = answer.result
+    # EXECUTING while the planner pushed, then SUCCEEDED (the goal status topic)
+    ours = bytes(run.handle.goal_id.uuid)
+    assert states.wait_for(lambda m: any(
+        s.status == GoalStatus.STATUS_SUCCEEDED and bytes(s.goal_info.goal_id.uuid) == ours
+        for x in m for s in x.status_list), 10.0)
+    seen = [s.status for x in states.messages for s in x.status_list
+            if bytes(s.goal_info.goal_id.uuid) == ours]
+    assert GoalStatus.STATUS_EXECUTING in seen, seen
     assert answer.status == GoalStatus.STATUS_SUCCEEDED and result.outcome == R.OUTCOME_REACHED
     assert result.pushes_sent == len(world.commands) > 0
     assert result.pushes_succeeded == result.pushes_sent
