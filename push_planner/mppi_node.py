@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -76,8 +76,8 @@ WORLD_FRAME = "world"
 @dataclass
 class GoalRecord:
     """One goal the node took, from the action (``handle``) or from /goal_pose (None), and how
-    it ended: ``outcome`` is set once (a PushBox.Result OUTCOME_ value) and ``ended`` wakes
-    the action's execute callback."""
+    it ended: ``outcome`` is set once (a PushBox.Result OUTCOME_ value), and an action goal's
+    execute callback is scheduled then (MPPINode._end)."""
 
     task: Optional[gt.GoalTask]  # None: the goal was refused
     handle: object = None
@@ -85,7 +85,6 @@ class GoalRecord:
     cancel: bool = False
     outcome: str = ""
     message: str = ""
-    ended: threading.Event = field(default_factory=threading.Event)
 
 
 def mark_executing(handle) -> bool:
@@ -339,14 +338,14 @@ class MPPINode(Node):
         return record
 
     def _end(self, record: GoalRecord, outcome: str, message: str) -> None:
-        """End ``record`` (once: a later call changes nothing) and wake its execute callback."""
+        """End ``record`` (once: a later call changes nothing); an action goal's result goes
+        out from the executor's thread."""
         with self._lock:
             if record.outcome:
                 return
             record.outcome, record.message = outcome, message
             if record.task is not None:
                 record.task.done = True
-        record.ended.set()
         if record.handle is not None and hasattr(record.handle, "deferred"):
             self._schedule_finish(record.handle)
 
