@@ -16,12 +16,10 @@ LINK = re.compile(r"\]\(((?:docs/results|bench)/[^)\s]+\.md)\)")
 #: Sections not yet backed by a result file of the committed code (issue 24, item 4: rerun the
 #: benches from a clean main and regenerate these tables).
 UNCHECKED = {
-    "A world whose predictability varies": "bench/RESULTS.md predates the tables' runs",
     "Forward models: the general push, real pushes, the analytic model and the hybrid":
         "the benches behind it ran on a working tree; no result file is committed",
     "Calibrated sigma-hat, and epistemic uncertainty away from the data":
         "no result file is committed for its tables",
-    "Measured performance": "bench/RESULTS.md predates the tables' runs",
 }
 
 
