@@ -61,17 +61,29 @@ def repo_root() -> Path:
     return Path(env).resolve() if env else Path(__file__).resolve().parents[1]
 
 
+#: What a path outside the repository (and outside its sibling ``shared``) is written as: this
+#: mark and the path's last part, never the machine's folders.
+OUTSIDE = "<outside>"
+
+
 def relative(path, root: Optional[Path] = None) -> str:
-    """``path`` relative to the repository root (``../shared/x`` for a sibling folder); a path
-    with nothing in common with the root (another drive) keeps only its last two parts."""
+    """``path`` relative to the repository root (``../shared/x`` for the project's sibling
+    ``shared`` folder); any other path outside the repository is ``<outside>/<its last part>``
+    (a folder of this machine, such as /tmp/run1, says nothing on another)."""
     root = Path(root or repo_root()).resolve()
     p = Path(path)
     if not p.is_absolute():
-        return p.as_posix()
-    try:
-        return Path(os.path.relpath(p.resolve(), root)).as_posix()
-    except ValueError:
-        return "/".join(p.parts[-2:])
+        if not p.parts or p.parts[0] != "..":
+            return p.as_posix()
+        p = Path.cwd() / p      # a relative path that leaves the working folder
+    p = p.resolve()
+    for base, prefix in ((root, ""), (root.parent / "shared", "../shared/")):
+        try:
+            rest = p.relative_to(base).as_posix()
+        except ValueError:
+            continue
+        return prefix + rest if rest != "." else (prefix.rstrip("/") or ".")
+    return f"{OUTSIDE}/{p.name}"
 
 
 def relative_command(argv: Sequence[str], root: Optional[Path] = None) -> str:
@@ -346,11 +358,17 @@ def is_ancestor(commit: str, root: Optional[Path] = None, head: str = "HEAD") ->
 
 REQUIRED = ("commit", "dirty", "command", "configs", "seeds", "data", "machine", "wall_time_s")
 _ABSOLUTE = re.compile(r"(?<![\w.~-])/(?:home|root|tmp|work|Users|var|opt|mnt)/[\w.-]")
+#: A relative path that climbs out of the repository to anything but its sibling ``shared``
+#: (``../../tmp/run``): a folder of one machine all the same.
+_ESCAPING = re.compile(r"(?<![\w.])(?:\.\./)+(?!shared/)[\w.-]")
 
 
 def absolute_paths(text: str) -> list[str]:
-    """Absolute paths of a machine found in ``text`` (``/home/...``, ``/tmp/...``, ...)."""
-    return [text[m.start():m.start() + 40].split()[0] for m in _ABSOLUTE.finditer(text)]
+    """Paths of a machine found in ``text``: absolute ones (``/home/...``, ``/tmp/...``, ...)
+    and relative ones that leave the repository (``../../tmp/...``; ``../shared/...`` is the
+    project's sibling folder and is not one)."""
+    return [text[m.start():m.start() + 40].split()[0]
+            for pattern in (_ABSOLUTE, _ESCAPING) for m in pattern.finditer(text)]
 
 
 def check_provenance(path, root: Optional[Path] = None, head: str = "HEAD") -> list[str]:

@@ -125,3 +125,16 @@ def test_json_text_round_trips_and_keeps_provenance_first():
     assert text.startswith('{"provenance": {"commit": "abc"')
     assert json.loads(text) == {"provenance": rec, "z": 1, "a": {"b": [1.5]}}
     assert json.loads(provenance.json_text({}, rec)) == {"provenance": rec}
+
+
+def test_paths_outside_the_repository_are_written_without_the_machines_folders(repo, tmp_path):
+    out = tmp_path / "run1" / "results"
+    assert provenance.relative(out, repo) == "<outside>/results"
+    assert provenance.relative(repo / "docs" / "x.md", repo) == "docs/x.md"
+    assert provenance.relative(repo.parent / "shared" / "data", repo) == "../shared/data"
+    command = provenance.relative_command(["x", "--out", str(out), f"--data={out}"], repo)
+    assert command == "x --out '<outside>/results' '--data=<outside>/results'"
+    # the check finds such paths whichever way they are written
+    assert provenance.absolute_paths("--out ../../tmp/run1 and /tmp/run2") == [
+        "/tmp/run2", "../../tmp/run1"]
+    assert provenance.absolute_paths("--data ../shared/data/mit_push") == []
