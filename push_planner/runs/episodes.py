@@ -411,13 +411,8 @@ class EpisodeClient(BackgroundNode):
         deadline = time.monotonic() + timeout
         seen = n_status
         while True:
-            self.wait(lambda k=seen: len(self._status) > k,
-                      max(0.0, min(1.0, deadline - time.monotonic())))
-            with self._lock:
-                fresh, seen = self._status[seen:], len(self._status)
+            fresh, seen = self._next_statuses(seen, deadline, on_push)
             for m in fresh:
-                if on_push is not None and m.phase == PlannerStatus.PHASE_PUSHING:
-                    on_push(m)
                 if final(m):
                     return m
             if time.monotonic() >= deadline:
@@ -453,19 +448,28 @@ class EpisodeClient(BackgroundNode):
         result.add_done_callback(lambda _f: (done.set(), self._poke()))
         deadline = time.monotonic() + timeout
         while not done.is_set():
-            self.wait(lambda k=seen: done.is_set() or len(self._status) > k,
-                      max(0.0, min(1.0, deadline - time.monotonic())))
-            with self._lock:
-                fresh, seen = self._status[seen:], len(self._status)
-            if on_status is not None:
-                for m in fresh:
-                    if m.phase == PlannerStatus.PHASE_PUSHING:
-                        on_status(m)
+            _, seen = self._next_statuses(seen, deadline, on_status, done.is_set)
             if not done.is_set() and time.monotonic() >= deadline:
                 handle.cancel_goal_async()
                 raise TimeoutError(f"the /push_box goal did not finish within {timeout} s "
                                    "(cancelled)")
         return result.result().result
+
+    def _next_statuses(self, seen: int, deadline: float,
+                       on_push: Optional[Callable[[PlannerStatus], None]] = None,
+                       ready: Callable[[], bool] = lambda: False) -> tuple[list, int]:
+        """Wait (a second at most, and not past ``deadline``) for /planner/status messages after
+        the first ``seen``, or for ``ready()``; hand each new ``pushing`` status to ``on_push``.
+        Returns (the new messages, the new count)."""
+        self.wait(lambda: ready() or len(self._status) > seen,
+                  max(0.0, min(1.0, deadline - time.monotonic())))
+        with self._lock:
+            fresh, seen = self._status[seen:], len(self._status)
+        if on_push is not None:
+            for m in fresh:
+                if m.phase == PlannerStatus.PHASE_PUSHING:
+                    on_push(m)
+        return fresh, seen
 
     def _poke(self) -> None:
         with self._lock:
