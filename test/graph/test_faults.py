@@ -64,19 +64,25 @@ def test_model_server_dies_and_comes_back(launch, graph):
 
 def test_mirrored_planner_plans_on_when_the_model_server_dies(launch, graph):
     """With model_source mirror the planner holds model_server's model in-process: the server's
-    death stops nothing, and every push says it was planned with the mirrored file."""
+    death stops nothing, and every push says it was planned with the mirrored file.
+
+    Before the mirror has loaded, the planner may wait for the service (it is the model until
+    then); what the server's death must not bring back is that wait."""
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
     results = graph.collect(PushResult, "/push_result")
     server, planner = start_graph(launch)
     send_goal(graph)
     assert results.wait_count(1, 120.0), planner.log()[-2000:]
     server.stop(sig=signal.SIGKILL)
+    killed_at = len(status)
     done = len(results)
     assert results.wait_for(lambda r: len(r) >= done + 2, 120.0), planner.log()[-2000:]
     pushing = [m for m in status.messages if m.phase == PlannerStatus.PHASE_PUSHING]
     assert pushing and all(m.model == "mirror physics v1" for m in pushing), \
         {m.model for m in pushing}
-    assert not any(m.phase == PlannerStatus.PHASE_WAITING_FOR_MODEL for m in status.messages)
+    after = status.messages[killed_at:]
+    assert after and not any(m.phase == PlannerStatus.PHASE_WAITING_FOR_MODEL for m in after), \
+        [(m.phase, m.message) for m in after]
 
 
 def test_executor_dies_mid_push_and_comes_back(launch, graph):
