@@ -25,7 +25,7 @@ calibrated (ideal 68.3 % / 95.4 %), and NLL.
 
 Run (small defaults, a few minutes on 2 cores; the paper's sizes with the flags):
     python -m bench.bench_epistemic [--pushes 400] [--epochs 300] [--variants none prior]
-    python -m bench.bench_epistemic --epochs 3000 --variants none prior relu
+    python -m bench.bench_epistemic --epochs 3000 --variants none prior prior=2 relu --seed 0 1
     python -m bench.bench_epistemic --part calibration --worlds planar baxter --pushes 800 \\
         --epochs 3000 --variants none prior
 ``--cache DIR`` keeps the collected pushes as .npz files and reuses them.
@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 from bench.common import write_json
+from push_common import provenance
 from push_common.geometry import centre_angle
 from push_common.world_config import world_config
 from push_models.base import scalar_uncertainty, set_torch_threads
@@ -215,14 +216,16 @@ def part_epistemic(args) -> dict:
         t0 = time.time()
         model, _ = train_emdn(*args3(train), variant_config(spec, args.epochs, args.seed))
         r = {"probe": probe(model, train, lesion, args.directions, args.actions, args.seed, half),
-             "heldout": heldout(model, test), "train_s": time.time() - t0}
+             "heldout": heldout(model, test), "train_s": time.time() - t0,
+             "pushes": {"train": len(train["states"]), "heldout": len(test["states"])}}
         results[f"emdn:{spec}"] = r
         print_probe(f"emdn {spec}", r, r["train_s"])
     if not args.no_gp:
         t0 = time.time()
         model, _ = train_gp(*args3(train))
         r = {"probe": probe(model, train, lesion, args.directions, args.actions, args.seed, half),
-             "heldout": heldout(model, test), "train_s": time.time() - t0}
+             "heldout": heldout(model, test), "train_s": time.time() - t0,
+             "pushes": {"train": len(train["states"]), "heldout": len(test["states"])}}
         results["gp"] = r
         print_probe("gp", r, r["train_s"])
     return results
@@ -244,7 +247,9 @@ def part_calibration(args) -> dict:
                 cfg = variant_config(kind.split()[1], args.epochs, args.seed)
                 model, _ = train_emdn(*args3(train), cfg)
             raw = heldout(model, test)
-            row = {"raw": raw, "train_s": time.time() - t0}
+            row = {"raw": raw, "train_s": time.time() - t0,
+                   "pushes": {k: len(d["states"]) for k, d in
+                              (("train", train), ("validation", val), ("test", test))}}
             text = [f"raw {100 * raw['within_1sigma']:4.1f}/{100 * raw['within_2sigma']:4.1f} %"
                     f" (NLL {raw['nll']:.3f})"]
             for method in ("coverage", "mle"):
@@ -277,16 +282,26 @@ def main(argv=None) -> int:
                     help="held-out rectangle of the epistemic part (m, world)")
     ap.add_argument("--directions", type=int, default=8, help="lines leaving the hull")
     ap.add_argument("--actions", type=int, default=32, help="(action, yaw) samples per point")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, nargs="+", default=[0],
+                    help="seeds of the data, the split and the models; each is one run")
     ap.add_argument("--cache", default="", help="folder for the collected pushes (.npz)")
     ap.add_argument("--json", default="", help="also write the results here")
     args = ap.parse_args(argv)
     set_torch_threads()
     if args.variants is None:
         args.variants = ["none", "prior"] if args.part == "epistemic" else ["prior"]
-    results = part_epistemic(args) if args.part == "epistemic" else part_calibration(args)
+    provenance.current().add_seeds(seeds=list(args.seed))
+    part = part_epistemic if args.part == "epistemic" else part_calibration
+    runs = {}
+    for seed in args.seed:
+        runs[str(seed)] = part(argparse.Namespace(**dict(vars(args), seed=seed)))
     if args.json:
-        write_json(args.json, results, indent=1)
+        settings = {k: getattr(args, k) for k in ("part", "epochs", "variants", "directions",
+                                                   "actions", "no_gp")}
+        settings.update(worlds=["planar"] if args.part == "epistemic" else args.worlds,
+                        pushes=args.pushes, distances_m=list(DISTANCES),
+                        lesion=list(args.lesion) if args.part == "epistemic" else None)
+        write_json(args.json, {"settings": settings, "seeds": runs}, indent=1)
     return 0
 
 

@@ -11,6 +11,11 @@ from pathlib import Path
 
 from push_common import provenance
 
+# A benchmark's run starts when it imports this module (each does, first thing): the tree's
+# state and the wall time in its provenance are those of the whole run, not of the moment its
+# result is written.
+provenance.current()
+
 
 def median_call_seconds(fn, min_repeats: int = 5, budget_s: float = 2.0,
                         max_repeats: int = 2000) -> tuple[float, int, float]:

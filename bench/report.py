@@ -272,6 +272,94 @@ def section_data_efficiency(d) -> list[str]:
     return out
 
 
+_VARIANT_NAMES = {"none": "E-MDN as the paper (tanh, no prior)",
+                  "prior": "E-MDN, randomized priors (EMDNConfig's beta, the default)",
+                  "relu": "E-MDN, ReLU members, no prior", "gp": "GP"}
+
+
+def _variant(key: str) -> str:
+    """A bench_epistemic result key (``emdn:prior=2``, ``planar:emdn none``, ``gp``) named."""
+    name = key.split(":", 1)[-1].replace("emdn ", "").replace("emdn:", "")
+    if name.startswith("prior="):
+        return f"E-MDN, randomized priors, beta {name.split('=', 1)[1]}"
+    return _VARIANT_NAMES.get(name, name)
+
+
+def _per_seed(runs: dict, key: str, fmt) -> str:
+    """One cell: ``fmt(result)`` of every seed's run that has ``key``, joined by " / "."""
+    return " / ".join(fmt(r[key]) for r in runs.values() if key in r)
+
+
+def _ratio(v: float) -> str:
+    """A ratio with two decimals, fewer once it is large (50 m outside: hundreds)."""
+    return f"{v:.2f}" if v < 10 else f"{v:.1f}" if v < 100 else f"{v:.0f}"
+
+
+def section_epistemic(d) -> list[str]:
+    st, runs = d["settings"], d["seeds"]
+    first = next(iter(runs.values()))
+    n = next(iter(first.values()))["pushes"]
+    dist = [f"{x:g}" for x in st["distances_m"]]
+    out = ["## Epistemic sigma-hat away from the data (`bench/bench_epistemic.py`)", "",
+           f"Planar world, {n['train']} training pushes through the centre (none starting in "
+           f"the lesion x {st['lesion'][0]:g}..{st['lesion'][1]:g}, y {st['lesion'][2]:g}.."
+           f"{st['lesion'][3]:g} m), {n['heldout']} held-out; E-MDN M = 10, 3 x 20, "
+           f"{st['epochs']} epochs. sigma_epistemic over its in-data median, the mean over "
+           f"{st['directions']} lines leaving the hull of the training starts, at the distance "
+           f"outside it; seeds {' / '.join(runs)} in each cell.", "",
+           "| model | " + " | ".join(f"{x} m out" for x in dist)
+           + " | in the lesion | held-out RMSE x, y (mm) | NLL |",
+           "|---|" + "---|" * (len(dist) + 3)]
+    for key in first:
+        ratios = [_per_seed(runs, key, lambda r, x=x: _ratio(r["probe"]["lines"][x]["mean_ratio"]))
+                  for x in dist]
+        lesion = _per_seed(runs, key, lambda r: f"{r['probe']['lesion']['median_ratio']:.2f}")
+        rmse = _per_seed(runs, key, lambda r: ", ".join(f"{v:.1f}"
+                                                        for v in r["heldout"]["rmse_mm"]))
+        nll = _per_seed(runs, key, lambda r: f"{r['heldout']['nll']:.2f}")
+        out.append(f"| {_variant(key)} | " + " | ".join(ratios)
+                   + f" | {lesion} | {rmse} | {nll} |")
+    at = "0.3" if "0.3" in dist else dist[len(dist) // 2]
+    default = "emdn:prior"
+    if default in first:
+        worst = min(r[default]["probe"]["lines"][at]["mean_ratio"] for r in runs.values())
+        out += [""] + _verdict_rows([{"target": f"E-MDN (default) at {at} m outside >= 2x "
+                                      "its in-data median, every seed",
+                                      "value": f"{worst:.2f}x", "ok": worst >= 2.0}])
+    return out
+
+
+def section_calibration(d) -> list[str]:
+    st, runs = d["settings"], d["seeds"]
+    out = ["## Calibrated sigma-hat (`bench/bench_epistemic.py --part calibration`)", "",
+           f"Through-centre pushes per world ({', '.join(map(str, st['pushes']))}), E-MDN "
+           f"{st['epochs']} epochs; scales fitted on the validation part "
+           "(push_models.calibration), coverage within 1 / 2 sigma on the test part (ideal "
+           "68.3 / 95.4 %); seed " + " / ".join(runs) + ".", "",
+           "| world, model | train / validation / test | raw | calibrated | Gaussian-MLE scale "
+           "| sigma scale dx / dy / dtheta |", "|---|---|---|---|---|---|"]
+
+    def cov(r):
+        return f"{100 * r['within_1sigma']:.1f} / {100 * r['within_2sigma']:.1f} %"
+    verdicts = []
+    for seed, rows in runs.items():
+        for key, r in rows.items():
+            world = key.split(":", 1)[0] + (f" (seed {seed})" if len(runs) > 1 else "")
+            p = r["pushes"]
+            out.append(f"| {world}, {_variant(key)} | {p['train']} / {p['validation']} / "
+                       f"{p['test']} | {cov(r['raw'])} | {cov(r['coverage']['test'])} | "
+                       f"{cov(r['mle']['test'])} | "
+                       + " / ".join(f"{v:.2f}" for v in r["coverage"]["sigma_scale"]) + " |")
+            t = r["coverage"]["test"]
+            verdicts.append(max(abs(100 * t["within_1sigma"] - 68.3),
+                                abs(100 * t["within_2sigma"] - 95.4)))
+    if verdicts:
+        out += [""] + _verdict_rows([{"target": "calibrated coverage within 8 points of 68.3 / "
+                                      "95.4 %, every row", "value": f"{max(verdicts):.1f} "
+                                      "points at worst", "ok": max(verdicts) <= 8.0}])
+    return out
+
+
 def section_models(d) -> list[str]:
     out = ["## Models (`bench/bench_models.py`)", "", "| figure | value | target | |",
            "|---|---|---|---|"]
@@ -406,7 +494,8 @@ SECTIONS = (("sim", section_sim), ("collect", section_collect), ("zones", sectio
             ("world_models", section_world_models), ("service", section_service),
             ("graph_planning", section_graph_planning), ("mppi", section_mppi),
             ("mppi_device", section_mppi_device), ("mppi_hybrid", section_mppi_hybrid),
-            ("real_pushes", section_real_pushes), ("data_efficiency", section_data_efficiency))
+            ("real_pushes", section_real_pushes), ("data_efficiency", section_data_efficiency),
+            ("calibration", section_calibration), ("epistemic", section_epistemic))
 
 
 def main(argv=None) -> int:
@@ -415,10 +504,15 @@ def main(argv=None) -> int:
     p.add_argument("--results", type=Path,
                    default=Path(__file__).resolve().with_name("RESULTS.md"))
     p.add_argument("--seconds", type=float, default=None, help="wall time of the whole run")
+    p.add_argument("--only", nargs="+", choices=[name for name, _ in SECTIONS], default=None,
+                   help="these benchmarks' sections alone (run_all.sh --only)")
     args = p.parse_args(argv)
+    sections = [(n, fn) for n, fn in SECTIONS if args.only is None or n in args.only]
     now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    sources = _sources(args.folder)
-    run = provenance.begin(argv=["bench/run_all.sh"])
+    sources = {k: v for k, v in _sources(args.folder).items()
+               if args.only is None or k in args.only}
+    run = provenance.begin(argv=["bench/run_all.sh"]
+                           + (["--only", *args.only] if args.only else []))
     if any(v.get("dirty") for v in sources.values()):
         run.git["dirty"] = True
         run.git["dirty_files"] = [f"(benchmark {k} ran on a dirty tree)"
@@ -429,7 +523,8 @@ def main(argv=None) -> int:
     if len(commits) > 1:
         record["warning_commits"] = f"the benchmarks ran at {len(commits)} commits: {commits}"
     lines = ["# Benchmark results", "",
-             f"Generated by `bench/run_all.sh` on {now}"
+             "Generated by `bench/run_all.sh"
+             + (f" --only {' '.join(args.only)}" if args.only else "") + f"` on {now}"
              + (f" in {args.seconds / 60:.1f} min" if args.seconds else "") + ". Do not edit: "
              "run it again.", "",
              "Benchmarks ran at commit " + ", ".join(c[:12] for c in commits)
@@ -441,7 +536,7 @@ def main(argv=None) -> int:
                      f"{load['after'][0]:.2f} (other processes inflate every figure)")
     lines.append("")
     failed = []
-    for name, fn in SECTIONS:
+    for name, fn in sections:
         data = _load(args.folder, name)
         if data is None:
             failed.append(name)
@@ -450,7 +545,8 @@ def main(argv=None) -> int:
             continue
         lines += fn(data) + [""]
     recorded = Path(__file__).resolve().with_name("recorded.md")
-    if recorded.exists():  # hand-kept figures that run_all.sh does not measure again
+    if recorded.exists() and args.only is None:
+        # hand-kept figures that run_all.sh does not measure again
         lines += recorded.read_text().rstrip().splitlines() + [""]
     provenance.write_markdown(args.results, "\n".join(lines), record)
     print(f"wrote {args.results}" + (f" ({len(failed)} benchmark(s) failed: "

@@ -128,3 +128,56 @@ def test_report_model_sections_judge_each_model(tmp_path):
     assert "| hybrid | 3.54 mm / 4.75 deg | 94.4 % | 70.0 % | 50 |" in text
     assert "| (no motion) | 27.70 mm / 19.25 deg | | | |" in text
     assert "| train -> val: hybrid position <= 3 mm | 3.54 | **MISSED** |" in text
+
+
+def _probe(ratio_03: float, lesion: float) -> dict:
+    lines = {f"{d:g}": {"mean_ratio": r, "min_ratio": r, "mean_mm": r, "total_mean_mm": r}
+             for d, r in zip((0.0, 0.1, 0.3, 1.0, 50.0), (1.0, 1.2, ratio_03, 4.5, 220.4))}
+    return {"probe": {"in_data_median_mm": 1.0, "in_data_median_total_mm": 3.0, "lines": lines,
+                      "lesion": {"median_ratio": lesion, "median_mm": lesion}},
+            "heldout": {"rmse_mm": [3.7, 4.1], "rmse_deg": 2.0, "nll": -3.24, "nll_delta": -3.0,
+                        "within_1sigma": 0.7, "within_2sigma": 0.95},
+            "train_s": 10.0, "pushes": {"train": 290, "heldout": 70}}
+
+
+def test_only_the_named_sections_are_written_with_their_verdicts(tmp_path):
+    settings = {"part": "epistemic", "epochs": 3000, "variants": ["none", "prior"],
+                "directions": 8, "actions": 32, "no_gp": True, "worlds": ["planar"],
+                "pushes": [400], "distances_m": [0.0, 0.1, 0.3, 1.0, 50.0],
+                "lesion": [0.18, 0.42, -0.32, -0.06]}
+    (tmp_path / "epistemic.json").write_text(json.dumps({"settings": settings, "seeds": {
+        "0": {"emdn:none": _probe(1.86, 1.05), "emdn:prior": _probe(2.06, 1.1)},
+        "1": {"emdn:none": _probe(1.81, 1.0), "emdn:prior": _probe(1.95, 0.9)}}}))
+    cov = {"within_1sigma": 0.646, "within_2sigma": 0.929, "nll": -3.0}
+    row = {"raw": dict(cov, within_1sigma=0.65), "coverage": {"sigma_scale": [1.0, 0.9, 1.1],
+                                                              "test": cov},
+           "mle": {"sigma_scale": [1.1, 1.0, 1.2], "test": cov}, "train_s": 5.0,
+           "pushes": {"train": 640, "validation": 80, "test": 80}}
+    bad = dict(row, coverage={"sigma_scale": [2.0, 2.0, 2.0],
+                              "test": dict(cov, within_1sigma=0.5)})
+    (tmp_path / "calibration.json").write_text(json.dumps({
+        "settings": dict(settings, part="calibration", worlds=["planar", "baxter"],
+                         pushes=[800], lesion=None),
+        "seeds": {"0": {"planar:emdn prior": row, "baxter:gp": bad}}}))
+    out = tmp_path / "models.md"
+    assert report.main([str(tmp_path), "--results", str(out), "--only", "epistemic",
+                        "calibration"]) == 0   # the other benchmarks are not asked for
+    text = out.read_text()
+    assert "no result" not in text and "## Simulation" not in text
+    assert "`bench/run_all.sh --only epistemic calibration`" in text
+    assert ("| E-MDN as the paper (tanh, no prior) | 1.00 / 1.00 | 1.20 / 1.20 | 1.86 / 1.81 "
+            "| 4.50 / 4.50 | 220 / 220 | 1.05 / 1.00 | 3.7, 4.1 / 3.7, 4.1 | -3.24 / -3.24 |"
+            in text)
+    # the default E-MDN reaches 2x at 0.3 m with seed 0 but not with seed 1: missed
+    assert "every seed | 1.95x | **MISSED** |" in text
+    assert ("| planar, E-MDN, randomized priors (EMDNConfig's beta, the default) | 640 / 80 / 80 "
+            "| 65.0 / 92.9 % | 64.6 / 92.9 % | 64.6 / 92.9 % | 1.00 / 0.90 / 1.10 |" in text)
+    assert "| baxter, GP |" in text
+    assert "every row | 18.3 points at worst | **MISSED** |" in text
+
+
+def test_run_all_refuses_an_unknown_benchmark_before_it_sets_up():
+    p = subprocess.run(["bash", str(ROOT / "bench" / "run_all.sh"), "--only", "data_efficiency",
+                        "bogus"], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2
+    assert "unknown benchmark 'bogus'" in p.stderr and "setup.sh" not in p.stdout
