@@ -77,6 +77,8 @@ class TrainingConfig:
         calibrate: fit the sigma scales (learned models: emdn, gp, hybrid).
         calibration_method: "coverage" or "mle" (push_models.calibration).
         cv_folds: folds of the cross-validated calibration (>= 2).
+        physics_steps: Adam steps of the hybrid's analytic fit after its grid (None:
+            QuasiStaticPushModel.fit's default; the analytic kind alone takes ``epochs``).
         model_config: a whole EMDNConfig / GPConfig / Box2DConfig / QuasiStaticConfig to start
             from instead of the fields above (its box size is replaced by the data's).
     """
@@ -91,6 +93,7 @@ class TrainingConfig:
     calibrate: bool = True
     calibration_method: str = "coverage"
     cv_folds: int = 5
+    physics_steps: Optional[int] = None
     model_config: Optional[object] = None
 
     def __post_init__(self):
@@ -150,8 +153,8 @@ def _fit(kind: str, data, cfg: TrainingConfig, progress: Progress = None):
                 else QuasiStaticConfig())
         analytic = QuasiStaticPushModel(dataclasses.replace(
             base, box_size=tuple(data.box_size), pusher_radius=data.pusher_radius))
-        fit = analytic.fit(inputs, targets, **({} if cfg.epochs is None or kind == "hybrid"
-                                               else {"steps": cfg.epochs}))
+        steps = cfg.physics_steps if kind == "hybrid" else cfg.epochs
+        fit = analytic.fit(inputs, targets, **({} if steps is None else {"steps": steps}))
         analytic.metadata = {"fit": fit}
         if kind == "analytic":
             model, history = analytic, fit

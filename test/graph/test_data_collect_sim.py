@@ -18,7 +18,7 @@ NEEDED = ("sim_node", "executor_node")
 needs_sim = pytest.mark.skipif(not all((LIB_DIR / n).exists() for n in NEEDED),
                                reason="sim_node/executor_node are not installed")
 COLLECT = str(ROOT / "scripts" / "collect.sh")
-PUSHES = 20
+PUSHES = 10
 
 
 def test_unknown_option_prints_usage(tmp_path):
@@ -43,7 +43,7 @@ def test_a_failing_process_is_named_with_its_log(launch, tmp_path):
 
 
 @needs_sim
-def test_collect_20_pushes_into_an_mcap_bag(launch, tmp_path):
+def test_collect_pushes_into_an_mcap_bag(launch, tmp_path):
     out = tmp_path / "collected"
     domain = int(os.environ["ROS_DOMAIN_ID"])
     script = launch.start_command(

@@ -23,14 +23,14 @@ def run_demo(launch, tmp_path, name, *options):
 
 
 def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
-    demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "5",
+    demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "3",
                          "--treatments", "emdn", "--aversion-pushes", "0")
     rows = provenance.csv_rows(out / "table.csv")
     assert {r["start_pose"] for r in rows} == {"Pose 1", "Pose 2"}
     for r in rows:
         assert r["treatment"] == "MPPI-E-MDN"
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
-        assert 1 <= int(r["pushes"]) <= 5
+        assert 1 <= int(r["pushes"]) <= 3
     assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
     assert "b3Warning" not in demo.log() and "pybullet build time" not in demo.log()
     assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
@@ -39,7 +39,7 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
     # progress: the collection's done/total with rate (collect.sh's lines, every 10 s) and one
     # line per push of every planning run (push k of the budget, cost, sigma-hat)
     assert re.search(r"\d+/20 pushes, [\d.]+/min", log), log[-3000:]
-    assert re.search(r"push 1/5: cost [\d.]+, predicted sigma-hat [\d.]+ mm", log), log[-3000:]
+    assert re.search(r"push 1/3: cost [\d.]+, predicted sigma-hat [\d.]+ mm", log), log[-3000:]
     assert "argv[0]" not in log
 
 

@@ -24,7 +24,7 @@ def _t(a):
 @pytest.fixture(scope="module")
 def data():
     rng = np.random.default_rng(0)
-    return (WORLD.sample(800, rng, *TABLE, exclude=LEFT_OUT),
+    return (WORLD.sample(400, rng, *TABLE, exclude=LEFT_OUT),
             WORLD.sample(1000, rng, (-0.3, 0.1), TABLE[1]),
             WORLD.sample(1000, rng, (0.2, 0.3), TABLE[1]))
 

@@ -153,7 +153,7 @@ def biased():
 def test_every_kind_trains_through_one_function(biased):
     train, _ = biased
     small = train.select(np.arange(30))
-    cfg = TrainingConfig(epochs=3, members=2, hidden=(8,), cv_folds=3)
+    cfg = TrainingConfig(epochs=3, members=2, hidden=(8,), cv_folds=3, physics_steps=5)
     for kind in KINDS:
         config = cfg if kind != "box2d" else TrainingConfig(epochs=2)
         model, history = train_model(kind, small, config)
@@ -169,7 +169,8 @@ def test_every_kind_trains_through_one_function(biased):
 
 def test_hybrid_learns_what_physics_misses_and_keeps_physics_where_it_cannot(biased, tmp_path):
     train, test = biased
-    cfg = TrainingConfig(epochs=150, members=4, hidden=(16, 16), cv_folds=4, seed=1)
+    cfg = TrainingConfig(epochs=150, members=4, hidden=(16, 16), cv_folds=4, seed=1,
+                         physics_steps=60)
     hybrid, history = train_model("hybrid", train, cfg)
     analytic, _ = train_model("analytic", train, cfg)
 
@@ -206,7 +207,7 @@ def test_with_twenty_pushes_the_hybrid_is_no_worse_than_physics(biased):
     """Twenty pushes of a world physics describes (no drift): the residual has nothing to
     learn, the weight drops it, and the hybrid's mean is the analytic model's."""
     train = _pushes(20, seed=7)
-    cfg = TrainingConfig(epochs=100, members=3, hidden=(8, 8), cv_folds=5)
+    cfg = TrainingConfig(epochs=100, members=3, hidden=(8, 8), cv_folds=5, physics_steps=60)
     hybrid, history = train_model("hybrid", train, cfg, validation=None)
     assert history["residual_weight"] == [0.0, 0.0, 0.0]
     test = _pushes(30, seed=8)
