@@ -112,14 +112,7 @@ class MPPIConfig:
         if not lo <= hi:
             raise ValueError(f"push_length_range must be [shortest, longest], got "
                              f"{self.push_length_range}")
-        if len(self.hazards) % 4:
-            raise ValueError(f"hazards needs 4 numbers per rectangle [x_min, x_max, y_min, "
-                             f"y_max], got {len(self.hazards)}: {self.hazards}")
-        for k in range(0, len(self.hazards), 4):
-            x0, x1, y0, y1 = self.hazards[k:k + 4]
-            if not (x0 < x1 and y0 < y1):
-                raise ValueError(f"hazard {k // 4} must have x_min < x_max and y_min < y_max, "
-                                 f"got {self.hazards[k:k + 4]}")
+        check_hazards(self.hazards)
         s, alpha, length = self.u_init
         if not all(math.isfinite(v) for v in self.u_init):
             raise ValueError(f"u_init must be three finite numbers (s, alpha, L), got "
@@ -199,6 +192,17 @@ class PathOptimizerConfig:
     max_spacing: float = setting(0.0, "Kinematic constraint: a path whose waypoints lie more "
                                  "than this apart (m, along the path) is infeasible; 0: none.",
                                  lo=0.0)
+    hazards: tuple = setting((), "Where the box is lost (holes in the table, a bin), 4 numbers "
+                             "per rectangle [x_min, x_max, y_min, y_max, ...] (m, world), as "
+                             "mppi_node's: every checked point of a path (waypoints and "
+                             "densified points) inside one (grown by hazard_margin) costs "
+                             "hazard_cost; [] for none (not in the paper).",
+                             kind="floats", any_length=True)
+    hazard_cost: float = setting(1.0, "Cost of one checked point in a hazard, in the "
+                                 "uncertainty's units before alpha (m of sigma-hat: 1 is about "
+                                 "a hundred times a heat map's cell).", lo=0.0)
+    hazard_margin: float = setting(0.0, "Hazards grow by this on every side for the path (m).",
+                                   lo=0.0, hi=0.5)
 
     def __post_init__(self):
         self.validate()
@@ -209,7 +213,30 @@ class PathOptimizerConfig:
         if not (self.x_min[0] < self.x_max[0] and self.x_min[1] < self.x_max[1]):
             raise ValueError(f"x_min must be below x_max in x and y, got x_min={self.x_min} "
                              f"x_max={self.x_max}")
+        check_hazards(self.hazards)
         return self
+
+    def hazard_rectangles(self) -> list:
+        """The hazards as (x0, x1, y0, y1), grown by hazard_margin."""
+        return grown_hazards(self.hazards, self.hazard_margin)
+
+
+def check_hazards(hazards) -> None:
+    """ValueError unless ``hazards`` is 4 numbers per rectangle with min < max in x and y."""
+    if len(hazards) % 4:
+        raise ValueError(f"hazards needs 4 numbers per rectangle [x_min, x_max, y_min, "
+                         f"y_max], got {len(hazards)}: {hazards}")
+    for k in range(0, len(hazards), 4):
+        x0, x1, y0, y1 = hazards[k:k + 4]
+        if not (x0 < x1 and y0 < y1):
+            raise ValueError(f"hazard {k // 4} must have x_min < x_max and y_min < y_max, "
+                             f"got {hazards[k:k + 4]}")
+
+
+def grown_hazards(hazards, margin: float) -> list:
+    """[(x0, x1, y0, y1), ...] of a flat hazards list, each grown by ``margin`` on every side."""
+    m, h = float(margin), [float(v) for v in hazards]
+    return [(h[k] - m, h[k + 1] + m, h[k + 2] - m, h[k + 3] + m) for k in range(0, len(h), 4)]
 
 
 def check_workspace(name: str, w) -> None:

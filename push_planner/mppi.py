@@ -110,7 +110,7 @@ import torch
 
 from push_models.base import ForwardModel, resolve_device
 from push_models.features import push_contact_t
-from push_planner.config import GammaSchedule, MPPIConfig
+from push_planner.config import GammaSchedule, MPPIConfig, grown_hazards
 from push_planner.critics import (
     ActionCost,
     Critic,
@@ -266,11 +266,9 @@ class MPPI:
             self._goal_cost = GoalCost(config.q_diag, dt, dev)
             self._action_cost = (ActionCost(config.r_diag, dt, dev)
                                  if any(v != 0.0 for v in config.r_diag) else None)
-            m, h = config.hazard_margin, config.hazards
-            self._hazard_cost = (HazardCost([(h[k] - m, h[k + 1] + m, h[k + 2] - m, h[k + 3] + m)
-                                             for k in range(0, len(h), 4)],
+            self._hazard_cost = (HazardCost(grown_hazards(config.hazards, config.hazard_margin),
                                             config.hazard_cost, dt, dev)
-                                 if h and config.hazard_cost > 0.0 else None)
+                                 if config.hazards and config.hazard_cost > 0.0 else None)
             self._scales = [float(e) * config.noise_scale for e in config.eta_schedule()]
             self._unit = torch.tensor(config.action_scale, dtype=dt, device=dev)   # [3]
             self._lo = torch.tensor([-math.inf, -config.max_push_angle,

@@ -62,6 +62,15 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   it is never worse than the straight line in the optimiser's own cost.
 * Non-finite costs (e.g. a :class:`Heatmap` with ``outside="inf"``) get weight zero; if every
   sample is non-finite the iteration makes no update.
+* Hazards (``hazards``, not in the paper): where the box is lost (a hole in the table). Every
+  checked point (waypoints and densified points) inside one, grown by ``hazard_margin``, adds
+  ``hazard_cost`` times (1 + its depth inside, 0 at the edge and 1 in the middle) to the sigma
+  it is charged, so a path round the hole beats one across it
+  whatever the heat map says there (mppi_node charges its predicted states the same way: a
+  waypoint in a hole is one MPPI will not reach). A finite cost, not an infinite one, so that
+  samples that cross less of a hazard still weigh more than those that cross more of it; the
+  depth term makes the cost change as a point moves out, so the stopping rule on the cost's
+  change does not end the search while the path is still in the hole.
 """
 from __future__ import annotations
 
@@ -231,15 +240,54 @@ def path_critics(config: PathOptimizerConfig, num_points: int) -> list[Critic]:
     return out
 
 
+def in_rectangles(xy: np.ndarray, rectangles) -> np.ndarray:
+    """[...] bool: the points xy [..., 2] lie in one of ``rectangles`` [(x0, x1, y0, y1), ...]."""
+    xy = np.asarray(xy, float)
+    b = np.asarray(rectangles, float).reshape(-1, 4)
+    x, y = xy[..., 0:1], xy[..., 1:2]
+    return ((x >= b[:, 0]) & (x <= b[:, 1]) & (y >= b[:, 2]) & (y <= b[:, 3])).any(-1)
+
+
+def hazard_depth(xy: np.ndarray, rectangles) -> np.ndarray:
+    """[...] how deep the points xy [..., 2] lie inside ``rectangles`` [(x0, x1, y0, y1), ...]:
+    the distance to the nearest side over half the shorter side (0 at the edge, 1 at the
+    middle), the deepest over the rectangles; -1 outside every one."""
+    xy = np.asarray(xy, float)
+    b = np.asarray(rectangles, float).reshape(-1, 4)
+    x, y = xy[..., 0:1], xy[..., 1:2]
+    inward = np.minimum(np.minimum(x - b[:, 0], b[:, 1] - x),
+                        np.minimum(y - b[:, 2], b[:, 3] - y))          # [..., R], < 0 outside
+    half = 0.5 * np.minimum(b[:, 1] - b[:, 0], b[:, 3] - b[:, 2])
+    depth = np.where(inward >= 0.0, inward / half, -1.0)
+    return depth.max(-1)
+
+
+def _charged(sigma: CostFn, config: PathOptimizerConfig) -> CostFn:
+    """``sigma`` plus, at every point inside a (grown) hazard, hazard_cost times (1 + its
+    depth): the count of points inside tells paths apart, the depth lets an update that moves
+    a point towards the edge lower the cost (module docstring)."""
+    if not config.hazards or config.hazard_cost <= 0.0:
+        return sigma
+    rects, cost = config.hazard_rectangles(), config.hazard_cost
+
+    def charged(xy):
+        depth = hazard_depth(xy, rects)
+        return (np.asarray(sigma(xy), dtype=float)
+                + np.where(depth >= 0.0, cost * (1.0 + depth), 0.0))
+    return charged
+
+
 def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
                per_waypoint: bool = False) -> np.ndarray:
     """Cost S of paths [..., T, 2] -> [...] (or [..., T] per-waypoint terms that sum to S).
 
     Per-waypoint term i: alpha-scaled sigma at waypoint i and the densified points of segment
-    i -> i+1, plus the smoothness term centred on waypoint i.
+    i -> i+1 (each with hazard_cost added inside a hazard), plus the smoothness term centred on
+    waypoint i.
     """
     T = paths.shape[-2]
     k = config.densify
+    sigma = _charged(sigma, config)
     seg = np.asarray(sigma(_points(paths, k)), dtype=float)              # [..., T-1, k+1]
     last = np.asarray(sigma(paths[..., -1, :]), dtype=float)             # [...]
     at_waypoint = np.concatenate([seg.sum(-1), last[..., None]], -1)     # [..., T]

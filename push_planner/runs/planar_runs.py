@@ -133,7 +133,8 @@ def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, se
     """sim_node (with ``sim_params``, e.g. holes) and executor_node in the planar world;
     mppi_node with ``config/mppi_file`` and ``mppi_params`` over it, planning with the model
     file in-process; with ``optimiser``, path_optimizer_node with the same file's section,
-    PLANAR_OPTIMISER and ``optimiser_params``, on the same model file."""
+    PLANAR_OPTIMISER, the hazards of ``mppi_params`` and ``optimiser_params``, on the same model
+    file."""
     launcher = Launcher(log_dir)
     launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0, "world": WORLD,
                                        **(sim_params or {})})
@@ -143,8 +144,10 @@ def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, se
                    params=dict(mppi_params, model_path=str(model_path)))
     if optimiser:
         base = PLANAR_OPTIMISER if through_centre else GENERAL_OPTIMISER
+        # The path keeps out of the hazards the planner is told of (PathOptimizerConfig.hazards)
+        known = {k: mppi_params[k] for k in ("hazards", "hazard_margin") if k in mppi_params}
         launcher.start("path_optimizer_node", args=params_file,
-                       params=dict(base, **(optimiser_params or {}),
+                       params=dict(base, **known, **(optimiser_params or {}),
                                    model_path=str(model_path), seed=seed))
     return launcher
 

@@ -342,3 +342,45 @@ def test_max_spacing_bounds_the_detour():
     with pytest.raises(ValueError, match="max_spacing"):
         optimise_path(START, GOAL, blob_map(), PathOptimizerConfig(
             x_min=lo, x_max=hi, num_waypoints=5, max_spacing=0.1), np.random.default_rng(0))
+
+
+def _densified(wp, per_segment=20):
+    a, b = wp[:-1], wp[1:]
+    f = np.linspace(0.0, 1.0, per_segment, endpoint=False)
+    return (a[:, None] + f[None, :, None] * (b - a)[:, None]).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("settings_", [dict(), dict(densify=4, smoothness_weight=1.0)])
+def test_the_path_goes_round_a_hazard_on_the_straight_line(settings_):
+    """A hole across the straight line on a flat heat map (nothing else to avoid): without
+    hazards the best path is the straight line, through the hole; told of the hole (grown by a
+    margin) no point of the path, checked finely, lies in the hole, and the path stays ordered
+    and inside the workspace."""
+    flat = Heatmap(np.full((5, 5), 0.007), np.linspace(LO[0], HI[0], 5),
+                   np.linspace(LO[1], HI[1], 5))
+    hole = (0.25, 0.35, -0.06, 0.04)
+    base = dict(x_min=LO, x_max=HI, num_waypoints=20, max_iterations=300, **settings_)
+    blind = optimise_path(START, GOAL, flat, PathOptimizerConfig(**base),
+                          np.random.default_rng(0)).best_waypoints
+    rects = [hole]
+    from push_planner.path_optimizer import in_rectangles
+    assert in_rectangles(_densified(blind), rects).any()
+    cfg = PathOptimizerConfig(**base, hazards=hole, hazard_margin=0.02)
+    r = optimise_path(START, GOAL, flat, cfg, np.random.default_rng(0))
+    wp = r.best_waypoints
+    assert not in_rectangles(_densified(wp, 50), rects).any(), wp
+    _ordered_and_inside(wp, LO, HI)
+    np.testing.assert_allclose(wp[[0, -1]], [START, GOAL])
+    assert r.best_cost < r.initial_cost        # the straight line pays for the hole
+    # nothing charged when hazard_cost is 0
+    off = PathOptimizerConfig(**base, hazards=hole, hazard_cost=0.0)
+    assert path_costs(np.linspace(START, GOAL, 20), flat, off) == pytest.approx(
+        path_costs(np.linspace(START, GOAL, 20), flat, PathOptimizerConfig(**base)))
+
+
+@pytest.mark.parametrize("hazards,match", [((0.0, 0.1, 0.0),
+                                            "4 numbers per rectangle"),
+                                           ((0.1, 0.0, 0.0, 0.1), "hazard 0 must have")])
+def test_config_refuses_malformed_hazards(hazards, match):
+    with pytest.raises(ValueError, match=match):
+        PathOptimizerConfig(x_min=LO, x_max=HI, hazards=hazards)
