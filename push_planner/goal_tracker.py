@@ -119,6 +119,20 @@ def waypoints_for(goal: np.ndarray, points: list) -> list:
     return list(points[:-1])
 
 
+def waypoints_clear_of(points: list, rectangles) -> tuple[list, int]:
+    """(the path without its waypoints inside ``rectangles`` [(x0, x1, y0, y1), ...], how many
+    were dropped): a waypoint in a hazard is one the planner will not push the box onto (its
+    hazard cost), and waiting to pass it would use up the goal's pushes. The last pose (the goal)
+    is always kept."""
+    if not rectangles or len(points) < 2:
+        return list(points), 0
+    b = np.asarray(rectangles, float).reshape(-1, 4)
+    kept = [p for p in points[:-1]
+            if not np.any((p[0] >= b[:, 0]) & (p[0] <= b[:, 1])
+                          & (p[1] >= b[:, 2]) & (p[1] <= b[:, 3]))]
+    return kept + [points[-1]], len(points) - 1 - len(kept)
+
+
 class GoalTracker:
     """The goals, waypoints and pushes of one mppi_node (see the module docstring).
 

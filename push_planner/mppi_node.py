@@ -52,7 +52,7 @@ from push_interfaces.action import PushBox
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_models.base import set_torch_threads
 from push_planner import goal_tracker as gt
-from push_planner.config import GammaSchedule, MPPIConfig, MPPINodeSettings
+from push_planner.config import GammaSchedule, MPPIConfig, MPPINodeSettings, grown_hazards
 from push_planner.mppi import MPPI
 from push_planner.ros_conversions import pose_to_state, rollout_markers, state_to_pose_stamped
 from push_planner.service_model import (
@@ -459,6 +459,9 @@ class MPPINode(Node):
                 return
             points.append(s)
         with self._lock:
+            cfg = self._config
+            points, dropped = gt.waypoints_clear_of(
+                points, grown_hazards(cfg.hazards, cfg.hazard_margin))
             reason = self._tracker.offer_waypoints(points)
             phase = self._status.phase
             if reason is None:
@@ -467,7 +470,8 @@ class MPPINode(Node):
             self.get_logger().warning(reason)
             self._set_status(phase, reason)
             return
-        self.get_logger().info(f"received {len(points)} waypoints")
+        self.get_logger().info(f"received {len(points)} waypoints"
+                               + (f" ({dropped} inside a hazard dropped)" if dropped else ""))
 
     def _on_result(self, msg: PushResult) -> None:
         with self._lock:

@@ -225,3 +225,14 @@ def test_a_push_box_goal_with_a_bad_field_is_refused_and_the_running_goal_stays(
     ok, message = t.offer_goal(GOAL, 1.0, options)
     assert not ok and words in message and message.startswith("goal #2 refused: ")
     assert t.task is task and t.active
+
+
+def test_waypoints_inside_a_hazard_are_dropped_the_goal_kept():
+    path = [np.array([x, 0.0, 0.0]) for x in (0.1, 0.2, 0.3, 0.4)]   # the last is the goal
+    hole = [(0.15, 0.25, -0.05, 0.05)]
+    kept, dropped = gt.waypoints_clear_of(path, hole)
+    assert dropped == 1 and [p[0] for p in kept] == [0.1, 0.3, 0.4]
+    # a goal inside a hazard is still the goal; no hazards, nothing dropped
+    kept, dropped = gt.waypoints_clear_of(path, [(0.35, 0.45, -0.05, 0.05)])
+    assert dropped == 0 and len(kept) == 4
+    assert gt.waypoints_clear_of(path, []) == (path, 0)
