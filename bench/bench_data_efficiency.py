@@ -14,8 +14,10 @@ Target (issue: data efficiency in sim): the hybrid at 50 pushes at least as accu
 and yaw) as the E-MDN at 400.
 
 Run: ``python bench/bench_data_efficiency.py [--json out.json] [--epochs 3000] [--sizes ...]``
-(about 40 min at the paper's 3000 epochs on a 2-core machine; ``--cache DIR`` keeps the
-collected sim pushes).
+(some hours at the paper's 3000 epochs on a 2-core machine, most of it the hybrid: every
+adversarial step goes through the analytic model's Jacobian, and below 20 validation rows each
+model trains five more times for the cross-validated calibration; the hybrid on 25 pushes took
+554 s beside three other jobs; ``--cache DIR`` keeps the collected sim pushes).
 """
 from __future__ import annotations
 

@@ -16,8 +16,6 @@ LINK = re.compile(r"\]\(((?:docs/results|bench)/[^)\s]+\.md)\)")
 #: Sections not yet backed by a result file of the committed code (issue 24, item 4: rerun the
 #: benches from a clean main and regenerate these tables).
 UNCHECKED = {
-    "Forward models: the general push, real pushes, the analytic model and the hybrid":
-        "the benches behind it ran on a working tree; no result file is committed",
     "Calibrated sigma-hat, and epistemic uncertainty away from the data":
         "no result file is committed for its tables",
 }
