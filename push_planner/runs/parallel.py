@@ -20,6 +20,7 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 import queue
+import signal
 import socket
 import threading
 import time
@@ -146,8 +147,17 @@ _LINES: Optional["multiprocessing.Queue"] = None
 _DOMAIN: Optional[int] = None
 
 
+def _exit_on_signal(signum, _frame) -> None:
+    """SIGTERM as an exception: the ``finally`` that stops a graph's nodes runs."""
+    raise SystemExit(128 + signum)
+
+
 def _init_worker(domains, lines) -> None:
     global _DOMAINS, _LINES, _DOMAIN
+    # A worker stopped by its parent (SIGTERM) or by Ctrl-C (SIGINT, which a pool started from
+    # a background shell would inherit ignored) stops its graph's nodes before it exits.
+    signal.signal(signal.SIGTERM, _exit_on_signal)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     _DOMAINS, _LINES = domains, lines
     _DOMAIN = domains.get()          # one domain per worker process, for its whole life
 
@@ -162,25 +172,54 @@ def _run_local(chunks: Sequence[Chunk], workers: int, progress, total: int) -> l
     for k in range(workers):
         domains.put(base_domain() + k)
     started, done = time.monotonic(), 0
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                initargs=(domains, lines)) as pool:
-        futures = [pool.submit(_run_in_worker, c) for c in chunks]
-        pending = set(futures)
-        while pending:
-            finished, pending = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
-            for f in finished:
-                if f.exception() is not None:       # a failed chunk stops the rest
-                    for other in pending:
-                        other.cancel()
-                    raise f.exception()
-            while True:
-                try:
-                    line = lines.get_nowait()
-                except queue.Empty:
-                    break
-                done += 1
-                progress(done, total, f"{line}; {eta_line(done, total, started)}")
-        return [f.result() for f in futures]
+    # Stopped with SIGTERM (or Ctrl-C), this process stops its workers, and each its graph.
+    main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _exit_on_signal) if main else None
+    try:
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                    initializer=_init_worker, initargs=(domains, lines)) as pool:
+            try:
+                futures = [pool.submit(_run_in_worker, c) for c in chunks]
+                pending = set(futures)
+                while pending:
+                    finished, pending = cf.wait(pending, timeout=0.5,
+                                                return_when=cf.FIRST_COMPLETED)
+                    for f in finished:
+                        if f.exception() is not None:       # a failed chunk stops the rest
+                            raise f.exception()
+                    while True:
+                        try:
+                            line = lines.get_nowait()
+                        except queue.Empty:
+                            break
+                        done += 1
+                        progress(done, total, f"{line}; {eta_line(done, total, started)}")
+                return [f.result() for f in futures]
+            except BaseException:
+                _stop_workers(pool)
+                raise
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _stop_workers(pool: cf.ProcessPoolExecutor, timeout: float = 60.0) -> None:
+    """Cancel the chunks that have not started, SIGTERM every worker and wait up to ``timeout``
+    for the running chunks to end (each stops its graph's nodes on the way out:
+    _exit_on_signal), then SIGKILL the workers (the pool would give them the next chunk).
+    Reads the pool's ``_pending_work_items`` and ``_processes`` (CPython's executor has no
+    public way to stop a running call)."""
+    running = []
+    for item in list(getattr(pool, "_pending_work_items", {}).values()):
+        if not item.future.cancel():
+            running.append(item.future)
+    procs = [p for p in list((getattr(pool, "_processes", None) or {}).values()) if p.is_alive()]
+    for p in procs:
+        p.terminate()
+    cf.wait(running, timeout=timeout)
+    for p in procs:
+        p.kill()
+        p.join(5.0)
 
 
 # --- Ray -----------------------------------------------------------------------------------------

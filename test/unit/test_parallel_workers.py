@@ -1,0 +1,53 @@
+"""push_planner.runs.parallel's local workers: a worker that is stopped (SIGTERM from the study
+process, which stops its workers when it is itself stopped or a chunk fails) ends what it
+started, as a graph's nodes are ended by run_pairs' ``finally``."""
+import concurrent.futures as cf
+import multiprocessing
+import os
+import subprocess
+import time
+from pathlib import Path
+
+from push_planner.runs import parallel
+
+
+def _hold_a_child(pid_file: str) -> None:
+    """In a worker: start a child process (as a graph's node) and wait; stop it on the way out."""
+    child = subprocess.Popen(["sleep", "300"])
+    try:
+        Path(pid_file).write_text(str(child.pid))
+        time.sleep(300)
+    finally:
+        child.kill()
+        child.wait()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_stopped_worker_ends_the_processes_it_started(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    domains, lines = ctx.Queue(), ctx.Queue()
+    domains.put(1)
+    pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx,
+                                  initializer=parallel._init_worker, initargs=(domains, lines))
+    pid_file = tmp_path / "child.pid"
+    try:
+        future = pool.submit(_hold_a_child, str(pid_file))
+        deadline = time.monotonic() + 60.0
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        pid = int(pid_file.read_text())
+        assert _alive(pid)
+        parallel._stop_workers(pool, timeout=30.0)
+        assert not _alive(pid), "the worker's child outlived it"
+        assert future.done()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+        if pid_file.exists() and pid_file.read_text() and _alive(int(pid_file.read_text())):
+            os.kill(int(pid_file.read_text()), 9)
