@@ -265,11 +265,17 @@ class GoalTracker:
         return decision(PUSH)
 
     def _current_target(self, task: GoalTask, pose: np.ndarray) -> tuple[np.ndarray, int]:
-        """The next waypoint farther than waypoint_tolerance (passed ones are skipped for
-        good), else the goal with index -1."""
+        """The next waypoint not yet passed, else the goal with index -1. A waypoint is passed
+        (and skipped for good) when the box is within waypoint_tolerance of it, or beyond it
+        along the path: ahead of it in the direction of the next waypoint (the goal after the
+        last). A box that went past a waypoint wide of it is not dragged back to it."""
         while task.index < len(task.waypoints):
             wp = task.waypoints[task.index]
-            if float(np.hypot(*(pose[:2] - wp[:2]))) > self.settings.waypoint_tolerance:
+            nxt = (task.waypoints[task.index + 1] if task.index + 1 < len(task.waypoints)
+                   else task.goal)
+            off = pose[:2] - wp[:2]
+            beyond = float(np.dot(off, nxt[:2] - wp[:2])) > 0.0
+            if float(np.hypot(*off)) > self.settings.waypoint_tolerance and not beyond:
                 return wp, task.index
             task.index += 1
         return task.goal, -1

@@ -115,7 +115,22 @@ def test_waypoints_are_followed_in_order_and_passed_ones_skipped():
     assert d.index == 1 and np.array_equal(d.target, w1)
     d = t.decide(task, np.array([0.60, -0.20, 0.0]), 0.0)            # back: w0 stays passed
     assert d.index == 1
-    assert t.decide(task, GOAL.copy(), 0.0).kind == gt.PUSH           # w1 not passed yet
+    d = t.decide(task, np.array([0.72, -0.25, 0.0]), 0.0)            # 9 cm off, behind w1
+    assert d.index == 1 and d.kind == gt.PUSH
+    # at the goal: beyond w1 in the direction of the goal, so w1 is passed and the goal reached
+    assert t.decide(task, GOAL.copy(), 0.0).kind == gt.REACHED
+
+
+def test_a_waypoint_passed_wide_of_it_is_not_returned_to():
+    """The box went past a waypoint more than waypoint_tolerance to its side: it is passed (the
+    box is beyond it along the path), and the target is the next one, not the one behind."""
+    t, task = with_goal(waypoint_tolerance=0.04)
+    w = [np.array([x, -0.10, 0.0]) for x in (0.60, 0.65, 0.70, 0.75)]
+    assert t.offer_waypoints([*w, GOAL.copy()]) is None
+    d = t.decide(task, np.array([0.66, -0.17, 0.0]), 0.0)            # 7 cm below, past w0, w1
+    assert d.index == 2 and np.array_equal(d.target, w[2])
+    d = t.decide(task, np.array([0.80, -0.04, 0.0]), 0.0)            # past them all, above
+    assert d.index == -1 and np.array_equal(d.target, GOAL)
 
 
 def test_a_goal_reached_past_its_last_waypoint_needs_no_detour():
