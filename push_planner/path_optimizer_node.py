@@ -34,6 +34,8 @@ from push_planner.service_model import (
     model_sources,
 )
 
+#: Seconds to wait, after a goal, for a /box/pose newer than it (the path's start).
+FRESH_POSE_WAIT = 2.0
 #: PathOptimizerConfig's bounds are not parameters of their own: they are ``workspace``'s.
 _BOUNDS = ("x_min", "x_max")
 
@@ -98,6 +100,8 @@ class PathOptimizerNode(Node):
         self._lock = threading.Condition()
         self._settings, self._config = settings, config
         self._pose: Optional[np.ndarray] = None
+        self._pose_seq = 0          # /box/pose messages received
+        self._pose_seq_at_goal = 0  # ... when the last goal came
         self._goal: Optional[np.ndarray] = None
         self._goal_seq = 0
         self._stop = threading.Event()
@@ -131,6 +135,8 @@ class PathOptimizerNode(Node):
         if s is not None:
             with self._lock:
                 self._pose = s
+                self._pose_seq += 1
+                self._lock.notify_all()
 
     def _on_goal(self, msg):
         g = pose_to_state(msg.pose)
@@ -142,6 +148,7 @@ class PathOptimizerNode(Node):
         with self._lock:
             self._goal = g
             self._goal_seq += 1
+            self._pose_seq_at_goal = self._pose_seq
             self._lock.notify_all()
 
     def _loop(self):
@@ -152,6 +159,11 @@ class PathOptimizerNode(Node):
                                     or self._stop.is_set(), timeout=0.5)
                 if self._goal_seq == done_seq or self._stop.is_set():
                     continue
+                # The path starts where the box is when the goal came (a goal often follows a
+                # reset of the box): a pose that arrived after the goal, if one comes soon.
+                fresh = self._lock.wait_for(
+                    lambda: self._pose_seq > self._pose_seq_at_goal or self._stop.is_set(),
+                    timeout=FRESH_POSE_WAIT)
                 seq, goal, pose = self._goal_seq, self._goal.copy(), self._pose
                 settings, config, model = self._settings, self._config, self._model
             if pose is None:
@@ -159,6 +171,9 @@ class PathOptimizerNode(Node):
                                           throttle_duration_sec=5.0)
                 time.sleep(0.2)
                 continue
+            if not fresh:
+                self.get_logger().warning(f"no /box/pose within {FRESH_POSE_WAIT:.0f} s of the "
+                                          "goal; the path starts at the last pose received")
             try:
                 self._plan(pose.copy(), goal, settings, config, model)
                 done_seq = seq
@@ -201,7 +216,8 @@ class PathOptimizerNode(Node):
         path.poses[-1] = state_to_pose_stamped(goal, stamp)
         self._path_pub.publish(path)
         self.get_logger().info(
-            f"path of {len(wps)} waypoints: cost {result.initial_cost:.4f} (straight line) -> "
+            f"path of {len(wps)} waypoints from ({start[0]:.3f}, {start[1]:.3f}) to "
+            f"({goal[0]:.3f}, {goal[1]:.3f}): cost {result.initial_cost:.4f} (straight line) -> "
             f"{result.best_cost:.4f} (best of {result.iterations} iterations; last "
             f"{result.cost:.4f}) "
             f"(heat map {t1 - t0:.2f} s, optimisation {time.perf_counter() - t1:.2f} s)")
