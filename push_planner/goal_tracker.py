@@ -21,6 +21,7 @@ import numpy as np
 
 from push_common.geometry import wrap_angle
 from push_planner.config import MPPINodeSettings, in_workspace
+from push_planner.path_optimizer import in_rectangles
 
 # What decide() says the planner does next.
 REACHED = "reached"
@@ -126,10 +127,8 @@ def waypoints_clear_of(points: list, rectangles) -> tuple[list, int]:
     is always kept."""
     if not rectangles or len(points) < 2:
         return list(points), 0
-    b = np.asarray(rectangles, float).reshape(-1, 4)
-    kept = [p for p in points[:-1]
-            if not np.any((p[0] >= b[:, 0]) & (p[0] <= b[:, 1])
-                          & (p[1] >= b[:, 2]) & (p[1] <= b[:, 3]))]
+    inside = in_rectangles(np.array([p[:2] for p in points[:-1]], float), rectangles)
+    kept = [p for p, bad in zip(points[:-1], inside) if not bad]
     return kept + [points[-1]], len(points) - 1 - len(kept)
 
 

@@ -240,14 +240,6 @@ def path_critics(config: PathOptimizerConfig, num_points: int) -> list[Critic]:
     return out
 
 
-def in_rectangles(xy: np.ndarray, rectangles) -> np.ndarray:
-    """[...] bool: the points xy [..., 2] lie in one of ``rectangles`` [(x0, x1, y0, y1), ...]."""
-    xy = np.asarray(xy, float)
-    b = np.asarray(rectangles, float).reshape(-1, 4)
-    x, y = xy[..., 0:1], xy[..., 1:2]
-    return ((x >= b[:, 0]) & (x <= b[:, 1]) & (y >= b[:, 2]) & (y <= b[:, 3])).any(-1)
-
-
 def hazard_depth(xy: np.ndarray, rectangles) -> np.ndarray:
     """[...] how deep the points xy [..., 2] lie inside ``rectangles`` [(x0, x1, y0, y1), ...]:
     the distance to the nearest side over half the shorter side (0 at the edge, 1 at the
@@ -260,6 +252,13 @@ def hazard_depth(xy: np.ndarray, rectangles) -> np.ndarray:
     half = 0.5 * np.minimum(b[:, 1] - b[:, 0], b[:, 3] - b[:, 2])
     depth = np.where(inward >= 0.0, inward / half, -1.0)
     return depth.max(-1)
+
+
+def in_rectangles(xy: np.ndarray, rectangles) -> np.ndarray:
+    """[...] bool: the points xy [..., 2] lie in one of ``rectangles`` [(x0, x1, y0, y1), ...]."""
+    if len(rectangles) == 0:
+        return np.zeros(np.shape(xy)[:-1], bool)
+    return hazard_depth(xy, rectangles) >= 0.0
 
 
 def _charged(sigma: CostFn, config: PathOptimizerConfig) -> CostFn:
