@@ -5,7 +5,9 @@
 #   ros2 run push_planner path_optimizer_node --ros-args --params-file config/planar_alg2.yaml
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2.yaml
 # General pushes (face, contact, angle and length planned; the hybrid model of general pushes);
-# the path is resampled at equal arc length (PathOptimizerConfig.ordered).
+# the path is resampled at equal arc length (PathOptimizerConfig.ordered). mppi_node aims at the
+# first waypoint not passed that is at least 14 cm away (waypoint_lookahead: two of the longest
+# pushes): aiming at the next one, 3-7 cm ahead, it planned short pushes and crawled.
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
@@ -22,6 +24,7 @@ mppi_node:
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
+    waypoint_lookahead: 0.14
 path_optimizer_node:
   ros__parameters:
     num_waypoints: 20

@@ -21,6 +21,7 @@ mppi_node:
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
+    waypoint_lookahead: 0.14
 path_optimizer_node:
   ros__parameters:
     num_waypoints: 20

@@ -659,7 +659,7 @@ class QuasiStaticPushModel(ForwardModel):
 
     def fit(self, inputs, targets, grid: tuple = (16, 16), steps: int = 300, lr: float = 0.05,
             progress: Optional[Callable[[int, float], None]] = None,
-            num_threads: Optional[int] = 1) -> dict:
+            num_threads: Optional[int] = 1, tol: float = 1e-6, patience: int = 20) -> dict:
         """Fit (mu_p, c) to pushes and set sigma from the residuals (module docstring).
 
         Args:
@@ -668,15 +668,23 @@ class QuasiStaticPushModel(ForwardModel):
             targets: [n, 3] box-frame deltas (push_common.geometry.state_delta_box).
             grid: (n_mu, n_c) geometric grid sizes (each >= 2) over FIT_FRICTION_RANGE and
                 FIT_LIMIT_SURFACE_RANGE x c_uniform.
-            steps: Adam steps from the best grid point (>= 0).
+            steps: most Adam steps from the best grid point (>= 0); the cosine schedule of
+                the learning rate spans them.
             lr: Adam's initial learning rate on (softplus^-1 mu_p, log c / c_uniform) (> 0).
             progress: called as ``progress(step, loss)`` after every Adam step (1-based).
             num_threads: torch intra-op threads during the fit (restored); None leaves them.
+            tol, patience: stop before ``steps`` once the best loss fell by at most ``tol``
+                (relative) over the last ``patience`` steps (tol 0: run every step). Two
+                parameters from a 16 x 16 grid's best: on 20 and 800 planar pushes the loss is
+                within 1e-6 of its 300-step value after 50 and 25 steps; on 300 synthetic
+                pushes the fit stops at step 49, 0.12 % above the loss of all 300 steps
+                (the mean squared error's own standard error there is about 8 %).
         Returns:
             history dict: ``pusher_friction``, ``limit_surface`` (m), ``rmse`` [3] (dx m,
             dy m, dtheta rad), ``loss`` (mean of dx^2 + dy^2 + (angle_length_scale dtheta)^2,
-            m^2), ``grid_best`` {pusher_friction, limit_surface, loss}, ``steps``,
-            ``train_seconds``. The model's config holds the fitted values and sigma.
+            m^2), ``grid_best`` {pusher_friction, limit_surface, loss}, ``steps``
+            (Adam steps run), ``max_steps``, ``train_seconds``. The model's config holds the
+            fitted values and sigma.
         """
         X, Y = training_tensors(inputs, targets, np.float64)
         if len(grid) != 2 or any(int(g) != g or g < 2 for g in grid):
@@ -685,6 +693,10 @@ class QuasiStaticPushModel(ForwardModel):
             raise ValueError(f"fit: steps must be an integer >= 0, got {steps!r}")
         if not (_is_number(lr) and lr > 0):
             raise ValueError(f"fit: lr must be a finite number > 0, got {lr!r}")
+        if not (_is_number(tol) and tol >= 0):
+            raise ValueError(f"fit: tol must be a finite number >= 0, got {tol!r}")
+        if int(patience) != patience or patience < 1:
+            raise ValueError(f"fit: patience must be an integer >= 1, got {patience!r}")
         A = X[:, 3:6].contiguous()
         n = A.shape[0]
         cu = self.uniform_limit_surface
@@ -724,6 +736,7 @@ class QuasiStaticPushModel(ForwardModel):
                                 requires_grad=True)
             r_c = torch.tensor(math.log(best[2] / cu), dtype=torch.float64, requires_grad=True)
             opt = torch.optim.Adam([r_mu, r_c], lr=float(lr))
+            bests, ran = [], 0
             for step in range(int(steps)):
                 for group in opt.param_groups:
                     group["lr"] = float(lr) * 0.5 * (1.0 + math.cos(math.pi * step / steps))
@@ -736,8 +749,13 @@ class QuasiStaticPushModel(ForwardModel):
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
+                ran = step + 1
                 if progress is not None:
-                    progress(step + 1, lv)
+                    progress(ran, lv)
+                bests.append(best[0])
+                if (tol > 0 and len(bests) > patience
+                        and bests[-1 - patience] - best[0] <= tol * best[0]):
+                    break
             with torch.no_grad():
                 mu = float(torch.nn.functional.softplus(r_mu))
                 c = float(cu * torch.exp(r_c))
@@ -754,7 +772,8 @@ class QuasiStaticPushModel(ForwardModel):
         self.config.validate()
         history = {"pusher_friction": best[1], "limit_surface": best[2],
                    "rmse": [float(v) for v in rmse], "loss": best[0], "grid_best": grid_best,
-                   "steps": int(steps), "train_seconds": time.perf_counter() - t0}
+                   "steps": ran, "max_steps": int(steps),
+                   "train_seconds": time.perf_counter() - t0}
         self.metadata["fit"] = {k: v for k, v in history.items() if k != "train_seconds"}
         _LOG.info("quasi-static fit on %d pushes: mu_p %.4f, c %.4f m (%.2f x uniform), rmse "
                   "%.2f mm, %.2f mm, %.2f deg in %.1f s", n, best[1], best[2], best[2] / cu,

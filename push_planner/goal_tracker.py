@@ -264,10 +264,14 @@ class GoalTracker:
         return decision(PUSH)
 
     def _current_target(self, task: GoalTask, pose: np.ndarray) -> tuple[np.ndarray, int]:
-        """The next waypoint not yet passed, else the goal with index -1. A waypoint is passed
-        (and skipped for good) when the box is within waypoint_tolerance of it, or beyond it
-        along the path: ahead of it in the direction of the next waypoint (the goal after the
-        last). A box that went past a waypoint wide of it is not dragged back to it."""
+        """The waypoint to push towards and its index, else the goal with index -1.
+
+        A waypoint is passed (and skipped for good) when the box is within waypoint_tolerance
+        of it, or beyond it along the path: ahead of it in the direction of the next waypoint
+        (the goal after the last). A box that went past a waypoint wide of it is not dragged
+        back to it. The target is the first waypoint not passed that lies at least
+        waypoint_lookahead from the box (0: the first not passed); when none does, the goal.
+        """
         while task.index < len(task.waypoints):
             wp = task.waypoints[task.index]
             nxt = (task.waypoints[task.index + 1] if task.index + 1 < len(task.waypoints)
@@ -275,8 +279,13 @@ class GoalTracker:
             off = pose[:2] - wp[:2]
             beyond = float(np.dot(off, nxt[:2] - wp[:2])) > 0.0
             if float(np.hypot(*off)) > self.settings.waypoint_tolerance and not beyond:
-                return wp, task.index
+                break
             task.index += 1
+        lookahead = self.settings.waypoint_lookahead
+        for i in range(task.index, len(task.waypoints)):
+            wp = task.waypoints[i]
+            if float(np.hypot(*(wp[:2] - pose[:2]))) >= lookahead:
+                return wp, i
         return task.goal, -1
 
     def moved_while_planning(self, planned_from: np.ndarray,

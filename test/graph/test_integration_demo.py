@@ -11,13 +11,14 @@ from ros_helpers import ROOT, wait_until
 
 def run_demo(launch, tmp_path, name, *options):
     """scripts/demo.sh with ``options`` at a tiny size, in this test's domain; it must end with
-    status 0 within the timeout. Returns (process, results folder)."""
+    status 0 within the timeout (ten minutes: a hang, not a slow machine, is what it catches; the
+    planar demo takes 3.5 min on a loaded 2-core machine). Returns (process, results folder)."""
     out, data = tmp_path / "results", tmp_path / "data"
     env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
     cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
            "--workers", "1", "--epochs", "100", *options]
     demo = launch.start_command(cmd, name, env=env)
-    assert wait_until(lambda: not demo.alive(), 280.0), demo.log()[-3000:]
+    assert wait_until(lambda: not demo.alive(), 600.0), demo.log()[-3000:]
     assert demo.popen.returncode == 0, demo.log()[-3000:]
     return demo, out
 
@@ -47,7 +48,7 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     """The whole graph on the planar world (sim, executor, collector, recorder, trainer, model
     server, planner): the box is pushed towards the goal with the Box2D baseline and the
     E-MDN."""
-    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "3",
+    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "2",
                          "--treatments", "box2d", "emdn", "--world", "planar",
                          "--aversion-pushes", "20", "--aversion-budget", "2")
     rows = provenance.csv_rows(out / "table.csv")

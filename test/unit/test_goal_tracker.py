@@ -133,6 +133,26 @@ def test_a_waypoint_passed_wide_of_it_is_not_returned_to():
     assert d.index == -1 and np.array_equal(d.target, GOAL)
 
 
+def test_the_lookahead_aims_at_the_first_waypoint_far_enough_ahead():
+    """waypoint_lookahead 0.12 m on a path of waypoints 5 cm apart: the target is the first
+    waypoint not passed at least 12 cm from the box (passing is unchanged), then the goal once
+    every waypoint left is nearer than that; the goal can be reached with such waypoints left."""
+    t, task = with_goal(waypoint_tolerance=0.04, waypoint_lookahead=0.12)
+    w = [np.array([x, -0.10, 0.0]) for x in (0.60, 0.65, 0.70, 0.75, 0.80)]
+    assert t.offer_waypoints([*w, GOAL.copy()]) is None
+    d = t.decide(task, np.array([0.55, -0.10, 0.0]), 0.0)
+    assert d.index == 2 and np.array_equal(d.target, w[2]) and task.index == 0
+    d = t.decide(task, np.array([0.62, -0.10, 0.0]), 0.0)            # w0, w1 passed (4 cm)
+    assert d.index == 3 and task.index == 2
+    d = t.decide(task, np.array([0.70, -0.10, 0.0]), 0.0)            # w4 10 cm away: the goal
+    assert d.index == -1 and np.array_equal(d.target, GOAL) and d.kind == gt.PUSH
+    assert t.decide(task, np.array([0.845, -0.10, 0.0]), 0.0).kind == gt.REACHED
+    # without it (0: the node's default) the target is the next waypoint not passed
+    t0, task0 = with_goal(waypoint_tolerance=0.04)
+    t0.offer_waypoints([*w, GOAL.copy()])
+    assert t0.decide(task0, np.array([0.55, -0.10, 0.0]), 0.0).index == 0
+
+
 def test_a_goal_reached_past_its_last_waypoint_needs_no_detour():
     t, task = with_goal(waypoint_tolerance=0.04)
     t.offer_waypoints([np.array([0.84, -0.10, 0.0]), GOAL.copy()])

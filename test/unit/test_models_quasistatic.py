@@ -409,9 +409,11 @@ def test_fit_recovers_known_parameters_and_the_noise():
     model = _model()                                     # mu 0.3, uniform c: elsewhere
     assert model.pusher_friction == 0.3 and model.limit_surface == pytest.approx(0.0344, 1e-2)
     steps = []
-    history = model.fit(torch.cat((states, u), 1).numpy(), targets.numpy(), steps=120,
+    history = model.fit(torch.cat((states, u), 1).numpy(), targets.numpy(),
                         progress=lambda i, loss: steps.append((i, loss)))
-    assert len(steps) == 120 and steps[0][0] == 1
+    # it stops once the loss no longer falls (tol 1e-6 over 20 steps), before the 300
+    assert steps[0][0] == 1 and len(steps) == history["steps"] < 300, history
+    assert history["max_steps"] == 300
     mu, c = history["pusher_friction"], history["limit_surface"]
     assert abs(mu - MU_TRUE) < 0.03, history
     assert abs(c / C_TRUE - 1) < 0.10, history
@@ -426,8 +428,15 @@ def test_fit_recovers_known_parameters_and_the_noise():
     json.dumps(model.describe())                         # JSON-serialisable
     # deterministic
     again = _model()
-    h2 = again.fit(torch.cat((states, u), 1).numpy(), targets.numpy(), steps=120)
+    h2 = again.fit(torch.cat((states, u), 1).numpy(), targets.numpy())
     assert (h2["pusher_friction"], h2["limit_surface"]) == (mu, c)
+    # 120 steps, every one (tol 0): the loss it stopped at is within 1 % of theirs (the MSE's
+    # own standard error on 300 pushes is about 8 %), the parameters within 2 %
+    full = _model().fit(torch.cat((states, u), 1).numpy(), targets.numpy(), steps=120, tol=0)
+    assert full["steps"] == 120
+    assert history["loss"] <= full["loss"] * 1.01, (full, history)
+    assert mu == pytest.approx(full["pusher_friction"], rel=0.02)
+    assert c == pytest.approx(full["limit_surface"], rel=0.02)
 
 
 def test_fit_refuses_bad_inputs():
@@ -442,6 +451,10 @@ def test_fit_refuses_bad_inputs():
         model.fit(np.zeros((4, 6)), np.zeros((4, 3)), grid=(1, 16))
     with pytest.raises(ValueError, match="steps"):
         model.fit(np.zeros((4, 6)), np.zeros((4, 3)), steps=-1)
+    with pytest.raises(ValueError, match="tol"):
+        model.fit(np.zeros((4, 6)), np.zeros((4, 3)), tol=-1e-3)
+    with pytest.raises(ValueError, match="patience"):
+        model.fit(np.zeros((4, 6)), np.zeros((4, 3)), patience=0)
 
 
 # ----------------------------------------------------------------------- the interface
