@@ -77,7 +77,8 @@ class TrainingConfig:
         calibrate: fit the sigma scales (learned models: emdn, gp, hybrid).
         calibration_method: "coverage" or "mle" (push_models.calibration).
         cv_folds: folds of the cross-validated calibration (>= 2).
-        physics_steps: Adam steps of the hybrid's analytic fit after its grid (None:
+        physics_steps: most Adam steps of the hybrid's analytic fit after its grid (it stops earlier
+            once its loss no longer falls: QuasiStaticPushModel.fit's tol; None:
             QuasiStaticPushModel.fit's default; the analytic kind alone takes ``epochs``).
         model_config: a whole EMDNConfig / GPConfig / Box2DConfig / QuasiStaticConfig to start
             from instead of the fields above (its box size is replaced by the data's).

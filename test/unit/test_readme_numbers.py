@@ -16,8 +16,9 @@ LINK = re.compile(r"\]\(((?:docs/results|bench)/[^)\s]+\.md)\)")
 #: Sections not yet backed by a result file of the committed code (issue 24, item 4: rerun the
 #: benches from a clean main and regenerate these tables).
 UNCHECKED = {
-    "Calibrated sigma-hat, and epistemic uncertainty away from the data":
-        "no result file is committed for its tables",
+    "Epistemic uncertainty away from the data":
+        "no result file is committed for its table (bench/run_all.sh --only epistemic: 2 seeds "
+        "x 4 variants at 3000 epochs, about an hour)",
 }
 
 
