@@ -1,10 +1,7 @@
 """The README's measured numbers come from result files: every section under "## Results" that
 has a table names its result files (Markdown links to docs/results/... or bench/RESULTS.md), and
 every number in its tables (but the first column, the row's name, and the paper's and the
-targets' columns) appears in one of those files' Markdown.
-
-Sections whose numbers are not yet regenerated from a result file are listed in UNCHECKED with
-the reason; the test fails when such a section passes (take it off the list) or disappears."""
+targets' columns) appears in one of those files' Markdown."""
 import re
 from pathlib import Path
 
@@ -13,13 +10,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?![\w])")
 LINK = re.compile(r"\]\(((?:docs/results|bench)/[^)\s]+\.md)\)")
-#: Sections not yet backed by a result file of the committed code (issue 24, item 4: rerun the
-#: benches from a clean main and regenerate these tables).
-UNCHECKED = {
-    "Epistemic uncertainty away from the data":
-        "no result file is committed for its table (bench/run_all.sh --only epistemic: 2 seeds "
-        "x 4 variants at 3000 epochs, about an hour)",
-}
 
 
 def result_sections() -> dict:
@@ -56,19 +46,11 @@ def tabled_sections() -> dict:
             if any(line.startswith("|---") for line in s.splitlines())}
 
 
-@pytest.mark.parametrize("title", sorted(set(tabled_sections()) - set(UNCHECKED)))
+@pytest.mark.parametrize("title", sorted(tabled_sections()))
 def test_every_number_of_a_results_table_is_in_the_files_it_names(title):
     files, missing = unsourced_numbers(tabled_sections()[title])
     assert files, f"section {title!r} names no result file"
     assert not missing, f"section {title!r}: {sorted(set(missing))} are in none of {files}"
-
-
-def test_the_unchecked_sections_exist_and_still_fail():
-    sections = tabled_sections()
-    for title in UNCHECKED:
-        assert title in sections, f"{title!r} is no longer a results section with a table"
-        files, missing = unsourced_numbers(sections[title])
-        assert not files or missing, f"{title!r} now passes: take it off UNCHECKED"
 
 
 def test_the_check_catches_a_number_without_a_file(tmp_path):
