@@ -17,7 +17,8 @@ Run: ``python bench/bench_data_efficiency.py [--json out.json] [--epochs 3000] [
 (some hours at the paper's 3000 epochs on a 2-core machine, most of it the hybrid: every
 adversarial step goes through the analytic model's Jacobian, and below 20 validation rows each
 model trains five more times for the cross-validated calibration; the hybrid on 25 pushes took
-554 s beside three other jobs; ``--cache DIR`` keeps the collected sim pushes).
+554 s beside three other jobs; ``--cache DIR`` keeps the collected sim pushes; ``--no-sim`` or
+``--no-real`` leaves one curve out).
 """
 from __future__ import annotations
 
@@ -112,7 +113,11 @@ def main(argv=None) -> int:
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     p.add_argument("--cache", default="", help="folder for the collected sim pushes")
     p.add_argument("--no-real", action="store_true", help="leave the MIT Push curve out")
+    p.add_argument("--no-sim", action="store_true",
+                   help="leave the sim curve out (the MIT Push curve alone)")
     args = p.parse_args(argv)
+    if args.no_sim and args.no_real:
+        p.error("--no-sim with --no-real leaves nothing to measure")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     logging.getLogger("push_models").setLevel(logging.WARNING)
     from push_models.base import set_torch_threads
@@ -120,11 +125,14 @@ def main(argv=None) -> int:
     set_torch_threads()
     cfg = TrainingConfig(epochs=args.epochs, seed=args.seed)
     provenance.current().add_seeds(seed=args.seed, test_seed=args.seed + 1000)
-    train_all = sim_pushes(max(args.sizes), args.seed, args.cache)
-    test = sim_pushes(TEST_PUSHES, args.seed + 1000, args.cache)
-    results = {"epochs": args.epochs, "validation_share": VALIDATION_SHARE,
-               "sim": {"world": "planar", "protocol": "even", "test_pushes": len(test),
-                       "curves": curve(train_all, test, args.sizes, args.models, cfg)}}
+    results = {"epochs": args.epochs, "validation_share": VALIDATION_SHARE}
+    if not args.no_sim:
+        train_all = sim_pushes(max(args.sizes), args.seed, args.cache)
+        test = sim_pushes(TEST_PUSHES, args.seed + 1000, args.cache)
+        results["sim"] = {"world": "planar", "protocol": "even", "test_pushes": len(test),
+                          "curves": curve(train_all, test, args.sizes, args.models, cfg)}
+    if args.no_sim and not (SHARED / "train").is_dir():
+        p.error(f"--no-sim: the MIT Push trials are not here ({SHARED}), nothing to measure")
     if not args.no_real and (SHARED / "train").is_dir():
         with tempfile.TemporaryDirectory() as tmp:
             train = import_split(SHARED / "train", Path(tmp) / "train")
@@ -134,7 +142,7 @@ def main(argv=None) -> int:
         results["real"] = {"test_trials": len(val),
                            "curves": curve(train.select(order), val, REAL_SIZES, args.models,
                                            cfg)}
-    c = results["sim"]["curves"]
+    c = results["sim"]["curves"] if "sim" in results else {}
     h50, e400 = at(c.get("hybrid", []), 50), at(c.get("emdn", []), 400)
     if h50 and e400:
         ok = h50["position_rmse"] <= e400["position_rmse"] and \
