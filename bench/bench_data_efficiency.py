@@ -118,6 +118,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.no_sim and args.no_real:
         p.error("--no-sim with --no-real leaves nothing to measure")
+    if args.no_sim and not (SHARED / "train").is_dir():
+        p.error(f"--no-sim: the MIT Push trials are not here ({SHARED}), nothing to measure")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     logging.getLogger("push_models").setLevel(logging.WARNING)
     from push_models.base import set_torch_threads
@@ -131,8 +133,6 @@ def main(argv=None) -> int:
         test = sim_pushes(TEST_PUSHES, args.seed + 1000, args.cache)
         results["sim"] = {"world": "planar", "protocol": "even", "test_pushes": len(test),
                           "curves": curve(train_all, test, args.sizes, args.models, cfg)}
-    if args.no_sim and not (SHARED / "train").is_dir():
-        p.error(f"--no-sim: the MIT Push trials are not here ({SHARED}), nothing to measure")
     if not args.no_real and (SHARED / "train").is_dir():
         with tempfile.TemporaryDirectory() as tmp:
             train = import_split(SHARED / "train", Path(tmp) / "train")

@@ -11,6 +11,7 @@ import argparse
 import math
 import os
 import platform
+import shlex
 import statistics
 import subprocess
 import sys
@@ -517,7 +518,7 @@ def main(argv=None) -> int:
                if args.only is None or k in args.only}
     made_by = args.made_by or "bench/run_all.sh" + (f" --only {' '.join(args.only)}"
                                                      if args.only else "")
-    run = provenance.begin(argv=made_by.split())
+    run = provenance.begin(argv=shlex.split(made_by))
     if any(v.get("dirty") for v in sources.values()):
         run.git["dirty"] = True
         run.git["dirty_files"] = [f"(benchmark {k} ran on a dirty tree)"
