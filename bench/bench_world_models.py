@@ -22,14 +22,17 @@ Per world (planar and/or baxter):
    (the footprint partly on a friction patch), "plain" (neither).
 
 Pushes are general (any face and contact, up to 70 deg off the normal, 1-7 cm long), or with
-``--through-centre`` through the box centre (the paper's simulation).
+``--through-centre`` through the box centre (the paper's simulation). ``--place-field`` gives the
+hybrid a variance over the table fitted on out-of-fold errors of its training part
+(push_models.place_field: five more trainings).
 
 Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 300]
-         [--epochs 1000] [--models emdn hybrid] [--json FILE]
+         [--epochs 1000] [--models emdn hybrid] [--place-field] [--json FILE]
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import sys
 import time
@@ -95,7 +98,7 @@ def errors(model, states, actions, nexts) -> np.ndarray:
 
 def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
               hidden=(20, 20, 20), through_centre: bool = False, zone=None,
-              models=("emdn", "hybrid")) -> dict:
+              models=("emdn", "hybrid"), place_field: bool = False) -> dict:
     t0 = time.time()
     cfg = world_config(name)
     if tile_friction is not None:
@@ -122,19 +125,33 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
                             np.arange(k), np.arange(k, dtype=np.uint64),
                             box_size=world.config.box_size[:2],
                             pusher_radius=world.config.pusher.radius)
-        cfg = TrainingConfig(epochs=epochs, seed=seed, hidden=tuple(hidden), calibrate=False)
-        learned, t_train = {}, {}
+        cfg = TrainingConfig(epochs=epochs, seed=seed, hidden=tuple(hidden), calibrate=False,
+                             place_field=place_field)
+        learned, t_train, place = {}, {}, {}
         for kind in models:
             t1 = time.time()
-            learned[kind], _ = train_model(kind, every.select(tr), cfg,
-                                           validation=every.select(va))
+            learned[kind], hist = train_model(kind, every.select(tr), cfg,
+                                              validation=every.select(va))
             t_train[kind] = time.time() - t1
+            if "place_field" in hist:
+                place[kind] = hist["place_field"]
+                print(f"{name}: {kind} place field: " + (
+                    place[kind].get("skipped") or f"bandwidth {place[kind]['bandwidth']} m, "
+                    f"held-out NLL {place[kind]['nll_without']:.3f} -> "
+                    f"{place[kind]['nll_with']:.3f}"), flush=True)
             print(f"{name}: {kind} (E-MDN M=10, {'x'.join(map(str, hidden))}, {epochs} "
                   f"epochs) on {len(tr)} pushes in {t_train[kind]:.0f} s", flush=True)
         box2d = load_forward_model("box2d")
         ws = world.config.box_workspace
         heat = {}
+        mapped = list(learned.items())
         for kind, model in learned.items():
+            if getattr(model, "place", None) is not None:
+                # the same model without its field, for the paired comparison
+                bare = copy.copy(model)
+                bare.set_place_field(None)
+                mapped.append((f"{kind} without place field", bare))
+        for kind, model in mapped:
             heat[kind] = {}
             for component in ("total", "epistemic"):
                 grid, xs, ys = uncertainty_heatmap(model, ws.x, ws.y, resolution=(24, 24),
@@ -181,7 +198,7 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
     return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)),
             "train": int(len(tr)), "validation": int(len(va)),
             "test": int(len(te)), "epochs": epochs, "collect_s": t_collect,
-            "train_s": t_train, "heatmap": heat, "errors": table}
+            "train_s": t_train, "place_field": place, "heatmap": heat, "errors": table}
 
 
 def main(argv=None) -> int:
@@ -200,6 +217,8 @@ def main(argv=None) -> int:
                     help="pushes (and the heat map's actions) through the box centre")
     ap.add_argument("--models", nargs="+", default=["emdn", "hybrid"],
                     choices=["emdn", "hybrid", "gp"])
+    ap.add_argument("--place-field", action="store_true",
+                    help="the hybrid with a variance over the table (push_models.place_field)")
     ap.add_argument("--json", default="")
     args = ap.parse_args(argv)
     set_torch_threads()
@@ -207,7 +226,8 @@ def main(argv=None) -> int:
     pushes = dict(zip(args.worlds, args.pushes + args.pushes[-1:] * len(args.worlds)))
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
-                         args.through_centre, args.zone, tuple(args.models))
+                         args.through_centre, args.zone, tuple(args.models),
+                         args.place_field)
                for w in args.worlds]
     write_json(args.json, results, indent=1)
     return 0

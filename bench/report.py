@@ -195,7 +195,9 @@ def section_world_models(rows) -> list[str]:
                 out.append(f"| {component} | {_KIND_NAMES.get(kind, kind)} | "
                            f"{h['inside_mm']:.1f} mm | {h['outside_mm']:.1f} mm | "
                            f"{h['ratio']:.2f} | {goal} |")
-        errs = [k for k in (*kinds, "box2d")]
+        # models with test errors (a model's "without place field" twin has a heat map only)
+        errs = [k for k in (*kinds, "box2d") if any(k in e for e in r["errors"].values())]
+        kinds = [k for k in kinds if any(f"{k}_sigma_hat_mm" in e for e in r["errors"].values())]
         out += ["", "| test pushes starting | n | " + " | ".join(
             f"{_KIND_NAMES.get(k, k)} error mm (pos mm / yaw deg)" for k in errs) + " | "
                 + " | ".join(f"{_KIND_NAMES.get(k, k)} sigma-hat mm" for k in kinds) + " |",

@@ -17,9 +17,13 @@ uncertainty::
                        the physics' error on new pushes (20 real pushes), up to 1 where it does
                        (hundreds): so the residual never makes the mean worse than physics alone
                        on held-out pushes
-    var(x, u)        = the E-MDN's total variance (aleatoric + epistemic); sigma_epistemic its
-                       epistemic part: the physics' error where the data are, and the ensemble's
-                       disagreement where they are not
+    var(x, u)        = the E-MDN's total variance (aleatoric + epistemic), plus the place
+                       field's v(x, y) where one is fitted (push_models.place_field: the
+                       variance held-out errors show at a place beyond the model's own, so a
+                       noisy region is seen by every push there, not only by the pushes it was
+                       trained on); sigma_epistemic the ensemble's epistemic part: the
+                       physics' error where the data are, and the ensemble's disagreement
+                       where they are not
 
 So with no data near a push, r tends to the members' spread round a small correction and the
 mean stays the analytic one; a calibration (push_models.calibration) scales the E-MDN's variance
@@ -51,10 +55,13 @@ from push_models.base import (
 )
 from push_models.emdn import EMDNConfig, EnsembleMDN, _world_mean_t
 from push_models.features import push_contact_t
+from push_models.place_field import PlaceField
 from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
 
 #: Key prefix of the residual ensemble's tensors in a model file.
 RESIDUAL = "residual."
+#: Key of the place field's values in a model file.
+PLACE = "place.values"
 
 
 class HybridModel(ForwardModel):
@@ -86,7 +93,24 @@ class HybridModel(ForwardModel):
         self.residual = residual
         self.angle_length_scale = residual.angle_length_scale
         self.set_residual_weight(torch.ones(3))
+        self.place: Optional[PlaceField] = None
         self.metadata: dict = {}
+
+    def set_place_field(self, field: Optional[PlaceField]) -> None:
+        """Add ``field``'s variance over the table to every prediction's (None: no field)."""
+        if field is not None and not isinstance(field, PlaceField):
+            raise TypeError(f"set_place_field takes a PlaceField or None, got "
+                            f"{type(field).__name__}")
+        self.place = field
+
+    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N, 3] the place field's box-frame variance at ``states``, times the calibration's
+        scale (it is part of the model's variance); None without a field."""
+        if self.place is None:
+            return None
+        v = self.place.variance(states)
+        cal = self.residual.calibration
+        return v if cal is None else v * cal.to(v.dtype)
 
     def set_residual_weight(self, weight) -> None:
         """The residual's weight per box-frame dimension (dx, dy, dtheta), each in [0, 1]."""
@@ -104,7 +128,8 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             a = self.analytic.fast_delta(actions.float())
             m, v, e = self.residual.predict_delta(states, actions)
-            return a, m, v, e
+            pv = self.place_variance(states)
+            return a, m, (v if pv is None else v + pv), e
 
     @property
     def config(self):
@@ -133,6 +158,8 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             st, ac = r._input(states), r._input(actions)
             m, var, _ = r._combine_t(st, ac)                                # [3, N]
+            if self.place is not None:
+                var = var + self.place_variance(st).t()
             mean = self.analytic.fast_delta(ac).t()
             if self._weighted:
                 mean = torch.addcmul(mean, self._weight_col, m)
@@ -194,7 +221,11 @@ class HybridModel(ForwardModel):
         rc, rt = self.residual.state_for_save()
         tensors = {RESIDUAL + k: v for k, v in rt.items()}
         tensors["residual_weight"] = self.residual_weight.clone()
-        return ({"analytic": self.analytic.config.to_dict(), "residual": rc}, tensors)
+        config = {"analytic": self.analytic.config.to_dict(), "residual": rc}
+        if self.place is not None:
+            config["place"] = self.place.to_dict()
+            tensors[PLACE] = self.place.values.clone()
+        return config, tensors
 
     @classmethod
     def from_saved(cls, config: dict, tensors: dict) -> "HybridModel":
@@ -204,11 +235,17 @@ class HybridModel(ForwardModel):
                                  if k.startswith(RESIDUAL)})
         model = cls(analytic, residual)
         model.set_residual_weight(tensors["residual_weight"])
+        if config.get("place") is not None:
+            if PLACE not in tensors:
+                raise ValueError(f"hybrid model file: a place field is described but its "
+                                 f"values ({PLACE!r}) are missing")
+            model.set_place_field(PlaceField.from_saved(config["place"], tensors[PLACE]))
         return model
 
     def describe(self) -> dict:
         d = super().describe()
         d.update(analytic=self.analytic.describe(), residual=self.residual.describe(),
                  residual_weight=[float(v) for v in self.residual_weight],
+                 place=None if self.place is None else self.place.describe(),
                  metadata=self.metadata)
         return d

@@ -88,7 +88,7 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                 batch_size: Optional[int] = None, adversarial: bool = True,
                 progress: bool = True, validation: Optional[Transitions] = None,
                 calibration_method: str = "coverage", prior_scale: Optional[float] = None,
-                calibrate: bool = True):
+                calibrate: bool = True, place_field: bool = False):
     """push_models.training.train_model with these settings and, with ``progress``, a tqdm bar
     of the epochs; returns (model, history)."""
     from push_models.training import KINDS, TrainingConfig
@@ -99,7 +99,7 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                          hidden=tuple(hidden) if hidden else None, batch_size=batch_size,
                          adversarial=adversarial, prior_scale=prior_scale,
                          calibrate=calibrate and validation is not None,
-                         calibration_method=calibration_method)
+                         calibration_method=calibration_method, place_field=place_field)
     if not progress or kind in ("box2d", "analytic"):
         return train_one(kind, train, cfg, validation)
     from tqdm import tqdm
@@ -178,11 +178,16 @@ def train_main(argv=None) -> int:
                    help="variance-scale rule (push_models.calibration; default coverage)")
     p.add_argument("--box-size", nargs=2, type=float, metavar=("SX", "SY"),
                    help="the pushed box's size (m) instead of the bags' /box/info")
+    p.add_argument("--place-field", action="store_true",
+                   help="hybrid: add a variance over the table fitted on out-of-fold errors "
+                   "(push_models.place_field; cross-validation folds cost 5 more trainings)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
     try:
+        if args.place_field and args.model != "hybrid":
+            raise CliError(f"--place-field is for --model hybrid, not {args.model}")
         hidden = None
         if args.hidden:
             try:
@@ -203,7 +208,8 @@ def train_main(argv=None) -> int:
                                      hidden, args.batch_size, not args.no_adversarial,
                                      progress=not args.quiet, validation=val,
                                      calibration_method=args.calibration_method,
-                                     calibrate=not args.no_calibrate)
+                                     calibrate=not args.no_calibrate,
+                                     place_field=args.place_field)
         seconds = time.perf_counter() - t0
         meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
@@ -230,6 +236,17 @@ def train_main(argv=None) -> int:
                       f"({record['method']}): {scales}; validation within 1 / 2 sigma raw "
                       f"{coverage_text(val_raw)}, calibrated {coverage_text(val_cal)} "
                       f"(ideal 68.3 / 95.4 %)")
+        place = history.get("place_field") if isinstance(history, dict) else None
+        if place is not None:
+            meta["place_field"] = place
+            if "skipped" in place:
+                print(f"no place field: {place['skipped']}")
+            else:
+                top = model.place.describe()["max_var"]
+                print(f"place field from {place['how']}: bandwidth {place['bandwidth']} m, "
+                      f"largest extra sigma {1e3 * max(top[0], top[1]) ** 0.5:.1f} mm, "
+                      f"{top[2] ** 0.5:.3f} rad; held-out NLL {place['nll_without']:.3f} -> "
+                      f"{place['nll_with']:.3f}")
         if history.get("trained_on") == "training + validation":
             print(f"trained on the training and validation parts ({history['n_transitions']} "
                   "transitions: too few validation pushes to hold out for calibration)")

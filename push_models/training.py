@@ -82,6 +82,10 @@ class TrainingConfig:
             QuasiStaticPushModel.fit's default; the analytic kind alone takes ``epochs``).
         model_config: a whole EMDNConfig / GPConfig / Box2DConfig / QuasiStaticConfig to start
             from instead of the fields above (its box size is replaced by the data's).
+        place_field: (hybrid) fit a variance over the table from out-of-fold errors
+            (push_models.place_field), so that a region where the world is noisier shows in
+            every push's sigma-hat there; costs ``cv_folds`` more trainings when the
+            calibration does not already cross-validate.
     """
 
     epochs: Optional[int] = None
@@ -96,6 +100,7 @@ class TrainingConfig:
     cv_folds: int = 5
     physics_steps: Optional[int] = None
     model_config: Optional[object] = None
+    place_field: bool = False
 
     def __post_init__(self):
         if self.cv_folds < 2:
@@ -186,6 +191,7 @@ class HeldOut:
     var: np.ndarray
     base: Optional[np.ndarray] = None
     residual: Optional[np.ndarray] = None
+    states: Optional[np.ndarray] = None
 
     @classmethod
     def of(cls, model, rows) -> "HeldOut":
@@ -197,21 +203,27 @@ class HeldOut:
                 base, m, v, _ = model.parts(s, a)
                 base, m = base.double().numpy(), m.double().numpy()
                 return cls(y, base + model.residual_weight.double().numpy() * m,
-                           v.double().numpy(), base, m)
+                           v.double().numpy(), base, m, np.asarray(rows.states, dtype=float))
             mean, var, _ = model.predict_delta(s, a)
-        return cls(y, mean.double().numpy(), var.double().numpy())
+        return cls(y, mean.double().numpy(), var.double().numpy(),
+                   states=np.asarray(rows.states, dtype=float))
 
     @classmethod
     def concat(cls, parts) -> "HeldOut":
         parts = list(parts)
         cat = (lambda name: None if getattr(parts[0], name) is None
                else np.concatenate([getattr(p, name) for p in parts]))
-        return cls(*(cat(f) for f in ("target", "mean", "var", "base", "residual")))
+        return cls(*(cat(f) for f in ("target", "mean", "var", "base", "residual", "states")))
 
     def weighted(self, weight) -> "HeldOut":
         """The hybrid's predictions with the residual's ``weight`` [3] instead."""
         return HeldOut(self.target, self.base + np.asarray(weight) * self.residual, self.var,
-                       self.base, self.residual)
+                       self.base, self.residual, self.states)
+
+    def with_place(self, field) -> "HeldOut":
+        """The predictions with a place field's variance (raw) added to theirs."""
+        add = field.variance(torch.as_tensor(self.states[:, :2])).double().numpy()
+        return dataclasses.replace(self, var=self.var + add)
 
     def errors(self) -> np.ndarray:
         """[n, 3] raw standardised errors (y - mean) / sigma, the angle wrapped."""
@@ -298,6 +310,12 @@ def train_model(kind: str, data, config: Optional[TrainingConfig] = None, valida
         model.set_residual_weight(weight)
         held = held.weighted(weight)
         history["residual_weight"] = weight.tolist()
+    place = None
+    if kind == "hybrid" and cfg.place_field:
+        place = _fit_place(model, train, cfg, held if use_cv else None)
+        history["place_field"] = place
+        if model.place is not None and held is not None and len(held.target):
+            held = held.with_place(model.place)
     if learned and cfg.calibrate:
         if held is not None and len(held.target) >= MIN_ROWS:
             record = calibrate_on_errors(model, held.errors(), cfg.calibration_method, how)
@@ -312,7 +330,28 @@ def train_model(kind: str, data, config: Optional[TrainingConfig] = None, valida
                           kind=kind, box_size=list(data.box_size), calibration=record)
     if weight is not None:
         model.metadata["residual_weight"] = {"weight": weight.tolist(), **how}
+    if place is not None:
+        model.metadata["place_field"] = place
     return model, history
+
+
+def _fit_place(model, train, cfg: TrainingConfig, held: Optional[HeldOut]) -> dict:
+    """Fit and set the hybrid ``model``'s place field (push_models.place_field) on out-of-fold
+    errors over ``train``: ``held`` when the calibration's cross-validation made them, else
+    ``cfg.cv_folds`` trainings here. Returns the field's record."""
+    from push_models.place_field import fit_place_field
+    if held is None:
+        held = out_of_fold("hybrid", train, cfg)
+        if len(held.target):
+            held = held.weighted(model.residual_weight.double().numpy())
+    if not len(held.target):
+        model.set_place_field(None)
+        return {"skipped": "no out-of-fold rows"}
+    err = held.target - held.mean
+    field, record = fit_place_field(held.states[:, :2], err, held.var)
+    model.set_place_field(field)
+    record["how"] = f"{cfg.cv_folds}-fold out-of-fold errors over {len(train)} transitions"
+    return record
 
 
 def train_emdn(states, actions, next_states, config: Optional[EMDNConfig] = None,

@@ -1,0 +1,195 @@
+"""A variance over the table: what a model's own sigma leaves unexplained at a place (pure).
+
+A learned model's variance is a function of its whole input, the pose and the push. Where the
+world is noisier in one region than elsewhere (the unpredictable zone, msg_docs/worlds.md), the
+network can learn "these pushes were noisy" rather than "this place is noisy": with about 60 of
+640 training pushes in the zone and eight inputs, it ties the variance to the yaw and the push
+of the zone's own rows, and a new push there gets little of it (the hybrid of the planar world,
+800 general pushes: sigma-hat 1.53x inside the zone at its training rows, 1.14x on the heat
+map's random pushes). The place field adds, per box-frame dimension d (dx, dy, dtheta), the
+variance that held-out errors show at a place beyond the model's own::
+
+    v_d(p) = max(0, sum_i w_i(p) (e_id^2 - var_id) / (sum_i w_i(p) + k0))
+    w_i(p) = exp(-|p - p_i|^2 / (2 h^2))          p, p_i: the push's start position (x, y)
+
+over held-out rows i (out-of-fold: the model that predicted row i did not train on it), e_i
+their errors (the angle wrapped) and var_i that model's raw variance. The prior weight k0 (in
+rows) shrinks v to 0 where few rows are near, so away from the data the model's own epistemic
+sigma speaks. The bandwidth h is the candidate with the best leave-one-out Gaussian likelihood
+of the held-out errors under var_i + v_d(p_i) (row i left out of its own sum); where no
+candidate beats v = 0 there is no field.
+
+The field is tabulated on a grid (cell h / 2 over the rows' extent plus 3 h) and read by
+bilinear interpolation, 0 outside it: a few tensor operations per batch, so an MPPI step
+barely changes (bench/bench_mppi.py). It is aleatoric (the world's spread at that place): a
+model adds it to its total variance, not to the epistemic part; a calibration scales it with
+the rest.
+
+Shapes: n held-out rows, N query rows, 3 dimensions.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from push_common.geometry import wrap_angle
+
+#: Candidate bandwidths (m): from the size of a friction patch to a third of the table.
+BANDWIDTHS = (0.03, 0.04, 0.06, 0.1, 0.15)
+#: The prior weight k0, in rows.
+PRIOR_ROWS = 2.0
+#: Fewest held-out rows to fit a field from.
+MIN_ROWS = 30
+_VAR_FLOOR = 1e-12
+
+
+@dataclass
+class PlaceField:
+    """The tabulated field (module docstring).
+
+    Attributes:
+        origin: (x, y) of grid node [0, 0] (m, world).
+        cell: grid spacing (m).
+        values: [3, ny, nx] float32 box-frame variance (dx m^2, dy m^2, dtheta rad^2) at the nodes.
+        bandwidth: the kernel's h (m).
+        prior_rows: k0.
+    """
+
+    origin: tuple
+    cell: float
+    values: torch.Tensor
+    bandwidth: float
+    prior_rows: float = PRIOR_ROWS
+
+    def __post_init__(self):
+        self.values = torch.as_tensor(self.values, dtype=torch.float32).contiguous()
+        if self.values.dim() != 3 or self.values.shape[0] != 3 or min(self.values.shape[1:]) < 2:
+            raise ValueError(f"PlaceField values must be [3, ny >= 2, nx >= 2], got "
+                             f"{tuple(self.values.shape)}")
+        if not (self.cell > 0 and bool(torch.isfinite(self.values).all())
+                and bool((self.values >= 0).all())):
+            raise ValueError("PlaceField: cell must be > 0 and values finite and >= 0")
+        self.origin = (float(self.origin[0]), float(self.origin[1]))
+        self.cell = float(self.cell)
+        self._flat = self.values.reshape(3, -1)
+
+    @property
+    def shape(self) -> tuple:
+        """(ny, nx) nodes."""
+        return tuple(self.values.shape[1:])
+
+    def variance(self, xy: torch.Tensor) -> torch.Tensor:
+        """[N, 3] the field's variance at positions ``xy`` [N, 2] (or [N, >= 2]: the first two
+        columns), float32, 0 outside the grid; differentiable in ``xy`` within a cell."""
+        p = xy[:, :2].float()
+        ny, nx = self.shape
+        u = (p[:, 0] - self.origin[0]) / self.cell
+        w = (p[:, 1] - self.origin[1]) / self.cell
+        inside = (u >= 0) & (u <= nx - 1) & (w >= 0) & (w <= ny - 1)
+        u = u.clamp(0.0, nx - 1.000001)
+        w = w.clamp(0.0, ny - 1.000001)
+        i0, j0 = u.detach().floor().long(), w.detach().floor().long()
+        fu, fw = (u - i0).unsqueeze(0), (w - j0).unsqueeze(0)
+        k = j0 * nx + i0
+        f = self._flat
+        top = f[:, k] * (1 - fu) + f[:, k + 1] * fu
+        bottom = f[:, k + nx] * (1 - fu) + f[:, k + nx + 1] * fu
+        out = top * (1 - fw) + bottom * fw                                  # [3, N]
+        return (out * inside.unsqueeze(0)).t()
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        """The JSON-ready part of the field (its values travel as a tensor)."""
+        return {"origin": list(self.origin), "cell": self.cell, "bandwidth": self.bandwidth,
+                "prior_rows": self.prior_rows}
+
+    @classmethod
+    def from_saved(cls, config: dict, values) -> "PlaceField":
+        return cls(tuple(config["origin"]), float(config["cell"]), values,
+                   float(config["bandwidth"]), float(config.get("prior_rows", PRIOR_ROWS)))
+
+    def describe(self) -> dict:
+        v = self.values
+        return dict(self.to_dict(), nodes=list(self.shape),
+                    max_var=[float(x) for x in v.amax((1, 2))],
+                    median_var=[float(x) for x in v.reshape(3, -1).median(1).values])
+
+
+def _kernel(a: np.ndarray, b: np.ndarray, h: float) -> np.ndarray:
+    d2 = ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)
+    return np.exp(-d2 / (2.0 * h * h))
+
+
+def _excess(w: np.ndarray, excess: np.ndarray, k0: float) -> np.ndarray:
+    return np.clip((w @ excess) / (w.sum(1, keepdims=True) + k0), 0.0, None)
+
+
+def _nll(err2: np.ndarray, var: np.ndarray) -> float:
+    """Mean Gaussian negative log-likelihood per row, summed over the 3 dimensions."""
+    var = np.clip(var, _VAR_FLOOR, None)
+    return float(np.mean(np.sum(0.5 * (np.log(2 * math.pi * var) + err2 / var), axis=1)))
+
+
+def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
+                    prior_rows: float = PRIOR_ROWS) -> tuple[Optional[PlaceField], dict]:
+    """Fit the field on held-out rows (module docstring).
+
+    Args:
+        xy: [n, 2] start positions (world, m).
+        errors: [n, 3] held-out box-frame errors target - mean (the angle is wrapped here).
+        var: [n, 3] the predicting model's raw variance of those rows.
+        bandwidths: the candidate h (m), each > 0.
+        prior_rows: k0 (>= 0).
+    Returns:
+        (field or None, record): the record names every candidate's leave-one-out NLL, the NLL
+        with no field, the bandwidth chosen, or why there is no field.
+    Raises:
+        ValueError: mismatched or non-finite arrays, bad bandwidths or prior.
+    """
+    xy = np.asarray(xy, dtype=float)
+    e = np.array(errors, dtype=float)
+    var = np.asarray(var, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] < 2 or e.shape != (len(xy), 3) or var.shape != e.shape:
+        raise ValueError(f"fit_place_field expects xy [n, 2], errors and var [n, 3], got "
+                         f"{xy.shape}, {e.shape}, {var.shape}")
+    xy = xy[:, :2]
+    if not (np.isfinite(xy).all() and np.isfinite(e).all() and np.isfinite(var).all()):
+        raise ValueError("fit_place_field: NaN or inf in the held-out rows")
+    hs = [float(h) for h in bandwidths]
+    if not hs or min(hs) <= 0 or not prior_rows >= 0:
+        raise ValueError(f"fit_place_field: bandwidths must be > 0 and prior_rows >= 0, got "
+                         f"{hs}, {prior_rows}")
+    n = len(xy)
+    record = {"rows": int(n), "prior_rows": float(prior_rows)}
+    if n < MIN_ROWS:
+        record["skipped"] = f"only {n} held-out rows (need >= {MIN_ROWS})"
+        return None, record
+    e[:, 2] = wrap_angle(e[:, 2])
+    err2 = e * e
+    var = np.clip(var, _VAR_FLOOR, None)
+    excess = err2 - var
+    base = _nll(err2, var)
+    scores = {}
+    for h in hs:
+        w = _kernel(xy, xy, h)
+        np.fill_diagonal(w, 0.0)                              # leave each row out of its own sum
+        scores[h] = _nll(err2, var + _excess(w, excess, prior_rows))
+    best = min(scores, key=scores.get)
+    record.update(nll_without=base, nll_loo={str(h): s for h, s in scores.items()})
+    if not scores[best] < base:
+        record["skipped"] = (f"no bandwidth improves the held-out likelihood (best {best} m: "
+                             f"{scores[best]:.4f} against {base:.4f} without a field)")
+        return None, record
+    cell = best / 2.0
+    lo, hi = xy.min(0) - 3 * best, xy.max(0) + 3 * best
+    nx, ny = (int(math.ceil((hi[k] - lo[k]) / cell)) + 1 for k in (0, 1))
+    gx, gy = lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny)
+    nodes = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)            # row-major over (y, x)
+    values = _excess(_kernel(nodes, xy, best), excess, prior_rows)      # [ny * nx, 3]
+    field = PlaceField((lo[0], lo[1]), cell, values.T.reshape(3, ny, nx), best, prior_rows)
+    record.update(bandwidth=best, nll_with=scores[best], nodes=[ny, nx])
+    return field, record

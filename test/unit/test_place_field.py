@@ -1,0 +1,183 @@
+"""push_models.place_field (a variance over the table from held-out errors) and the hybrid that
+carries it: a noisy disc is found, a flat world gets no field, the grid reads back its nodes,
+the field travels in the model file, the lean MPPI path and the calibration include it, and
+train_model fits it from out-of-fold errors (seeded, seconds)."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from push_common.geometry import apply_delta_box
+from push_models.dataset import Transitions
+from push_models.hybrid import HybridModel
+from push_models.io import load_model, save_model
+from push_models.place_field import MIN_ROWS, PlaceField, fit_place_field
+from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
+from push_models.training import TrainingConfig, train_model
+
+pytestmark = pytest.mark.unit
+
+SIDE = 0.09
+
+
+def _analytic():
+    return QuasiStaticPushModel(QuasiStaticConfig(box_size=(SIDE, SIDE), pusher_friction=0.2,
+                                                  limit_surface=0.04))
+
+
+def _noisy_quarter(n=120, seed=5):
+    """Pushes of a 9 cm square as the analytic model says, with 1 mm of noise, 6 mm more
+    where the push starts at x > 0.1 m."""
+    rng = np.random.default_rng(seed)
+    u = np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1.1, 1.1, n),
+                         rng.uniform(0.02, 0.06, n)])
+    s = np.column_stack([rng.uniform(-0.2, 0.2, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+    with torch.no_grad():
+        d = _analytic().delta(torch.as_tensor(u)).numpy()
+    d += rng.normal(0, [0.001, 0.001, 0.01], (n, 3))
+    noisy = s[:, 0] > 0.1
+    d[noisy, :2] += rng.normal(0, 0.006, (int(noisy.sum()), 2))
+    return Transitions(s, u, apply_delta_box(s, d), np.full(n, "synthetic"), np.arange(n),
+                       np.arange(n, dtype=np.uint64), box_size=(SIDE, SIDE),
+                       pusher_radius=0.005)
+
+SIGMA = 0.002                 # the model's own sigma per dimension (m; rad for dtheta)
+DISC = ((0.1, 0.05), 0.08)    # centre, radius of the noisy region
+
+
+def _held_out(n=600, seed=0, inside_scale=3.0):
+    """Rows on a 0.6 x 0.6 m table whose errors are the model's own sigma, ``inside_scale``
+    times that inside DISC."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-0.3, 0.3, (n, 2))
+    inside = np.hypot(*(xy - DISC[0]).T) < DISC[1]
+    scale = np.where(inside, inside_scale, 1.0)[:, None]
+    err = rng.normal(0.0, SIGMA, (n, 3)) * scale
+    return xy, err, np.full((n, 3), SIGMA ** 2), inside
+
+
+def test_a_noisy_disc_is_found_and_the_rest_of_the_table_gets_almost_nothing():
+    xy, err, var, _ = _held_out()
+    field, record = fit_place_field(xy, err, var)
+    assert field is not None, record
+    assert record["nll_with"] < record["nll_without"]
+    v = field.variance(torch.tensor([DISC[0], (-0.2, -0.2), (0.25, -0.2)]))
+    excess = (3.0 ** 2 - 1.0) * SIGMA ** 2
+    assert v.shape == (3, 3)
+    # at the disc's centre most of the excess variance, far from it next to none
+    assert (v[0] > 0.4 * excess).all() and (v[0] < 1.5 * excess).all()
+    assert (v[1:] < 0.1 * excess).all()
+    # so the total sigma is about 2x larger inside, as the errors are
+    ratio = math.sqrt((SIGMA ** 2 + float(v[0].mean())) / (SIGMA ** 2 + float(v[1:].mean())))
+    assert ratio > 1.8
+    # the chosen bandwidth is a scale of the disc, not the widest candidate
+    assert record["bandwidth"] < 0.15
+
+
+def test_a_world_that_the_model_already_explains_gets_no_field():
+    xy, err, var, _ = _held_out(inside_scale=1.0)
+    field, record = fit_place_field(xy, err, var)
+    assert field is None
+    assert "no bandwidth improves" in record["skipped"]
+
+
+def test_too_few_rows_and_bad_arrays_are_refused_with_the_reason():
+    xy, err, var, _ = _held_out(n=MIN_ROWS - 1)
+    field, record = fit_place_field(xy, err, var)
+    assert field is None and f"need >= {MIN_ROWS}" in record["skipped"]
+    xy, err, var, _ = _held_out(n=50)
+    with pytest.raises(ValueError, match="expects xy"):
+        fit_place_field(xy, err[:, :2], var)
+    err[3, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        fit_place_field(xy, err, var)
+    with pytest.raises(ValueError, match="bandwidths"):
+        fit_place_field(xy, np.zeros((50, 3)), var, bandwidths=(0.0,))
+
+
+def test_the_grid_reads_back_its_nodes_interpolates_between_them_and_is_zero_outside():
+    values = torch.arange(3 * 4 * 5, dtype=torch.float32).reshape(3, 4, 5)
+    f = PlaceField((1.0, -1.0), 0.5, values, bandwidth=1.0)
+    nodes = torch.tensor([[1.0, -1.0], [1.0 + 0.5 * 4, -1.0 + 0.5 * 3], [1.5, -0.5]])
+    v = f.variance(nodes)
+    assert torch.allclose(v[:, 0], torch.tensor([0.0, 19.0, 6.0]))
+    assert torch.allclose(v[:, 2], values[2].reshape(-1)[[0, 19, 6]])
+    mid = f.variance(torch.tensor([[1.25, -0.75]]))             # the middle of cell (0, 0)
+    assert torch.allclose(mid[0, 0], torch.tensor((0.0 + 1 + 5 + 6) / 4))
+    out = f.variance(torch.tensor([[0.9, -1.0], [1.0, 0.6], [4.0, 0.0]]))
+    assert (out == 0).all()
+    with pytest.raises(ValueError, match="values must be"):
+        PlaceField((0, 0), 0.1, torch.zeros(2, 4, 4), bandwidth=0.1)
+    with pytest.raises(ValueError, match=">= 0"):
+        PlaceField((0, 0), 0.1, -torch.ones(3, 4, 4), bandwidth=0.1)
+
+
+@pytest.fixture(scope="module")
+def hybrid():
+    from push_models.emdn import EMDNConfig, EnsembleMDN
+    torch.manual_seed(0)
+    model = HybridModel(_analytic(), EnsembleMDN(EMDNConfig(box_size=(SIDE, SIDE),
+                                                            n_members=2, hidden=(8,))))
+    xy, err, var, _ = _held_out()
+    field, _ = fit_place_field(xy, err, var)
+    # an untrained ensemble's sigma is metres: a field of its order, so that it shows
+    return model, PlaceField(field.origin, field.cell, field.values * 1e6, field.bandwidth)
+
+
+def test_the_hybrid_adds_the_field_to_its_total_variance_not_to_the_epistemic_part(
+        hybrid, tmp_path):
+    model, field = hybrid
+    rng = np.random.default_rng(3)
+    n = 40
+    s = torch.tensor(np.column_stack([np.full(n, DISC[0][0]), np.full(n, DISC[0][1]),
+                                      rng.uniform(-3, 3, n)]), dtype=torch.float32)
+    a = torch.tensor(np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1, 1, n),
+                                      rng.uniform(0.02, 0.06, n)]), dtype=torch.float32)
+    model.set_place_field(None)
+    before = model.predict(s, a)
+    model.set_place_field(field)
+    after = model.predict(s, a)
+    assert torch.allclose(after.mean, before.mean)
+    assert torch.allclose(after.sigma_epistemic, before.sigma_epistemic)
+    assert (after.uncertainty > before.uncertainty * 1.05).all()
+    # box-frame variance: the field's at the push's start, added
+    _, var0, _ = (t.clone() for t in (model.predict_delta(s, a)))
+    model.set_place_field(None)
+    _, var_none, _ = model.predict_delta(s, a)
+    assert torch.allclose(var0 - var_none, field.variance(s), rtol=1e-4, atol=1e-10)
+    model.set_place_field(field)
+    # MPPI's lean path says the same
+    nxt, unc = model.predict_mean_uncertainty(s, a)
+    assert torch.allclose(unc, after.uncertainty, rtol=1e-4)
+    # a calibration scales the field with the rest of the variance
+    model.set_calibration([4.0, 4.0, 4.0])
+    try:
+        assert torch.allclose(model.predict(s, a).uncertainty, 2 * after.uncertainty, rtol=1e-4)
+    finally:
+        model.set_calibration(None)
+    # the model file carries the field
+    path = tmp_path / "hybrid.pt"
+    save_model(model, path)
+    back = load_model(path)
+    assert back.place is not None and back.place.bandwidth == field.bandwidth
+    assert torch.allclose(back.predict(s, a).uncertainty, after.uncertainty, rtol=1e-5)
+    assert back.describe()["place"]["nodes"] == list(field.shape)
+    with pytest.raises(TypeError, match="PlaceField"):
+        model.set_place_field("not a field")
+
+
+def test_train_model_fits_the_field_from_out_of_fold_errors_and_records_how():
+    data = _noisy_quarter()
+    cfg = TrainingConfig(epochs=40, members=2, hidden=(8,), cv_folds=3, physics_steps=20,
+                         place_field=True, calibrate=False)
+    model, history = train_model("hybrid", data, cfg)
+    rec = history["place_field"]
+    assert rec["rows"] == len(data) and "3-fold" in rec["how"]
+    assert model.metadata["place_field"] is rec
+    assert model.place is not None, rec
+    v = model.place.variance(torch.tensor([[0.18, 0.0], [-0.15, 0.0]]))
+    assert float(v[0, :2].sum()) > 3 * float(v[1, :2].sum())
+    plain, _ = train_model("hybrid", data, TrainingConfig(epochs=2, members=2, hidden=(8,),
+                                                          physics_steps=2, calibrate=False))
+    assert plain.place is None and "place_field" not in plain.metadata
