@@ -76,7 +76,8 @@ def train_on(kind, transitions, args, path: Path, hidden=None):
     """Train as push_train does (training part; sigma calibrated on the validation part); an
     E-MDN with ``args.prior_scale`` (0: the paper's network)."""
     return planar_runs.train_model_file(kind, transitions, path, args.epochs, args.seed, hidden,
-                                        args.prior_scale)
+                                        args.prior_scale,
+                                        place_field=getattr(args, "place_field", False))
 
 
 def heatmap(model, args, component: str = "total"):
@@ -285,10 +286,11 @@ def _study_model(args, folder: Path):
                                    run_logged, say, through_centre=False)
     data, _ = read_transitions([data_dir])
     provenance.current().add_data([data_dir])
-    path = folder / "models" / "hybrid_all_3x20.pt"
+    place = getattr(args, "place_field", False)
+    path = folder / "models" / ("hybrid_all_3x20_place.pt" if place else "hybrid_all_3x20.pt")
     if not path.exists():
-        say(f"study: training the hybrid (analytic + E-MDN M = 10, 3 x 20) on {len(data)} "
-            "general pushes")
+        say(f"study: training the hybrid (analytic + E-MDN M = 10, 3 x 20"
+            f"{', place field' if place else ''}) on {len(data)} general pushes")
         train_on("hybrid", data, args, path)
     model = load_model(path)
     return path, model, planar_runs.heatmap(model, args.resolution, args.actions, args.seed,
@@ -566,6 +568,9 @@ def main(argv=None) -> int:
     p.add_argument("--prior-scale", type=float, default=0.0,
                    help="E-MDN randomized prior (push_models.emdn); 0, the default here, is the "
                         "paper's network")
+    p.add_argument("--place-field", action="store_true",
+                   help="the study's hybrid with a variance over the table fitted on "
+                        "out-of-fold errors (push_models.place_field)")
     p.add_argument("--resolution", type=int, default=30, help="heat-map cells per axis")
     p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
     args = p.parse_args(argv)

@@ -66,12 +66,13 @@ def train_emdn(transitions, path: Path, epochs: int, seed: int,
 
 def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], seed: int,
                      hidden: Optional[Sequence[int]] = None,
-                     prior_scale: Optional[float] = None):
+                     prior_scale: Optional[float] = None, place_field: bool = False):
     """``kind`` (push_models.training.KINDS) trained through the one training path as push_train
     trains it: on the seeded training part (push_models.train_cli.SPLIT), calibrated on the
     validation part (or by cross-validation when it is small), saved to ``path``. ``epochs``
     and ``hidden`` are the E-MDN's (emdn, hybrid); ``prior_scale`` an E-MDN's randomized prior
-    (0 = the paper's network, None = the default)."""
+    (0 = the paper's network, None = the default); ``place_field`` a hybrid's variance over the
+    table (push_models.place_field)."""
     from push_models.io import save_model
     from push_models.train_cli import SPLIT
     from push_models.training import TrainingConfig, train_model
@@ -79,11 +80,13 @@ def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], 
     ensemble = kind in ("emdn", "hybrid")
     cfg = TrainingConfig(epochs=epochs if ensemble else None, seed=seed,
                          hidden=tuple(hidden) if ensemble and hidden else None,
-                         prior_scale=prior_scale if ensemble else None)
+                         prior_scale=prior_scale if ensemble else None,
+                         place_field=place_field and kind == "hybrid")
     model, history = train_model(kind, train, cfg, validation=val)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_model(model, path, metadata={"transitions": len(transitions), "seed": seed,
-                                      "calibration": history.get("calibration")})
+                                      "calibration": history.get("calibration"),
+                                      "place_field": history.get("place_field")})
     return model
 
 
