@@ -1,7 +1,8 @@
 """The whole graph at once: sim_node, executor_node, model_server, mppi_node, path_optimizer_node
 (with optimise:=true), trainer_node (call /trainer/train and the new model reaches the planner
 before its next push) and recorder_node (every push into a bag). Send goals to the /push_box
-action (or /goal_pose from RViz); scripts/demo.sh runs the main job (collect, train, plan, report) on the PyPI route.
+action (or /goal_pose from RViz); scripts/demo.sh runs the main job (collect, train, plan,
+report) on the PyPI route.
 
   ros2 launch push_planner demo.launch.py
   ros2 launch push_planner demo.launch.py world:=planar model:=box2d config:=planar_averse

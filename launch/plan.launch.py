@@ -1,6 +1,7 @@
 """Planning: model_server (the forward model) and mppi_node (Algorithm 1) with an experiment's
 parameter file, optionally path_optimizer_node (Algorithm 2). Run it beside sim.launch.py and send
-a goal to the /push_box action, or on /goal_pose (scripts/plan.sh --goal X Y THETA does both on the PyPI route).
+a goal to the /push_box action, or on /goal_pose (scripts/plan.sh --goal X Y THETA does both on
+the PyPI route).
 
   ros2 launch push_planner plan.launch.py model:=results/models/emdn.pt config:=experiment3
   ros2 launch push_planner plan.launch.py model:=box2d optimise:=true config:=experiment4

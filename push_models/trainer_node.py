@@ -60,6 +60,9 @@ class TrainerSettings:
     epochs: int = setting(3000, "E-MDN epochs (paper: 3000) or GP iterations.", lo=1, hi=10**7)
     members: int = setting(10, "E-MDN ensemble size M.", lo=1)
     seed: int = setting(0, "Training seed.", lo=0)
+    place_field: bool = setting(False, "hybrid: add a variance over the table fitted on "
+                                       "out-of-fold errors (push_models.place_field; five more "
+                                       "trainings).")
     model_server: str = setting("model_server", "Node whose model_path is set after training "
                                                 "('': none); read at start-up.")
 
@@ -194,7 +197,9 @@ class TrainerNode(Node):
             # cross-validation while it is small (the file's metadata says which)
             model, history = train_model(
                 kind, train, TrainingConfig(epochs=cfg.epochs, seed=seed, members=cfg.members,
-                                            hidden=tuple(hidden)), validation=val)
+                                            hidden=tuple(hidden),
+                                            place_field=cfg.place_field and kind == "hybrid"),
+                validation=val)
             metrics = evaluate(model, test.states, test.actions, test.next_states)
             out = Path(cfg.output).resolve()
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -202,6 +207,7 @@ class TrainerNode(Node):
                 "source": "trainer_node /push_result stream", "transitions": len(data),
                 "skipped": dict(self._skipped), "held_out": metrics,
                 "calibration": history.get("calibration"),
+                "place_field": history.get("place_field"),
                 "train_seconds": time.perf_counter() - t0})
             message = (f"wrote {out}: {len(train)} training transitions, held-out RMSE "
                        f"{np.round(np.array(metrics['world']['rmse']) * 1e3, 2).tolist()} mm/mrad")

@@ -125,6 +125,22 @@ def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained,
     assert r.returncode == 0 and "gp_raw.pt" in r.stdout and "(calibrated)" not in r.stdout
 
 
+def test_push_train_hybrid_with_a_place_field_says_what_it_fitted(trained, tmp_path):
+    path = tmp_path / "hybrid.pt"
+    r = subprocess.run([str(executable("push_train")), "--bags", str(trained["bag"]), "--model",
+                        "hybrid", "--out", str(path), "--quiet", "--epochs", "10", "--members",
+                        "2", "--hidden", "8", "--place-field"], capture_output=True, text=True,
+                       timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    record = load_model(path).metadata["place_field"]
+    assert record["rows"] > 0 and "5-fold out-of-fold errors" in record["how"]
+    # either a field with its bandwidth and likelihoods, or the reason there is none
+    if "skipped" in record:
+        assert f"no place field: {record['skipped']}" in r.stdout
+    else:
+        assert f"bandwidth {record['bandwidth']} m" in r.stdout and load_model(path).place
+
+
 def test_push_heatmap_writes_map_and_figure(trained, tmp_path):
     r = subprocess.run([str(executable("push_heatmap")), "--model", str(trained["emdn"]),
                         "--out", str(tmp_path), "--bags", str(trained["bag"]), "--resolution",
@@ -141,6 +157,8 @@ def test_push_heatmap_writes_map_and_figure(trained, tmp_path):
     (["--bags", "/nonexistent/bag", "--model", "emdn", "--out", "x.pt"], "does not exist"),
     (["--bags", "BAG", "--model", "emdn", "--out", "/nonexistent/dir/x.pt"], "does not exist"),
     (["--bags", "BAG", "--model", "emdn", "--out", "x.pt", "--lesion", "1,2,3"], "expected four"),
+    (["--bags", "BAG", "--model", "gp", "--out", "x.pt", "--place-field"],
+     "--place-field is for --model hybrid"),
 ])
 def test_push_train_bad_input_is_one_clear_line(trained, tmp_path, args, words):
     args = [str(trained["bag"]) if a == "BAG" else a for a in args]
