@@ -87,21 +87,29 @@ def make_model(name: str = "emdn"):
     the hybrid (``"hybrid"``: the analytic model of the simulated worlds' box, pusher friction
     0.3 and the uniform limit surface, plus that E-MDN as its residual, weight 1), the analytic
     model alone (``"analytic"``) or the synthetic field model of the planner's tests
-    (``"field"``)."""
+    (``"field"``); ``"hybrid_place"`` is the hybrid with a place field (push_models.place_field)
+    of the size the study's model has (47 x 40 nodes, 3 cm apart, over the planar table)."""
     from push_models.emdn import EMDNConfig, EnsembleMDN
     if name == "emdn":
         return EnsembleMDN(EMDNConfig())
-    if name in ("hybrid", "analytic"):
+    if name in ("hybrid", "hybrid_place", "analytic"):
         from push_models.hybrid import HybridModel
         from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
         analytic = QuasiStaticPushModel(QuasiStaticConfig())
         analytic.table()                       # built once, as a loaded model does on first use
-        return HybridModel(analytic, EnsembleMDN(EMDNConfig())) if name == "hybrid" \
-            else analytic
+        if name == "analytic":
+            return analytic
+        model = HybridModel(analytic, EnsembleMDN(EMDNConfig()))
+        if name == "hybrid_place":
+            from push_models.place_field import PlaceField
+            values = 1e-5 * torch.rand(3, 40, 47, generator=torch.Generator().manual_seed(0))
+            model.set_place_field(PlaceField((-0.68, -0.58), 0.03, values, bandwidth=0.06))
+        return model
     if name == "field":
         from push_models.field import FieldPushModel, UncertaintyBlob
         return FieldPushModel(blobs=[UncertaintyBlob((0.3, 0.0), 0.1, 0.05)])
-    raise ValueError(f"unknown model {name!r}; expected 'emdn', 'hybrid', 'analytic' or 'field'")
+    raise ValueError(f"unknown model {name!r}; expected 'emdn', 'hybrid', 'hybrid_place', "
+                     "'analytic' or 'field'")
 
 
 #: The hybrid against the E-MDN alone (issue: forward models): settings and target ratio.
@@ -117,7 +125,8 @@ def bench_hybrid(rounds: int = 20, stat: str = "median", clock: str = "wall") ->
     rows = []
     for N, T, L in HYBRID_SETTINGS:
         cfg = MPPIConfig(num_samples=N, horizon=T, decay_steps=L, seed=0)
-        planners = {name: MPPI(make_model(name), cfg) for name in ("emdn", "hybrid")}
+        planners = {name: MPPI(make_model(name), cfg)
+                    for name in ("emdn", "hybrid", "hybrid_place")}
         state, goal = [0.6, -0.2, 0.0], [0.8, 0.0, 0.5]
         times = {name: [] for name in planners}
         n = rounds if N * T <= 2000 else max(3, rounds // 3)
@@ -126,12 +135,14 @@ def bench_hybrid(rounds: int = 20, stat: str = "median", clock: str = "wall") ->
                 t = _timed(lambda m=mppi, s=state, g=goal: m.step(s, g), measure)
                 if r:                                              # the first is a warm-up
                     times[name].append(t)
-        e, h = (1e3 * reduce(times[k]) for k in ("emdn", "hybrid"))
+        e, h, hp = (1e3 * reduce(times[k]) for k in ("emdn", "hybrid", "hybrid_place"))
         rows.append({"N": N, "T": T, "L": L, "emdn_ms": e, "hybrid_ms": h, "ratio": h / e,
-                     "ok": h / e <= TARGET_HYBRID_RATIO})
+                     "ok": h / e <= TARGET_HYBRID_RATIO, "hybrid_place_ms": hp,
+                     "place_ratio": hp / e, "place_ok": hp / e <= TARGET_HYBRID_RATIO})
         LOG.info("N=%d T=%d L=%d: E-MDN %.2f ms, hybrid %.2f ms per control step: %.2fx "
-                 "(target <= %.1fx: %s)", N, T, L, e, h, h / e, TARGET_HYBRID_RATIO,
-                 "ok" if h / e <= TARGET_HYBRID_RATIO else "MISS")
+                 "(target <= %.1fx: %s); with a place field %.2f ms: %.2fx (%s)", N, T, L, e, h,
+                 h / e, TARGET_HYBRID_RATIO, "ok" if h / e <= TARGET_HYBRID_RATIO else "MISS",
+                 hp, hp / e, "ok" if hp / e <= TARGET_HYBRID_RATIO else "MISS")
     return rows
 
 
@@ -386,7 +397,8 @@ def main(argv: Optional[Sequence[str]] = None,
     ``extra_predicts``: name -> dynamics callable; adds a column with our step time through it.
     """
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default="emdn", choices=("emdn", "hybrid", "analytic", "field"))
+    p.add_argument("--model", default="emdn",
+                   choices=("emdn", "hybrid", "hybrid_place", "analytic", "field"))
     p.add_argument("--hybrid", action="store_true",
                    help="the MPPI step with the hybrid against the E-MDN alone (target 1.3x)")
     p.add_argument("--rounds", type=int, default=0,

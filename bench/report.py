@@ -483,12 +483,17 @@ def section_mppi_hybrid(d) -> list[str]:
     out = ["## MPPI with the hybrid model (`bench/bench_mppi.py --hybrid`)", "",
            f"One control step with the hybrid (analytic table + E-MDN residual) against the "
            f"E-MDN alone, {d['threads']} thread, {d['stat']} of interleaved rounds, "
-           f"{d['clock']} clock.", "", "| N | T | L | E-MDN ms | hybrid ms | ratio | |",
+           f"{d['clock']} clock; with a place field (push_models.place_field) where the run "
+           f"timed one.", "", "| N | T | L | E-MDN ms | hybrid ms | ratio | |",
            "|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['emdn_ms']:.2f} | "
                    f"{r['hybrid_ms']:.2f} | {r['ratio']:.2f}x | target <= "
                    f"{d['target_ratio']:.1f}x: {_verdict(r['ok'])} |")
+        if "hybrid_place_ms" in r:    # runs before the place field have no such column
+            out.append(f"| {r['N']} | {r['T']} | {r['L']} | {r['emdn_ms']:.2f} | "
+                       f"{r['hybrid_place_ms']:.2f} (place field) | {r['place_ratio']:.2f}x | "
+                       f"target <= {d['target_ratio']:.1f}x: {_verdict(r['place_ok'])} |")
     return out
 
 

@@ -9,7 +9,9 @@ int, float, bool, list and dict::
      "config": "<JSON of the model's config dataclass>",
      "metadata": "<JSON of the trainer's metadata dict: bags, hashes, counts, losses, ...>",
      "tensors": {name: torch.Tensor}}   # weights and normalisation statistics, and
-                                        # "calibration.var_scale" [3] float64 when calibrated
+                                        # "calibration.var_scale" [3] float64 when calibrated;
+                                        # a hybrid's "place.values" [3, ny, nx] when it has a
+                                        # place field (its grid in config["place"])
 
 Version 3 is the general point push: a model takes actions ``[s, alpha, L]``
 (push_common.geometry) and its config holds the pushed box's size. Files of versions 1 and 2
