@@ -195,6 +195,11 @@ def section_world_models(rows) -> list[str]:
                 out.append(f"| {component} | {_KIND_NAMES.get(kind, kind)} | "
                            f"{h['inside_mm']:.1f} mm | {h['outside_mm']:.1f} mm | "
                            f"{h['ratio']:.2f} | {goal} |")
+        for kind, rec in (r.get("place_field") or {}).items():
+            out += ["", f"Place field of the {_KIND_NAMES.get(kind, kind)} "
+                    "(push_models.place_field): " + (rec["skipped"] if "skipped" in rec else
+                    f"bandwidth {rec['bandwidth']} m from {rec['how']}; held-out NLL "
+                    f"{rec['nll_without']:.3f} without it, {rec['nll_with']:.3f} with it")]
         # models with test errors (a model's "without place field" twin has a heat map only)
         errs = [k for k in (*kinds, "box2d") if any(k in e for e in r["errors"].values())]
         kinds = [k for k in kinds if any(f"{k}_sigma_hat_mm" in e for e in r["errors"].values())]
