@@ -89,10 +89,13 @@ class PlaceField:
         ny, nx = self.shape
         u = (p[:, 0] - self.origin[0]) / self.cell
         w = (p[:, 1] - self.origin[1]) / self.cell
-        inside = (u >= 0) & (u <= nx - 1) & (w >= 0) & (w <= ny - 1)
-        u = u.clamp(0.0, nx - 1.000001)
-        w = w.clamp(0.0, ny - 1.000001)
-        i0, j0 = u.detach().floor().long(), w.detach().floor().long()
+        inside = (u >= 0) & (u <= nx - 1) & (w >= 0) & (w <= ny - 1)    # False for NaN
+        # the cell's lower node: clamped as integers (a float bound just below nx - 1 rounds
+        # to it in float32), NaN read as 0 (such a row is outside and gets 0)
+        u = torch.nan_to_num(u, nan=0.0).clamp(0.0, nx - 1.0)
+        w = torch.nan_to_num(w, nan=0.0).clamp(0.0, ny - 1.0)
+        i0 = u.detach().floor().long().clamp_(max=nx - 2)
+        j0 = w.detach().floor().long().clamp_(max=ny - 2)
         fu, fw = (u - i0).unsqueeze(0), (w - j0).unsqueeze(0)
         k = j0 * nx + i0
         f = self._flat

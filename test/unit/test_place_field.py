@@ -107,6 +107,13 @@ def test_the_grid_reads_back_its_nodes_interpolates_between_them_and_is_zero_out
     assert torch.allclose(mid[0, 0], torch.tensor((0.0 + 1 + 5 + 6) / 4))
     out = f.variance(torch.tensor([[0.9, -1.0], [1.0, 0.6], [4.0, 0.0]]))
     assert (out == 0).all()
+    # a grid of the study's size, read at and beyond its last node and at NaN (float32: a bound
+    # just below the last node rounds to it)
+    big = PlaceField((-0.68, -0.58), 0.03, torch.ones(3, 40, 47), bandwidth=0.06)
+    far = (-0.68 + 0.03 * 46, -0.58 + 0.03 * 39)
+    edge = big.variance(torch.tensor([far, (far[0] - 1e-7, far[1] - 1e-7), (5.0, 5.0),
+                                      (math.nan, 0.0), (math.inf, -math.inf)]))
+    assert torch.allclose(edge[:2], torch.ones(2, 3)) and (edge[2:] == 0).all()
     with pytest.raises(ValueError, match="values must be"):
         PlaceField((0, 0), 0.1, torch.zeros(2, 4, 4), bandwidth=0.1)
     with pytest.raises(ValueError, match=">= 0"):
