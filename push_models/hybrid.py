@@ -94,6 +94,7 @@ class HybridModel(ForwardModel):
         self.angle_length_scale = residual.angle_length_scale
         self.set_residual_weight(torch.ones(3))
         self.place: Optional[PlaceField] = None
+        self._place_grid = None
         self.metadata: dict = {}
 
     def set_place_field(self, field: Optional[PlaceField]) -> None:
@@ -102,15 +103,25 @@ class HybridModel(ForwardModel):
             raise TypeError(f"set_place_field takes a PlaceField or None, got "
                             f"{type(field).__name__}")
         self.place = field
+        self._refresh_place()
 
-    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
-        """[N, 3] the place field's box-frame variance at ``states``, times the calibration's
-        scale (it is part of the model's variance); None without a field."""
+    def _refresh_place(self) -> None:
+        """The place field's grid times the calibration's scale (it is part of the model's
+        variance), formed once per change rather than per prediction."""
+        self._place_grid = (None if self.place is None
+                            else self.place.scaled(self.residual.calibration))
+
+    def place_variance_t(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[3, N] the place field's box-frame variance at ``states``, calibrated; None without
+        a field."""
         if self.place is None:
             return None
-        v = self.place.variance(states)
-        cal = self.residual.calibration
-        return v if cal is None else v * cal.to(v.dtype)
+        return self.place.sample(states, self._place_grid)
+
+    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N, 3] :meth:`place_variance_t` transposed."""
+        v = self.place_variance_t(states)
+        return None if v is None else v.t()
 
     def set_residual_weight(self, weight) -> None:
         """The residual's weight per box-frame dimension (dx, dy, dtheta), each in [0, 1]."""
@@ -143,6 +154,7 @@ class HybridModel(ForwardModel):
     def set_calibration(self, var_scale) -> None:
         """Scale the residual ensemble's variances (the model's whole uncertainty)."""
         self.residual.set_calibration(check_var_scale(var_scale))
+        self._refresh_place()
 
     # ------------------------------------------------------------------ prediction
     def predict_delta(self, states: torch.Tensor, actions: torch.Tensor):
@@ -159,7 +171,7 @@ class HybridModel(ForwardModel):
             st, ac = r._input(states), r._input(actions)
             m, var, _ = r._combine_t(st, ac)                                # [3, N]
             if self.place is not None:
-                var = var + self.place_variance(st).t()
+                var = var + self.place.sample(st, self._place_grid)
             mean = self.analytic.fast_delta(ac).t()
             if self._weighted:
                 mean = torch.addcmul(mean, self._weight_col, m)

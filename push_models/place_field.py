@@ -20,10 +20,10 @@ of the held-out errors under var_i + v_d(p_i) (row i left out of its own sum); w
 candidate beats v = 0 there is no field.
 
 The field is tabulated on a grid (cell h / 2 over the rows' extent plus 3 h) and read by
-bilinear interpolation, 0 outside it: a few tensor operations per batch, so an MPPI step
-barely changes (bench/bench_mppi.py). It is aleatoric (the world's spread at that place): a
-model adds it to its total variance, not to the epistemic part; a calibration scales it with
-the rest.
+bilinear interpolation (torch's grid_sample), 0 outside it: a handful of tensor operations per
+batch (bench/bench_mppi.py --hybrid times an MPPI step with and without it). It is aleatoric
+(the world's spread at that place): a model adds it to its total variance, not to the
+epistemic part; a calibration scales it with the rest.
 
 Shapes: n held-out rows, N query rows, 3 dimensions.
 """
@@ -75,34 +75,39 @@ class PlaceField:
             raise ValueError("PlaceField: cell must be > 0 and values finite and >= 0")
         self.origin = (float(self.origin[0]), float(self.origin[1]))
         self.cell = float(self.cell)
-        self._flat = self.values.reshape(3, -1)
+        ny, nx = self.shape
+        # grid_sample's coordinates (align_corners: -1 and 1 are the first and last nodes)
+        self._offset = torch.tensor([self.origin[0], self.origin[1]])
+        self._scale = torch.tensor([2.0 / (self.cell * (nx - 1)), 2.0 / (self.cell * (ny - 1))])
+        self._grid = self.values.unsqueeze(0)                           # [1, 3, ny, nx]
 
     @property
     def shape(self) -> tuple:
         """(ny, nx) nodes."""
         return tuple(self.values.shape[1:])
 
+    def scaled(self, scale) -> torch.Tensor:
+        """The grid [1, 3, ny, nx] with dimension d's values times ``scale[d]`` (None: as is),
+        for :meth:`sample`."""
+        if scale is None:
+            return self._grid
+        return self._grid * torch.as_tensor(scale, dtype=torch.float32).view(1, 3, 1, 1)
+
+    def sample(self, xy: torch.Tensor, grid: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """[3, N] the field at positions ``xy`` [N, >= 2] (the first two columns; world, m),
+        float32: bilinear between nodes (torch's grid_sample), falling to 0 over one cell
+        beyond the grid and 0 further out or at NaN. ``grid``: :meth:`scaled` (default the
+        values as they are)."""
+        p = torch.nan_to_num(xy[:, :2].float(), nan=1e6, posinf=1e6, neginf=-1e6)
+        g = (p - self._offset).mul_(self._scale).sub_(1.0).view(1, 1, -1, 2)
+        out = torch.nn.functional.grid_sample(self._grid if grid is None else grid, g,
+                                              mode="bilinear", padding_mode="zeros",
+                                              align_corners=True)
+        return out.view(3, -1)
+
     def variance(self, xy: torch.Tensor) -> torch.Tensor:
-        """[N, 3] the field's variance at positions ``xy`` [N, 2] (or [N, >= 2]: the first two
-        columns), float32, 0 outside the grid; differentiable in ``xy`` within a cell."""
-        p = xy[:, :2].float()
-        ny, nx = self.shape
-        u = (p[:, 0] - self.origin[0]) / self.cell
-        w = (p[:, 1] - self.origin[1]) / self.cell
-        inside = (u >= 0) & (u <= nx - 1) & (w >= 0) & (w <= ny - 1)    # False for NaN
-        # the cell's lower node: clamped as integers (a float bound just below nx - 1 rounds
-        # to it in float32), NaN read as 0 (such a row is outside and gets 0)
-        u = torch.nan_to_num(u, nan=0.0).clamp(0.0, nx - 1.0)
-        w = torch.nan_to_num(w, nan=0.0).clamp(0.0, ny - 1.0)
-        i0 = u.detach().floor().long().clamp_(max=nx - 2)
-        j0 = w.detach().floor().long().clamp_(max=ny - 2)
-        fu, fw = (u - i0).unsqueeze(0), (w - j0).unsqueeze(0)
-        k = j0 * nx + i0
-        f = self._flat
-        top = f[:, k] * (1 - fu) + f[:, k + 1] * fu
-        bottom = f[:, k + nx] * (1 - fu) + f[:, k + nx + 1] * fu
-        out = top * (1 - fw) + bottom * fw                                  # [3, N]
-        return (out * inside.unsqueeze(0)).t()
+        """[N, 3] the field's variance at positions ``xy`` (:meth:`sample`, transposed)."""
+        return self.sample(xy).t()
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:

@@ -101,19 +101,20 @@ def test_the_grid_reads_back_its_nodes_interpolates_between_them_and_is_zero_out
     f = PlaceField((1.0, -1.0), 0.5, values, bandwidth=1.0)
     nodes = torch.tensor([[1.0, -1.0], [1.0 + 0.5 * 4, -1.0 + 0.5 * 3], [1.5, -0.5]])
     v = f.variance(nodes)
+    assert v.shape == (3, 3)
     assert torch.allclose(v[:, 0], torch.tensor([0.0, 19.0, 6.0]))
     assert torch.allclose(v[:, 2], values[2].reshape(-1)[[0, 19, 6]])
     mid = f.variance(torch.tensor([[1.25, -0.75]]))             # the middle of cell (0, 0)
     assert torch.allclose(mid[0, 0], torch.tensor((0.0 + 1 + 5 + 6) / 4))
-    out = f.variance(torch.tensor([[0.9, -1.0], [1.0, 0.6], [4.0, 0.0]]))
+    # half a cell beyond the last node: half of it; a cell or more beyond, and NaN: 0
+    half = f.variance(torch.tensor([[1.0 + 0.5 * 4.5, -1.0 + 0.5 * 3]]))
+    assert torch.allclose(half[0], values[:, 3, 4] / 2)
+    out = f.variance(torch.tensor([[0.4, -1.0], [1.0, 1.1], [40.0, 0.0], [math.nan, -0.5],
+                                   [math.inf, -math.inf]]))
     assert (out == 0).all()
-    # a grid of the study's size, read at and beyond its last node and at NaN (float32: a bound
-    # just below the last node rounds to it)
-    big = PlaceField((-0.68, -0.58), 0.03, torch.ones(3, 40, 47), bandwidth=0.06)
-    far = (-0.68 + 0.03 * 46, -0.58 + 0.03 * 39)
-    edge = big.variance(torch.tensor([far, (far[0] - 1e-7, far[1] - 1e-7), (5.0, 5.0),
-                                      (math.nan, 0.0), (math.inf, -math.inf)]))
-    assert torch.allclose(edge[:2], torch.ones(2, 3)) and (edge[2:] == 0).all()
+    # a calibration's scale per dimension, formed once
+    scaled = f.sample(nodes, f.scaled([1.0, 2.0, 4.0]))
+    assert torch.allclose(scaled, v.t() * torch.tensor([[1.0], [2.0], [4.0]]))
     with pytest.raises(ValueError, match="values must be"):
         PlaceField((0, 0), 0.1, torch.zeros(2, 4, 4), bandwidth=0.1)
     with pytest.raises(ValueError, match=">= 0"):
