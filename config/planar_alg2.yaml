@@ -34,3 +34,6 @@ path_optimizer_node:
     workspace: [-0.45, 0.45, -0.35, 0.35]
     resolution: 0.02
     through_centre: false
+    # the search stops after 10 calm iterations, not 1: with 1 it stopped after 1-9 iterations
+    # at the straight line's cost in 4 of the hazard study's 10 pairs (README, hazard section)
+    patience: 10

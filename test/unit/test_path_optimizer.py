@@ -384,3 +384,33 @@ def test_the_path_goes_round_a_hazard_on_the_straight_line(settings_):
 def test_config_refuses_malformed_hazards(hazards, match):
     with pytest.raises(ValueError, match=match):
         PathOptimizerConfig(x_min=LO, x_max=HI, hazards=hazards)
+
+
+def test_a_patient_search_leaves_the_straight_line_that_one_calm_iteration_would_keep():
+    """On a map with one uncertain square across the straight line, the samples round the start
+    path barely change its cost at first: stopping after one calm iteration (patience 1, the
+    default) keeps a path through the square for some seeds; the planar Algorithm 2 configs'
+    patience goes round it for every seed."""
+    import dataclasses
+    from pathlib import Path
+
+    import yaml
+    xs, ys = np.linspace(-0.45, 0.45, 46), np.linspace(-0.35, 0.35, 36)
+    square = Heatmap.from_function(
+        lambda p: np.where((np.abs(p[..., 0]) < 0.16) & (np.abs(p[..., 1]) < 0.16), 0.010, 0.005),
+        xs, ys)
+    root = Path(__file__).resolve().parents[2]
+    params = yaml.safe_load((root / "config" / "planar_alg2.yaml").read_text())
+    patience = params["path_optimizer_node"]["ros__parameters"]["patience"]
+    base = PathOptimizerConfig(num_waypoints=20, num_samples=30, x_min=(-0.45, -0.35),
+                               x_max=(0.45, 0.35))
+
+    def best(p, seed):
+        r = optimise_path((-0.35, 0.02), (0.35, -0.01), square,
+                          dataclasses.replace(base, patience=p), rng=np.random.default_rng(seed))
+        return min(r.cost_history)
+
+    hasty = [best(1, s) for s in range(5)]
+    patient = [best(patience, s) for s in range(5)]
+    assert max(hasty) > 0.006                       # some search stopped inside the square
+    assert max(patient) < 0.0051, patient           # every one went round it (0.005 outside)
