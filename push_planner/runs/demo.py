@@ -28,6 +28,7 @@ import csv
 import logging
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -120,13 +121,26 @@ def run_logged(step: str, cmd: list, log: Path, timeout: float,
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, 9)
             raise StepFailed(step, f"timed out after {timeout:.0f} s", log) from None
-        except KeyboardInterrupt:
-            os.killpg(proc.pid, 2)
-            proc.wait(timeout=30)
+        except BaseException:     # Ctrl-C, or SIGTERM (launching.exit_on_sigterm's SystemExit)
+            _stop_group(proc)
             raise
     if rc != 0:
         tail = "".join(log.read_text(errors="replace").splitlines(True)[-8:])
         raise StepFailed(step, f"exit code {rc}:\n{tail}", log)
+
+
+def _stop_group(proc: subprocess.Popen, grace: float = 30.0) -> None:
+    """SIGINT the process group of ``proc`` (its own session), SIGKILL it after ``grace`` s."""
+    for sig, wait in ((signal.SIGINT, grace), (signal.SIGKILL, 10.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def count_transitions(data_dir: Path) -> int:

@@ -57,3 +57,33 @@ def test_restore_sigint_undoes_an_inherited_ignore():
                           code],
                          capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["True", "True"], out.stdout + out.stderr
+
+
+STEP = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from push_planner.runs.demo import run_logged
+    from push_planner.runs.launching import exit_on_sigterm
+    exit_on_sigterm()
+    run_logged("step", ["bash", "-c", "echo $$; exec sleep 600"], Path(sys.argv[1]), 600.0,
+               echo="")
+""")
+
+
+def test_sigterm_on_the_demo_stops_the_step_it_is_running(tmp_path):
+    """A demo step (push_train, collect.sh) runs in its own session; the demo terminated with
+    SIGTERM stops it too, not only on Ctrl-C."""
+    log = tmp_path / "step.log"
+    proc = subprocess.Popen([sys.executable, "-c", STEP, str(log)], start_new_session=True)
+    step = None
+    try:
+        assert wait_until(lambda: log.exists() and log.read_text().strip().isdigit(), 30.0)
+        step = int(log.read_text())
+        assert not _gone(step)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert wait_until(lambda: _gone(step), 10.0), "the step outlived the demo"
+    finally:
+        for pid in (step, proc.pid):
+            if pid and not _gone(pid):
+                os.killpg(pid, signal.SIGKILL)
