@@ -111,17 +111,12 @@ class HybridModel(ForwardModel):
         self._place_grid = (None if self.place is None
                             else self.place.scaled(self.residual.calibration))
 
-    def place_variance_t(self, states: torch.Tensor) -> Optional[torch.Tensor]:
-        """[3, N] the place field's box-frame variance at ``states``, calibrated; None without
+    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N, 3] the place field's box-frame variance at ``states``, calibrated; None without
         a field."""
         if self.place is None:
             return None
-        return self.place.sample(states, self._place_grid)
-
-    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
-        """[N, 3] :meth:`place_variance_t` transposed."""
-        v = self.place_variance_t(states)
-        return None if v is None else v.t()
+        return self.place.sample(states, self._place_grid).t()
 
     def set_residual_weight(self, weight) -> None:
         """The residual's weight per box-frame dimension (dx, dy, dtheta), each in [0, 1]."""

@@ -115,11 +115,7 @@ def run_logged(step: str, cmd: list, log: Path, timeout: float,
             rc = proc.wait(timeout=timeout)
             copier.join(timeout=10.0)
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, 2)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, 9)
+            _stop_group(proc, grace=20.0)
             raise StepFailed(step, f"timed out after {timeout:.0f} s", log) from None
         except BaseException:     # Ctrl-C, or SIGTERM (launching.exit_on_sigterm's SystemExit)
             _stop_group(proc)
