@@ -11,12 +11,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # test/ros_helpers.py
 
 # Set before rclpy is imported anywhere in this process, and inherited by every child process.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-if "PUSH_TEST_DOMAIN_ID" in os.environ:
-    os.environ["ROS_DOMAIN_ID"] = os.environ["PUSH_TEST_DOMAIN_ID"]
-else:
-    # Domain ids 1..101 are unused by the project's scripts (default 42 is excluded).
-    domain = 1 + os.getpid() % 100
-    os.environ["ROS_DOMAIN_ID"] = str(domain if domain != 42 else 43)
+
+
+def _test_domain() -> int:
+    """This process's ROS domain: PUSH_TEST_DOMAIN_ID if set, else one drawn from the pid.
+    Under ``pytest -n K`` (pytest-xdist) the controller draws an odd base before its workers
+    start and passes it on (PUSH_TEST_DOMAIN_BASE); worker gwI uses base + I, so two workers
+    never share a domain. Ids 1..101 are unused by the project's scripts (42, scripts/env.sh's
+    default, is replaced by 101)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    if "PUSH_TEST_DOMAIN_ID" in os.environ:
+        return int(os.environ["PUSH_TEST_DOMAIN_ID"]) + index
+    base = int(os.environ.setdefault("PUSH_TEST_DOMAIN_BASE", str(1 + 2 * (os.getpid() % 50))))
+    domain = base + index
+    return domain if domain != 42 else 101
+
+
+os.environ["ROS_DOMAIN_ID"] = str(_test_domain())
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
 # The project's Fast DDS profile (as scripts/env.sh sets it): services wait for a new client's
 # response reader instead of dropping the answer.
@@ -32,12 +44,18 @@ def pytest_addoption(parser):
 
 def pytest_collection_modifyitems(config, items):
     """test/unit/ items get the marker ``unit``, test/graph/ items ``graph`` (``-m unit`` runs
-    the fast in-process tests alone); ``slow`` items are skipped unless --slow is given."""
+    the fast in-process tests alone) and the xdist group ``graph``; ``slow`` items are
+    skipped unless --slow is given."""
     skip_slow = pytest.mark.skip(reason="slow: run with --slow or PUSH_TEST_SLOW=1")
     for item in items:
         layer = Path(str(item.fspath)).parent.name
         if layer in ("unit", "graph"):
             item.add_marker(getattr(pytest.mark, layer))
+        if layer == "graph":
+            # `pytest -n 2 --dist loadgroup` (scripts/test.sh): the graph tests run one after
+            # the other on one worker (each starts several nodes; two graphs at once on two
+            # cores would starve each other), the unit tests beside them on the other.
+            item.add_marker(pytest.mark.xdist_group("graph"))
         if "slow" in item.keywords and not config.getoption("--slow"):
             item.add_marker(skip_slow)
 

@@ -23,9 +23,15 @@ def run_demo(launch, tmp_path, name, *options):
     return demo, out
 
 
-def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
+def test_demo_pushes_box_closer_writes_table_and_says_what_aversion_bought(launch, tmp_path):
+    """The whole graph (sim, executor, collector, recorder, trainer, model server, planner) in
+    the Baxter world for Table I, then step 5 in the planar world: collection, the hybrid on
+    general pushes and the three planners across the zone. One demo run for both worlds (two
+    runs cost four minutes more; the planar world's planning over the graph is also
+    test_parallel_episodes')."""
     demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "3",
-                         "--treatments", "emdn", "--aversion-pushes", "0")
+                         "--treatments", "emdn", "--aversion-pushes", "20",
+                         "--aversion-budget", "2")
     rows = provenance.csv_rows(out / "table.csv")
     assert {r["start_pose"] for r in rows} == {"Pose 1", "Pose 2"}
     for r in rows:
@@ -33,32 +39,16 @@ def test_demo_pushes_box_closer_and_writes_table(launch, tmp_path):
         assert float(r["final_cost"]) < float(r["initial_cost"]), r
         assert 1 <= int(r["pushes"]) <= 3
     assert (out / "table.md").read_text().count("| MPPI-E-MDN |") == 2
-    assert "b3Warning" not in demo.log() and "pybullet build time" not in demo.log()
-    assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
     log = demo.log()
+    for noise in ("b3Warning", "pybullet build time", "argv[0]"):
+        assert noise not in log, noise
+    assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
+    assert (out / "baxter_pushing.png").stat().st_size > 0
     assert "collecting 20 random pushes" in log and "done in" in log
     # progress: the collection's done/total with rate (collect.sh's lines, every 10 s) and one
     # line per push of every planning run (push k of the budget, cost, sigma-hat)
     assert re.search(r"\d+/20 pushes, [\d.]+/min", log), log[-3000:]
     assert re.search(r"push 1/3: cost [\d.]+, predicted sigma-hat [\d.]+ mm", log), log[-3000:]
-    assert "argv[0]" not in log
-
-
-def test_demo_in_the_planar_world(launch, tmp_path):
-    """The whole graph on the planar world (sim, executor, collector, recorder, trainer, model
-    server, planner): the box is pushed towards the goal with the Box2D baseline and the
-    E-MDN."""
-    demo, out = run_demo(launch, tmp_path, "demo_planar", "--pushes", "30", "--budget", "2",
-                         "--treatments", "box2d", "emdn", "--world", "planar",
-                         "--aversion-pushes", "20", "--aversion-budget", "2")
-    rows = provenance.csv_rows(out / "table.csv")
-    assert {r["treatment"] for r in rows} == {"MPPI-Box2D", "MPPI-E-MDN"}
-    for r in rows:
-        assert float(r["final_cost"]) < float(r["initial_cost"]), r
-    assert "planar world" in demo.log()
-    for noise in ("b3Warning", "pybullet build time", "argv[0]"):
-        assert noise not in demo.log(), noise
-    assert not (out / "baxter_pushing.png").exists()
     # step 5: the three planners across the zone, the figure and the one-line summary
     runs = json.loads((out / "aversion.json").read_text())
     assert runs.pop("provenance")["seeds"] == {"seed": 0}
@@ -74,14 +64,13 @@ def test_demo_in_the_planar_world(launch, tmp_path):
     assert len(runs["alg2"]["waypoints"]) >= 3
     assert (out / "aversion.png").stat().st_size > 0
     assert re.search(r"aversion bought: reached (yes|no) -> (yes|no) \(Algorithm 2: (yes|no)\), "
-                     r"box kept -> kept \(kept\), pushes \d+ -> \d+ \(\d+\)", demo.log()), \
-        demo.log()[-3000:]
-    assert "general pushes, the hybrid model" in demo.log()
+                     r"box kept -> kept \(kept\), pushes \d+ -> \d+ \(\d+\)", log), log[-3000:]
+    assert "general pushes, the hybrid model" in log
     # the wall time of every step, printed and written
     timings = json.loads((out / "timings.json").read_text())["seconds"]
     assert {"collection", "training", "Table I runs", "total"} <= set(timings)
     assert 0 < timings["Table I runs"] < timings["total"]
-    assert "wall time by step:" in demo.log()
+    assert "wall time by step:" in log
 
 
 def test_demo_unknown_option_prints_usage(tmp_path):

@@ -29,3 +29,23 @@ def test_final_errors_and_the_ratio_after_the_papers_steps(tmp_path):
     table = write_table([row], tmp_path)
     assert "| MPPI-E-MDN | Pose 1 | yes | 10 | 5.0 | 10.0 |" in table
     assert "0.001" in (tmp_path / "table.md").read_text()   # the stopping rule's bound, said
+
+
+@pytest.mark.parametrize("world", ["baxter", "planar"])
+def test_table1_poses_lie_on_the_table_inside_the_planner_workspace_clear_of_the_zone(world):
+    # `demo.sh --world planar` runs Table I from these settings (its graph test was folded into
+    # the Baxter demo's); a goal the planner refuses or a start off the table would fail there.
+    from push_common.world_config import world_config
+    from push_planner.runs.demo import PLANNER_WORKSPACE, POSES
+    cfg = world_config(world)
+    x0, x1, y0, y1 = PLANNER_WORKSPACE[world]
+    a, b = cfg.half_extents
+    assert set(POSES[world]) == {"Pose 1", "Pose 2"}
+    for start, goal in POSES[world].values():
+        for x, y, _ in (start, goal):
+            assert cfg.table_rectangle.contains(x, y) and x0 <= x <= x1 and y0 <= y <= y1
+            for zone in cfg.surface.zones:
+                # the whole box (its circumscribed square) clear of every zone
+                r = math.hypot(a, b)
+                assert x + r < zone.region.x[0] or x - r > zone.region.x[1] \
+                    or y + r < zone.region.y[0] or y - r > zone.region.y[1], (world, x, y, zone)
