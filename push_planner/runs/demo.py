@@ -2,7 +2,7 @@
 
 1. Collects random pushes with the simulated Baxter into rosbag2 bags (scripts/collect.sh);
    bags from an earlier run in the same data folder are reused.
-2. Trains the E-MDN and the GP on them (push_train).
+2. Trains the E-MDN and the GP on them (push_train; those of the chosen treatments).
 3. Starts the graph: sim_node, executor_node, model_server, mppi_node (the paper's Experiment 2
    parameters), and for each forward model (the Box2D baseline, E-MDN, GP) pushes the box from
    the two start poses of Experiment 2 to their goals (Pose 1: same orientation, another
@@ -175,6 +175,8 @@ def collect(args, out: Path) -> None:
 def train(args, out: Path) -> dict:
     models = {}
     for kind, extra in (("emdn", ["--epochs", str(args.epochs)]), ("gp", [])):
+        if kind not in args.treatments:    # only the models Table I plans with
+            continue
         path = out / "models" / f"{kind}.pt"
         path.parent.mkdir(parents=True, exist_ok=True)
         say(f"step 2/5: training the {'E-MDN (M=10, 3x20)' if kind == 'emdn' else 'GP'} on "
@@ -377,8 +379,9 @@ def aversion_run(args, out: Path) -> dict:
     provenance.current().add_data([data_dir])
     path = out / "models" / "hybrid_planar.pt"
     t0 = time.monotonic()
-    planar_runs.train_model_file("hybrid", data, path, args.epochs, args.seed)
-    say(f"          hybrid (analytic + E-MDN M=10, 3x20) trained on {len(data)} planar pushes "
+    planar_runs.train_model_file("hybrid", data, path, args.aversion_epochs, args.seed)
+    say(f"          hybrid (analytic + E-MDN M=10, 3x20, {args.aversion_epochs} epochs) trained "
+        f"on {len(data)} planar pushes "
         f"in {time.monotonic() - t0:.0f} s -> {path}")
     model = load_model(path)
     heat = planar_runs.heatmap(model, 30, 32, args.seed, through_centre=False)
@@ -447,6 +450,9 @@ def main(argv=None) -> int:
                         "leaves the step out")
     p.add_argument("--aversion-budget", type=int, default=60,
                    help="step 5: push budget per run (general pushes of 1-7 cm, position and yaw)")
+    p.add_argument("--aversion-epochs", type=int, default=300,
+                   help="step 5: the hybrid's E-MDN epochs (300, as the study's hybrid: the "
+                        "analytic model carries the mean; the paper's 3000 are the E-MDN's)")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
