@@ -2,6 +2,7 @@
 carries its description and range, the presets come from config/*.yaml, and the nodes' parameter
 sets (declared from the metadata) read, refuse and map -1 to None as they should."""
 import dataclasses
+import os
 
 import pytest
 import yaml
@@ -150,7 +151,7 @@ def test_hazards_a_list_of_any_length_through_a_real_rclpy_node():
 
     from push_planner.mppi_node import declare_parameters, read_parameters
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=97)
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))  # this worker's own
     try:
         bare = Node("hazards_bare", context=ctx)
         declare_parameters(bare)
