@@ -450,9 +450,9 @@ def main(argv=None) -> int:
                         "leaves the step out")
     p.add_argument("--aversion-budget", type=int, default=60,
                    help="step 5: push budget per run (general pushes of 1-7 cm, position and yaw)")
-    p.add_argument("--aversion-epochs", type=int, default=300,
-                   help="step 5: the hybrid's E-MDN epochs (300, as the study's hybrid: the "
-                        "analytic model carries the mean; the paper's 3000 are the E-MDN's)")
+    p.add_argument("--aversion-epochs", type=int, default=3000,
+                   help="step 5: the hybrid's E-MDN epochs (3000; 300, as the study's hybrid, "
+                        "trains in 29 s instead of 244 s, but there Algorithm 2 missed its goal)")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
