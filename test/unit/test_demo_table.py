@@ -39,13 +39,12 @@ def test_table1_poses_lie_on_the_table_inside_the_planner_workspace_clear_of_the
     from push_planner.runs.demo import PLANNER_WORKSPACE, POSES
     cfg = world_config(world)
     x0, x1, y0, y1 = PLANNER_WORKSPACE[world]
-    a, b = cfg.half_extents
+    r = math.hypot(*cfg.half_extents)   # the box at any yaw lies within r of its centre
     assert set(POSES[world]) == {"Pose 1", "Pose 2"}
     for start, goal in POSES[world].values():
         for x, y, _ in (start, goal):
             assert cfg.table_rectangle.contains(x, y) and x0 <= x <= x1 and y0 <= y <= y1
             for zone in cfg.surface.zones:
-                # the whole box (its circumscribed square) clear of every zone
-                r = math.hypot(a, b)
+                # the whole box, at any yaw (aversion.pads_in_zone checks one), clear of every zone
                 assert x + r < zone.region.x[0] or x - r > zone.region.x[1] \
                     or y + r < zone.region.y[0] or y - r > zone.region.y[1], (world, x, y, zone)
