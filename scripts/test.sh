@@ -20,9 +20,9 @@ export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 ruff check --quiet push_common push_models push_sim push_planner test bench scripts
 lint-imports --no-cache --no-logo
 set +e
-# Two pytest-xdist workers: the graph tests one after the other on one (their xdist group,
-# test/conftest.py), the unit tests on the other. PUSH_TEST_WORKERS=0 runs it all in one
-# process; an -n of your own after it wins.
+# Two pytest-xdist workers: the heavy graph tests one after the other on one, the light ones
+# and then the unit tests on the other (their xdist groups, test/conftest.py).
+# PUSH_TEST_WORKERS=0 runs it all in one process; an -n of your own after it wins.
 python -m pytest -n "${PUSH_TEST_WORKERS:-2}" --dist loadgroup "$@"
 rc=$?
 set -e

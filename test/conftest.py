@@ -42,20 +42,31 @@ def pytest_addoption(parser):
                           "PUSH_TEST_SLOW=1 does the same")
 
 
+#: The graph tests that start the most processes or train models (about 680 s of the suite's
+#: 1070 s of graph tests at 206e190, `--durations=0`): one xdist worker runs them one after the
+#: other (xdist group "graph"); the lighter rest (about 400 s, mostly waiting on nodes that
+#: start, fail or answer) run one after the other on the other worker (group "graph_light"),
+#: before its unit tests. So at most two graphs run at once, one of them light.
+HEAVY_GRAPH_FILES = frozenset({
+    "test_integration_demo.py", "test_faults.py", "test_model_tools.py", "test_sim_runs.py",
+    "test_mppi_node.py", "test_parallel_episodes.py", "test_data_collect_sim.py"})
+
+
 def pytest_collection_modifyitems(config, items):
     """test/unit/ items get the marker ``unit``, test/graph/ items ``graph`` (``-m unit`` runs
-    the fast in-process tests alone) and the xdist group ``graph``; ``slow`` items are
-    skipped unless --slow is given."""
+    the fast in-process tests alone) and an xdist group (HEAVY_GRAPH_FILES: ``graph``, the
+    rest ``graph_light``); ``slow`` items are skipped unless --slow is given."""
     skip_slow = pytest.mark.skip(reason="slow: run with --slow or PUSH_TEST_SLOW=1")
     for item in items:
         layer = Path(str(item.fspath)).parent.name
         if layer in ("unit", "graph"):
             item.add_marker(getattr(pytest.mark, layer))
         if layer == "graph":
-            # `pytest -n 2 --dist loadgroup` (scripts/test.sh): the graph tests run one after
-            # the other on one worker (each starts several nodes; two graphs at once on two
-            # cores would starve each other), the unit tests beside them on the other.
-            item.add_marker(pytest.mark.xdist_group("graph"))
+            # `pytest -n 2 --dist loadgroup` (scripts/test.sh): each group runs on one worker,
+            # its tests one after the other (the largest group is handed out first, so the two
+            # groups start on different workers); the unit tests fill the rest.
+            heavy = Path(str(item.fspath)).name in HEAVY_GRAPH_FILES
+            item.add_marker(pytest.mark.xdist_group("graph" if heavy else "graph_light"))
         if "slow" in item.keywords and not config.getoption("--slow"):
             item.add_marker(skip_slow)
 
