@@ -27,7 +27,9 @@ pusher_z: the tip's world position) over a 1.2 x 1.0 m table centred at the orig
 z = 0; the unpredictable zone x, y -0.16 .. 0.16 (32 x 32 cm) in the middle, which the straight
 line from (-0.35, 0) to (0.35, 0) crosses; a friction patch (0.9) over y 0.28 .. 0.44. The planar
 hazard world (``surface=PLANAR_HAZARD_SURFACE``) adds a hole in the table top in the zone's
-lower half (PLANAR_HAZARD_HOLE): a box whose centre comes over it is lost.
+lower half (PLANAR_HAZARD_HOLE): a box whose centre comes over it is lost. The planar unseen
+world (``surface=PLANAR_UNSEEN_SURFACE``) is the planar world whose training data leave out
+the zone (an UnseenRegion over it): a model trained there has never seen a push in it.
 
 Box workspace: the region of box centres from which the right arm, starting from its home pose,
 reaches the four face-centre pushes (push length 0.05 m) at every box yaw tried (0, 45, 90,
@@ -188,6 +190,18 @@ class Hole:
 
 
 @dataclass(frozen=True)
+class UnseenRegion:
+    """A region of the table the training data leave out: a transition whose box has a foot
+    pad in ``region`` before or after its push is not trained on (push_planner.runs.aversion.
+    leave_out_unseen, which says how many it set aside). The world itself is unchanged there;
+    it behaves as the zones and patches under the region make it. Where the world differs
+    there from the rest, a model is confidently wrong in it unless its epistemic uncertainty
+    says otherwise."""
+
+    region: Rectangle
+
+
+@dataclass(frozen=True)
 class SurfaceConfig:
     """Friction of the table top, tile by tile (push_sim.surface.TableSurface).
 
@@ -204,7 +218,8 @@ class SurfaceConfig:
 
     ``zones`` (UnpredictableZone) must not overlap one another or a patch; ``patches``
     (FrictionPatch) must not overlap one another; ``holes`` (Hole) must not overlap one another
-    and may lie in a zone or a patch.
+    and may lie in a zone or a patch. ``unseen`` (UnseenRegion) does not change the physics: it
+    names where the training data leave pushes out, and may lie over anything.
     """
 
     tile_size: float = setting(0.04, "Edge of a friction tile of the table top (m); tiles are "
@@ -217,13 +232,15 @@ class SurfaceConfig:
     zones: tuple = ()
     patches: tuple = ()
     holes: tuple = ()
+    unseen: tuple = ()
 
     def __post_init__(self):
         check_config(self)
         _check_interval("SurfaceConfig.tile_friction", self.tile_friction, strict=False)
         for kind, items, cls in (("zones", self.zones, UnpredictableZone),
                                  ("patches", self.patches, FrictionPatch),
-                                 ("holes", self.holes, Hole)):
+                                 ("holes", self.holes, Hole),
+                                 ("unseen", self.unseen, UnseenRegion)):
             if not all(isinstance(z, cls) for z in items):
                 raise TypeError(f"SurfaceConfig.{kind} must hold {cls.__name__} objects, got "
                                 f"{[type(z).__name__ for z in items]}")
@@ -243,7 +260,8 @@ class SurfaceConfig:
 
     def check_on_table(self, table: Rectangle) -> None:
         """ValueError if a zone, patch or hole does not lie entirely on ``table``."""
-        for kind, items in (("zone", self.zones), ("patch", self.patches), ("hole", self.holes)):
+        for kind, items in (("zone", self.zones), ("patch", self.patches), ("hole", self.holes),
+                            ("unseen region", self.unseen)):
             for k, item in enumerate(items):
                 if not table.contains_rectangle(item.region):
                     raise ValueError(f"{kind} {k} {item.region} is not on the table {table}")
@@ -289,6 +307,12 @@ PLANAR_SURFACE = SurfaceConfig(
 #: in; the way round above the zone keeps 25 cm from it.
 PLANAR_HAZARD_HOLE = Rectangle((-0.08, 0.08), (-0.14, -0.07))
 PLANAR_HAZARD_SURFACE = replace(PLANAR_SURFACE, holes=(Hole(PLANAR_HAZARD_HOLE),))
+#: The planar unseen world (``world_config("planar", surface=PLANAR_UNSEEN_SURFACE)``): the
+#: training data leave out the unpredictable zone, so a model there has never seen the one
+#: place where the world differs (its friction redrawn per push), and the crossing pairs'
+#: straight lines run through it.
+PLANAR_UNSEEN_SURFACE = replace(PLANAR_SURFACE, unseen=tuple(
+    UnseenRegion(z.region) for z in PLANAR_SURFACE.zones))
 
 
 # Joint positions (rad) the arms start in (found with push_sim.kinematics, yaw -90 deg): the right

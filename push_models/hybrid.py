@@ -23,7 +23,10 @@ uncertainty::
                        noisy region is seen by every push there, not only by the pushes it was
                        trained on); sigma_epistemic the ensemble's epistemic part: the
                        physics' error where the data are, and the ensemble's disagreement
-                       where they are not
+                       where they are not; with the place field comes the doubt where the
+                       training data have no pushes (push_models.place_field.DataCoverage:
+                       up to the analytic model's own mean squared error), added to both
+                       the total and the epistemic variance
 
 So with no data near a push, r tends to the members' spread round a small correction and the
 mean stays the analytic one; a calibration (push_models.calibration) scales the E-MDN's variance
@@ -55,13 +58,15 @@ from push_models.base import (
 )
 from push_models.emdn import EMDNConfig, EnsembleMDN, _world_mean_t
 from push_models.features import push_contact_t
-from push_models.place_field import PlaceField
+from push_models.place_field import DataCoverage, PlaceField
 from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
 
 #: Key prefix of the residual ensemble's tensors in a model file.
 RESIDUAL = "residual."
 #: Key of the place field's values in a model file.
 PLACE = "place.values"
+#: Key of the data coverage's known part in a model file.
+COVERAGE = "coverage.known"
 
 
 class HybridModel(ForwardModel):
@@ -95,6 +100,8 @@ class HybridModel(ForwardModel):
         self.set_residual_weight(torch.ones(3))
         self.place: Optional[PlaceField] = None
         self._place_grid = None
+        self.coverage: Optional[DataCoverage] = None
+        self._coverage_grid = None
         self.metadata: dict = {}
 
     def set_place_field(self, field: Optional[PlaceField]) -> None:
@@ -105,11 +112,28 @@ class HybridModel(ForwardModel):
         self.place = field
         self._refresh_place()
 
+    def set_coverage(self, coverage: Optional[DataCoverage]) -> None:
+        """Add ``coverage``'s doubt where the training data have no pushes to every
+        prediction's total and epistemic variance (None: none)."""
+        if coverage is not None and not isinstance(coverage, DataCoverage):
+            raise TypeError(f"set_coverage takes a DataCoverage or None, got "
+                            f"{type(coverage).__name__}")
+        self.coverage = coverage
+        self._refresh_place()
+
     def _refresh_place(self) -> None:
-        """The place field's grid times the calibration's scale (it is part of the model's
-        variance), formed once per change rather than per prediction."""
-        self._place_grid = (None if self.place is None
-                            else self.place.scaled(self.residual.calibration))
+        """The place field's and the coverage's grids times the calibration's scale (they are
+        part of the model's variance), formed once per change rather than per prediction."""
+        scale = self.residual.calibration
+        self._place_grid = None if self.place is None else self.place.scaled(scale)
+        self._coverage_grid = None if self.coverage is None else self.coverage.scaled(scale)
+
+    def coverage_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N, 3] the doubt where the data have no pushes at ``states``, calibrated; None
+        without a coverage."""
+        if self.coverage is None:
+            return None
+        return self.coverage.sample(states, self._coverage_grid).t()
 
     def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
         """[N, 3] the place field's box-frame variance at ``states``, calibrated; None without
@@ -135,7 +159,12 @@ class HybridModel(ForwardModel):
             a = self.analytic.fast_delta(actions.float())
             m, v, e = self.residual.predict_delta(states, actions)
             pv = self.place_variance(states)
-            return a, m, (v if pv is None else v + pv), e
+            if pv is not None:
+                v = v + pv
+            cv = self.coverage_variance(states)
+            if cv is not None:
+                v, e = v + cv, e + cv
+            return a, m, v, e
 
     @property
     def config(self):
@@ -167,6 +196,8 @@ class HybridModel(ForwardModel):
             m, var, _ = r._combine_t(st, ac)                                # [3, N]
             if self.place is not None:
                 var = var + self.place.sample(st, self._place_grid)
+            if self.coverage is not None:
+                var = var + self.coverage.sample(st, self._coverage_grid)
             mean = self.analytic.fast_delta(ac).t()
             if self._weighted:
                 mean = torch.addcmul(mean, self._weight_col, m)
@@ -232,6 +263,9 @@ class HybridModel(ForwardModel):
         if self.place is not None:
             config["place"] = self.place.to_dict()
             tensors[PLACE] = self.place.values.clone()
+        if self.coverage is not None:
+            config["coverage"] = self.coverage.to_dict()
+            tensors[COVERAGE] = self.coverage.known.clone()
         return config, tensors
 
     @classmethod
@@ -247,6 +281,11 @@ class HybridModel(ForwardModel):
                 raise ValueError(f"hybrid model file: a place field is described but its "
                                  f"values ({PLACE!r}) are missing")
             model.set_place_field(PlaceField.from_saved(config["place"], tensors[PLACE]))
+        if config.get("coverage") is not None:
+            if COVERAGE not in tensors:
+                raise ValueError(f"hybrid model file: a data coverage is described but its "
+                                 f"grid ({COVERAGE!r}) is missing")
+            model.set_coverage(DataCoverage.from_saved(config["coverage"], tensors[COVERAGE]))
         return model
 
     def describe(self) -> dict:
@@ -254,5 +293,6 @@ class HybridModel(ForwardModel):
         d.update(analytic=self.analytic.describe(), residual=self.residual.describe(),
                  residual_weight=[float(v) for v in self.residual_weight],
                  place=None if self.place is None else self.place.describe(),
+                 coverage=None if self.coverage is None else self.coverage.describe(),
                  metadata=self.metadata)
         return d

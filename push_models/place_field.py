@@ -25,6 +25,22 @@ batch (bench/bench_mppi.py --hybrid times an MPPI step with and without it). It 
 (the world's spread at that place): a model adds it to its total variance, not to the
 epistemic part; a calibration scales it with the rest.
 
+Where the training data have no pushes, the place field is 0 and a learned model's own
+epistemic sigma may still be small: an ensemble interpolates smoothly across a gap in its data
+(an interior region left out of 800 planar pushes raised the E-MDN's epistemic sigma 1.1-1.2x,
+README "Experiment 1"). :class:`DataCoverage` is the hybrid's doubt there, the posterior
+variance of a Gaussian process over the start position with a kernel-count approximation::
+
+    u_d(p) = s_d^2 * k_d / (W(p) + k_d)         W(p) = sum_i w_i(p) over the training rows
+    s_d^2  = the analytic model's mean squared error over the training rows (what the residual
+             corrects: where nothing was seen the correction learned elsewhere may not hold)
+    k_d    = median_i var_id / s_d^2             (the noise-to-signal ratio of that GP)
+
+so ``u`` is about ``s^2 k / W`` among the data (a few per cent of ``s^2``) and ``s^2`` where
+none are near. It is epistemic: a model adds it to both its total and its epistemic variance;
+a calibration scales it with the rest. It is tabulated as the known part ``s^2 W / (W + k)``
+on a grid (cell h / 2) and read as ``s^2 - known(p)``, so that it is ``s^2`` off the grid.
+
 Shapes: n held-out rows, N query rows, 3 dimensions.
 """
 from __future__ import annotations
@@ -44,6 +60,11 @@ BANDWIDTHS = (0.03, 0.04, 0.06, 0.1, 0.15)
 PRIOR_ROWS = 2.0
 #: Fewest held-out rows to fit a field from.
 MIN_ROWS = 30
+#: The data-coverage kernel's bandwidth (m): about the spacing of 600 pushes over the planar
+#: world's workspace (3-4 cm) and half a box, so one push counts near where it started.
+COVERAGE_BANDWIDTH = 0.05
+#: Bounds of the noise-to-signal ratio k_d (rows).
+COVERAGE_K = (0.01, 100.0)
 _VAR_FLOOR = 1e-12
 
 
@@ -201,3 +222,133 @@ def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
     field = PlaceField((lo[0], lo[1]), cell, values.T.reshape(3, ny, nx), best, prior_rows)
     record.update(bandwidth=best, nll_with=scores[best], nodes=[ny, nx])
     return field, record
+
+
+@dataclass
+class DataCoverage:
+    """The doubt where the training data have no pushes (module docstring).
+
+    Attributes:
+        origin: (x, y) of grid node [0, 0] (m, world).
+        cell: grid spacing (m).
+        known: [3, ny, nx] float32 ``s_d^2 W / (W + k_d)`` at the nodes.
+        prior_var: [3] ``s_d^2`` (dx m^2, dy m^2, dtheta rad^2).
+        prior_rows: [3] ``k_d``.
+        bandwidth: the kernel's h (m).
+    """
+
+    origin: tuple
+    cell: float
+    known: torch.Tensor
+    prior_var: torch.Tensor
+    prior_rows: tuple
+    bandwidth: float = COVERAGE_BANDWIDTH
+
+    def __post_init__(self):
+        self.known = torch.as_tensor(self.known, dtype=torch.float32).contiguous()
+        self.prior_var = torch.as_tensor(self.prior_var, dtype=torch.float32).reshape(-1).clone()
+        self.prior_rows = tuple(float(v) for v in self.prior_rows)
+        if self.known.dim() != 3 or self.known.shape[0] != 3 or min(self.known.shape[1:]) < 2:
+            raise ValueError(f"DataCoverage known must be [3, ny >= 2, nx >= 2], got "
+                             f"{tuple(self.known.shape)}")
+        if self.prior_var.numel() != 3 or len(self.prior_rows) != 3:
+            raise ValueError("DataCoverage: prior_var and prior_rows need 3 values each")
+        if not (self.cell > 0 and self.bandwidth > 0
+                and bool(torch.isfinite(self.known).all())
+                and bool(torch.isfinite(self.prior_var).all())
+                and bool((self.prior_var >= 0).all()) and min(self.prior_rows) > 0
+                and bool((self.known >= 0).all())
+                and bool((self.known <= self.prior_var.view(3, 1, 1) * (1 + 1e-5) + 1e-12).all())):
+            raise ValueError("DataCoverage: cell and bandwidth must be > 0, prior_var >= 0, "
+                             "prior_rows > 0 and 0 <= known <= prior_var, all finite")
+        self.origin = (float(self.origin[0]), float(self.origin[1]))
+        self.cell = float(self.cell)
+        self.bandwidth = float(self.bandwidth)
+        self._field = PlaceField(self.origin, self.cell, self.known, self.bandwidth)
+
+    @property
+    def shape(self) -> tuple:
+        """(ny, nx) nodes."""
+        return tuple(self.known.shape[1:])
+
+    def scaled(self, scale) -> tuple:
+        """(grid [1, 3, ny, nx], prior [3, 1]) times ``scale[d]`` per dimension (None: as is),
+        for :meth:`sample`."""
+        prior = self.prior_var.view(3, 1)
+        if scale is None:
+            return self._field.scaled(None), prior
+        s = torch.as_tensor(scale, dtype=torch.float32).view(3, 1)
+        return self._field.scaled(scale), prior * s
+
+    def sample(self, xy: torch.Tensor, scaled: Optional[tuple] = None) -> torch.Tensor:
+        """[3, N] the doubt ``u`` at positions ``xy`` [N, >= 2] (world, m), float32: ``s^2``
+        less the known part read bilinearly (0 off the grid, so ``s^2`` there), never below 0.
+        ``scaled``: :meth:`scaled` (default as is)."""
+        grid, prior = scaled if scaled is not None else self.scaled(None)
+        return (prior - self._field.sample(xy, grid)).clamp_min_(0.0)
+
+    def variance(self, xy: torch.Tensor) -> torch.Tensor:
+        """[N, 3] the doubt at positions ``xy`` (:meth:`sample`, transposed)."""
+        return self.sample(xy).t()
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        """The JSON-ready part (``known`` travels as a tensor)."""
+        return {"origin": list(self.origin), "cell": self.cell, "bandwidth": self.bandwidth,
+                "prior_var": [float(v) for v in self.prior_var],
+                "prior_rows": list(self.prior_rows)}
+
+    @classmethod
+    def from_saved(cls, config: dict, known) -> "DataCoverage":
+        return cls(tuple(config["origin"]), float(config["cell"]), known,
+                   config["prior_var"], tuple(config["prior_rows"]), float(config["bandwidth"]))
+
+    def describe(self) -> dict:
+        return dict(self.to_dict(), nodes=list(self.shape),
+                    prior_sigma=[float(v) ** 0.5 for v in self.prior_var])
+
+
+def fit_coverage(xy, physics_errors, var, bandwidth: float = COVERAGE_BANDWIDTH
+                 ) -> tuple[DataCoverage, dict]:
+    """The doubt where the training data have no pushes (module docstring).
+
+    Args:
+        xy: [n, 2] the training rows' start positions (world, m).
+        physics_errors: [n, 3] the analytic model's box-frame errors on those rows (the angle
+            is wrapped here).
+        var: [n, 3] the model's variance of those rows (k_d's numerator).
+        bandwidth: h (m), > 0.
+    Returns:
+        (coverage, record): the record names s_d, k_d, the bandwidth and the grid.
+    Raises:
+        ValueError: mismatched, empty or non-finite arrays, or a bad bandwidth.
+    """
+    xy = np.asarray(xy, dtype=float)
+    e = np.array(physics_errors, dtype=float)
+    var = np.asarray(var, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] < 2 or len(xy) < 1 or e.shape != (len(xy), 3) or \
+            var.shape != e.shape:
+        raise ValueError(f"fit_coverage expects xy [n >= 1, 2], physics_errors and var [n, 3], "
+                         f"got {xy.shape}, {e.shape}, {var.shape}")
+    xy = xy[:, :2]
+    if not (np.isfinite(xy).all() and np.isfinite(e).all() and np.isfinite(var).all()):
+        raise ValueError("fit_coverage: NaN or inf in the training rows")
+    if not bandwidth > 0:
+        raise ValueError(f"fit_coverage: bandwidth must be > 0, got {bandwidth}")
+    h = float(bandwidth)
+    e[:, 2] = wrap_angle(e[:, 2])
+    prior = np.clip((e * e).mean(0), _VAR_FLOOR, None)                          # s_d^2
+    k = np.clip(np.median(np.clip(var, 0.0, None), 0) / prior, *COVERAGE_K)     # k_d
+    cell = h / 2.0
+    lo, hi = xy.min(0) - 3 * h, xy.max(0) + 3 * h
+    nx, ny = (int(math.ceil((hi[j] - lo[j]) / cell)) + 1 for j in (0, 1))
+    gx, gy = lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny)
+    nodes = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)            # row-major over (y, x)
+    w = np.zeros(len(nodes))
+    for i in range(0, len(xy), 2000):                                   # [nodes, 2000] at most
+        w += _kernel(nodes, xy[i:i + 2000], h).sum(1)
+    known = prior[None, :] * w[:, None] / (w[:, None] + k[None, :])     # [ny * nx, 3]
+    cov = DataCoverage((lo[0], lo[1]), cell, known.T.reshape(3, ny, nx), prior, tuple(k), h)
+    record = {"rows": int(len(xy)), "bandwidth": h, "prior_sigma": np.sqrt(prior).tolist(),
+              "prior_rows": k.tolist(), "nodes": [ny, nx]}
+    return cov, record

@@ -179,8 +179,9 @@ def train_main(argv=None) -> int:
     p.add_argument("--box-size", nargs=2, type=float, metavar=("SX", "SY"),
                    help="the pushed box's size (m) instead of the bags' /box/info")
     p.add_argument("--place-field", action="store_true",
-                   help="hybrid: add a variance over the table fitted on out-of-fold errors "
-                   "(push_models.place_field; cross-validation folds cost 5 more trainings)")
+                   help="hybrid: add a variance over the table fitted on out-of-fold errors, and "
+                   "the doubt where the data have no pushes (push_models.place_field; "
+                   "cross-validation folds cost 5 more trainings)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -247,6 +248,11 @@ def train_main(argv=None) -> int:
                       f"largest extra sigma {1e3 * max(top[0], top[1]) ** 0.5:.1f} mm, "
                       f"{top[2] ** 0.5:.3f} rad; held-out NLL {place['nll_without']:.3f} -> "
                       f"{place['nll_with']:.3f}")
+        cov = None if place is None else place.get("coverage")
+        if cov is not None:
+            sig = cov["prior_sigma"]
+            print(f"doubt where the data have no pushes (bandwidth {cov['bandwidth']} m): "
+                  f"up to {1e3 * max(sig[0], sig[1]):.1f} mm, {sig[2]:.3f} rad")
         if history.get("trained_on") == "training + validation":
             print(f"trained on the training and validation parts ({history['n_transitions']} "
                   "transitions: too few validation pushes to hold out for calibration)")

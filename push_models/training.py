@@ -85,7 +85,9 @@ class TrainingConfig:
         place_field: (hybrid) fit a variance over the table from out-of-fold errors
             (push_models.place_field), so that a region where the world is noisier shows in
             every push's sigma-hat there; costs ``cv_folds`` more trainings when the
-            calibration does not already cross-validate.
+            calibration does not already cross-validate. With it comes the doubt where the
+            training data have no pushes (push_models.place_field.DataCoverage), added to the
+            total and the epistemic variance.
     """
 
     epochs: Optional[int] = None
@@ -221,7 +223,8 @@ class HeldOut:
                        self.base, self.residual, self.states)
 
     def with_place(self, field) -> "HeldOut":
-        """The predictions with a place field's variance (raw) added to theirs."""
+        """The predictions with a place field's (or a data coverage's) variance (raw) added to
+        theirs."""
         add = field.variance(torch.as_tensor(self.states[:, :2])).double().numpy()
         return dataclasses.replace(self, var=self.var + add)
 
@@ -313,9 +316,12 @@ def train_model(kind: str, data, config: Optional[TrainingConfig] = None, valida
     place = None
     if kind == "hybrid" and cfg.place_field:
         place = _fit_place(model, train, cfg, held if use_cv else None)
+        place["coverage"] = _fit_coverage(model, train)
         history["place_field"] = place
-        if model.place is not None and held is not None and len(held.target):
-            held = held.with_place(model.place)
+        if held is not None and len(held.target):
+            for part in (model.place, model.coverage):
+                if part is not None:
+                    held = held.with_place(part)
     if learned and cfg.calibrate:
         if held is not None and len(held.target) >= MIN_ROWS:
             record = calibrate_on_errors(model, held.errors(), cfg.calibration_method, how)
@@ -351,6 +357,22 @@ def _fit_place(model, train, cfg: TrainingConfig, held: Optional[HeldOut]) -> di
     field, record = fit_place_field(held.states[:, :2], err, held.var)
     model.set_place_field(field)
     record["how"] = f"{cfg.cv_folds}-fold out-of-fold errors over {len(train)} transitions"
+    return record
+
+
+def _fit_coverage(model, train) -> dict:
+    """Fit and set the hybrid ``model``'s doubt where the training data have no pushes
+    (push_models.place_field.DataCoverage) from the analytic model's errors on ``train`` and
+    the model's variance there (the place field's included). Returns its record."""
+    from push_models.place_field import fit_coverage
+    s = torch.as_tensor(train.states, dtype=torch.float32)
+    a = torch.as_tensor(train.actions, dtype=torch.float32)
+    model.set_coverage(None)
+    with torch.no_grad():
+        base, _, var, _ = model.parts(s, a)
+    err = train.targets() - base.double().numpy()
+    coverage, record = fit_coverage(train.states[:, :2], err, var.double().numpy())
+    model.set_coverage(coverage)
     return record
 
 

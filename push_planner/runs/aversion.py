@@ -117,6 +117,12 @@ def crossing_pairs(n: int, seed: int = 0, world: str = WORLD, margin: float = 0.
 
 def pads_in_zone(poses, world: str = WORLD) -> np.ndarray:
     """[K] whether any foot pad of the box at each pose [K, 3] lies in a zone."""
+    return pads_in(poses, zone_rectangles(world), world)
+
+
+def pads_in(poses, rectangles: Sequence, world: str = WORLD) -> np.ndarray:
+    """[K] whether any foot pad of ``world``'s box at each pose [K, 3] lies in one of
+    ``rectangles`` (x0, x1, y0, y1)."""
     cfg = world_config(world)
     a, b = cfg.box_size[0] / 2.0, cfg.box_size[1] / 2.0
     nx, ny = PAD_GRID
@@ -128,9 +134,42 @@ def pads_in_zone(poses, world: str = WORLD) -> np.ndarray:
     wx = p[:, None, 0] + c[:, None] * local[None, :, 0] - s[:, None] * local[None, :, 1]
     wy = p[:, None, 1] + s[:, None] * local[None, :, 0] + c[:, None] * local[None, :, 1]
     inside = np.zeros(p.shape[0], bool)
-    for x0, x1, y0, y1 in zone_rectangles(world):
+    for x0, x1, y0, y1 in rectangles:
         inside |= np.any((wx >= x0) & (wx <= x1) & (wy >= y0) & (wy <= y1), axis=1)
     return inside
+
+
+def unseen_rectangles(world_cfg) -> list:
+    """The unseen regions of a WorldConfig (push_common.world_config.UnseenRegion) as
+    (x0, x1, y0, y1) in m."""
+    return [(*u.region.x, *u.region.y) for u in world_cfg.surface.unseen]
+
+
+def leave_out_unseen(data, world_cfg, world: str = WORLD):
+    """(the transitions of ``data`` (push_models.dataset.Transitions) whose box has no foot pad
+    in an unseen region of ``world_cfg`` before or after its push, the number set aside): the
+    training data of a world with UnseenRegion. ``data`` itself when it has none."""
+    rects = unseen_rectangles(world_cfg)
+    if not rects or not len(data):
+        return data, 0
+    out = pads_in(data.states, rects, world) | pads_in(data.next_states, rects, world)
+    return data.select(np.flatnonzero(~out)), int(out.sum())
+
+
+def unseen_measures(run: dict, rects: Sequence, world: str = WORLD) -> dict:
+    """A run's pushes into the unseen regions ``rects`` (its box had a foot pad in one before
+    or after the push) and how many of their outcomes fell outside the model's 2-sigma
+    prediction (the run's ``mahalanobis``, one per executed push)."""
+    p = np.atleast_2d(np.asarray(run["poses"], float))
+    k = p.shape[0] - 1
+    if k < 1:
+        return {"pushes_in_unseen": 0, "outside_2sigma_in_unseen": 0}
+    inside = pads_in(p, rects, world)
+    push_in = inside[:-1] | inside[1:]
+    dist = np.asarray(run.get("mahalanobis", []), float)
+    outside = (int(np.sum(dist[push_in[:len(dist)]] > OUTSIDE_RADIUS))
+               if len(dist) == k else None)
+    return {"pushes_in_unseen": int(push_in.sum()), "outside_2sigma_in_unseen": outside}
 
 
 #: A push counts as near a hazard when the box centre lay this close to a hole (m) before or
@@ -292,7 +331,22 @@ def summarise(runs: Sequence[dict]) -> dict:
         "pushes_near_hazard_per_run": (sum(r["pushes_near_hazard"] for r in runs) / n
                                        if n and all("pushes_near_hazard" in r for r in runs)
                                        else None),
+        **_unseen_summary(runs),
     }
+
+
+def _unseen_summary(runs: Sequence[dict]) -> dict:
+    """The pushes into the unseen region per run and the share of their outcomes outside 2
+    sigma, when the runs carry :func:`unseen_measures`."""
+    if not runs or not all("pushes_in_unseen" in r for r in runs):
+        return {}
+    n_in = sum(r["pushes_in_unseen"] for r in runs)
+    known = [r for r in runs if r.get("outside_2sigma_in_unseen") is not None]
+    out = sum(r["outside_2sigma_in_unseen"] for r in known)
+    n_known = sum(r["pushes_in_unseen"] for r in known)
+    return {"pushes_in_unseen": n_in, "pushes_in_unseen_per_run": n_in / len(runs),
+            "outside_2sigma_in_unseen": out, "predicted_in_unseen": n_known,
+            "outside_2sigma_in_unseen_rate": out / n_known if n_known else None}
 
 
 def _ci(ci, scale: float = 1.0, fmt: str = "{:.1f}") -> str:
@@ -304,11 +358,15 @@ def _ci(ci, scale: float = 1.0, fmt: str = "{:.1f}") -> str:
 def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
     """The study's table: one row per planner (``summaries``: key -> :func:`summarise`)."""
     hazard = any(s.get("pushes_near_hazard_per_run") is not None for s in summaries.values())
+    unseen = all("pushes_in_unseen_per_run" in s for s in summaries.values()) and summaries
     md = ["# What uncertainty aversion buys", "", setup, "",
           "| planner | success (95 % CI) | boxes lost | within 2 cm, any yaw | pushes to success | "
           "final error, mean (mm) | final error, 90th pct. (mm) | outcomes outside 2 sigma | "
-          "pushes in the zone per run |" + (" pushes near the hole per run |" if hazard else ""),
-          "|---|---|---|---|---|---|---|---|---|" + ("---|" if hazard else "")]
+          "pushes in the zone per run |" + (" pushes near the hole per run |" if hazard else "")
+          + (" pushes into the unseen region per run (outside 2 sigma there) |" if unseen
+             else ""),
+          "|---|---|---|---|---|---|---|---|---|" + ("---|" if hazard else "")
+          + ("---|" if unseen else "")]
     for key, s in summaries.items():
         pts = ("-" if s["pushes_to_success_mean"] is None else
                f"{s['pushes_to_success_mean']:.1f}{_ci(s['pushes_to_success_ci'])}")
@@ -322,7 +380,12 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
                   f"{_ci(s['final_error_ci'], 1e3)} | {1e3 * s['final_error_p90']:.1f}"
                   f"{_ci(s['final_error_p90_ci'], 1e3)} | {out} | "
                   f"{s['pushes_in_zone_per_run']:.1f} ({100 * s['zone_fraction']:.0f} % of "
-                  "pushes) |" + (f" {s['pushes_near_hazard_per_run']:.1f} |" if hazard else ""))
+                  "pushes) |" + (f" {s['pushes_near_hazard_per_run']:.1f} |" if hazard else "")
+                  + (f" {s['pushes_in_unseen_per_run']:.1f} ("
+                     + ("-" if s["outside_2sigma_in_unseen_rate"] is None else
+                        f"{100 * s['outside_2sigma_in_unseen_rate']:.0f} %, "
+                        f"{s['outside_2sigma_in_unseen']}/{s['predicted_in_unseen']}")
+                     + ") |" if unseen else ""))
     md += ["", f"Success: within {POSITION_TOLERANCE * 100:.0f} cm and {ANGLE_TOLERANCE} rad of "
            "the goal at some pose inside the push budget (95 % Wilson interval). Boxes lost: runs "
            "in which a push sent the box off the table (the run ends there). Final error: "
@@ -333,5 +396,7 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
            "calibrated Gaussian prediction). In the zone: pushes whose box had a foot pad in the "
            "zone before or after the push."
            + (f" Near the hole: pushes whose box centre lay within {HAZARD_RADIUS * 100:.0f} cm "
-              "of a hole before or after the push." if hazard else "")]
+              "of a hole before or after the push." if hazard else "")
+           + (" Into the unseen region: pushes whose box had a foot pad in a region the "
+              "training data leave out, before or after the push." if unseen else "")]
     return "\n".join(md) + "\n"

@@ -119,6 +119,31 @@ def zone_ratio(heat) -> dict:
     return {"inside": mi, "clear": mo, "ratio": mi / mo}
 
 
+def unseen_ratios(model, args, heat, rects) -> dict:
+    """Experiment 1's measure over the unseen regions ``rects``: the mean epistemic and total
+    sigma-hat of the heat map (general pushes) inside them against the cells whose box cannot
+    touch them (0.08 m or more away)."""
+    epi = planar_runs.heatmap(model, args.resolution, args.actions, args.seed,
+                              component="epistemic", through_centre=False)
+    out = {"rectangles": [list(map(float, r)) for r in rects]}
+    for name, (grid, xs, ys) in (("epistemic", epi), ("total", heat)):
+        X, Y = np.meshgrid(xs, ys)
+        inside = np.zeros(X.shape, bool)
+        for x0, x1, y0, y1 in rects:
+            inside |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+        clear = _clear_of(xs, ys, rects, 0.08)
+        mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
+        out[name] = {"inside": mi, "clear": mo, "ratio": mi / mo}
+    return out
+
+
+def _unseen_line(rec) -> str:
+    e, t = rec["epistemic"], rec["total"]
+    return (f"the heat map's epistemic sigma-hat {e['inside'] * 1e3:.1f} mm inside it against "
+            f"{e['clear'] * 1e3:.1f} mm where the box cannot touch it ({e['ratio']:.2f}x; total "
+            f"{t['inside'] * 1e3:.1f} against {t['clear'] * 1e3:.1f} mm, {t['ratio']:.2f}x).")
+
+
 def _zone_line(heat) -> str:
     z = zone_ratio(heat)
     return (f"The model's heat map: mean sigma-hat {z['inside'] * 1e3:.1f} mm inside the zone "
@@ -276,9 +301,11 @@ def _exp3_model(args, folder: Path):
     return path, model, heatmap(model, args)
 
 
-def _study_model(args, folder: Path):
+def _study_model(args, folder: Path, world_cfg=None):
     """The study's model: the hybrid (analytic + E-MDN M = 10, 3 x 20, K = 1) on the planar
-    world's general pushes (collected once, then reused), and its heat map of general pushes."""
+    world's general pushes (collected once, then reused; those touching an unseen region of
+    ``world_cfg`` set aside, and counted in ``args.unseen_left_out``), and its heat map of
+    general pushes."""
     from push_models.dataset import read_transitions
     from push_models.io import load_model
     data_dir = planar_runs.collect(Path(args.data) / "planar_even_general", args.pushes,
@@ -287,7 +314,15 @@ def _study_model(args, folder: Path):
     data, _ = read_transitions([data_dir])
     provenance.current().add_data([data_dir])
     place = getattr(args, "place_field", False)
-    path = folder / "models" / ("hybrid_all_3x20_place.pt" if place else "hybrid_all_3x20.pt")
+    left_out = 0
+    if world_cfg is not None and aversion.unseen_rectangles(world_cfg):
+        total = len(data)
+        data, left_out = aversion.leave_out_unseen(data, world_cfg)
+        say(f"study: {left_out} of {total} pushes touch the unseen region "
+            f"{aversion.unseen_rectangles(world_cfg)}: set aside, {len(data)} trained on")
+    args.unseen_left_out = left_out
+    name = "hybrid_all_3x20" + ("_place" if place else "") + ("_unseen" if left_out else "")
+    path = folder / "models" / f"{name}.pt"
     if not path.exists():
         say(f"study: training the hybrid (analytic + E-MDN M = 10, 3 x 20"
             f"{', place field' if place else ''}) on {len(data)} general pushes")
@@ -432,11 +467,14 @@ def _paths_md(title, runs, baselines: dict, out: dict) -> str:
 # --- What aversion buys ---------------------------------------------------------------------
 def study_world(name: str):
     """(WorldConfig, sim_node parameters, mppi_node hazards) of the study's world: "planar",
-    or "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner). ValueError
-    when its holes do not suit the pairs (aversion.hazard_refusal)."""
-    from push_common.world_config import PLANAR_HAZARD_SURFACE, world_config
-    cfg = (world_config(WORLD, surface=PLANAR_HAZARD_SURFACE) if name == "hazard"
-           else world_config(WORLD))
+    "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner) or "unseen"
+    (the planar world whose training data leave out the zone: PLANAR_UNSEEN_SURFACE).
+    ValueError when its holes do not suit the pairs (aversion.hazard_refusal)."""
+    from push_common.world_config import PLANAR_HAZARD_SURFACE, PLANAR_UNSEEN_SURFACE, world_config
+    surfaces = {"hazard": PLANAR_HAZARD_SURFACE, "unseen": PLANAR_UNSEEN_SURFACE}
+    if name not in ("planar", *surfaces):
+        raise ValueError(f"unknown study world {name!r}: planar, hazard or unseen")
+    cfg = world_config(WORLD, **({"surface": surfaces[name]} if name in surfaces else {}))
     why = aversion.hazard_refusal(cfg)
     if why:
         raise ValueError(f"the {name} world does not suit the study's pairs: {why}")
@@ -478,7 +516,8 @@ def study(args, shared=None) -> dict:
     folder = Path(args.out) / "study"
     folder.mkdir(parents=True, exist_ok=True)
     cfg, sim_params, hazards = study_world(args.study_world)  # refused before any work
-    model_path, model, heat = shared or _study_model(args, folder)
+    model_path, model, heat = shared or _study_model(args, folder, cfg)
+    unseen = aversion.unseen_rectangles(cfg)
     planners = [p for p in aversion.PLANNERS if p.key in args.planners]
     pairs = {s: [[list(map(float, a)), list(map(float, b))]
                  for a, b in aversion.crossing_pairs(args.pairs, s)] for s in args.seeds}
@@ -504,12 +543,18 @@ def study(args, shared=None) -> dict:
                              for r in recs]
     order = [p.key for p in aversion.PLANNERS if p.key in runs]
     runs, labels = {k: runs[k] for k in order}, {k: labels[k] for k in order}
+    for v in runs.values():
+        for r in v:
+            if unseen:
+                r.update(aversion.unseen_measures(r, unseen))
     summaries = {k: aversion.summarise(v) for k, v in runs.items()}
     for k, v in runs.items():
         summaries[k]["mean_uncertainty_along_path"] = float(np.mean(
             [r["mean_uncertainty"] for r in v]))
     n_runs = len(args.seeds) * args.pairs
-    setup = (f"Planar world{' with a hole in the zone (hazard world)' if hazards else ''}; "
+    world = {"hazard": " with a hole in the zone (hazard world)",
+             "unseen": " whose training data leave out the zone (unseen world)"}
+    setup = (f"Planar world{world.get(args.study_world, '')}; "
              f"{args.pairs} start/goal pairs per seed, seeds {', '.join(map(str, args.seeds))} "
              f"({n_runs} episodes per planner; push_planner.runs.aversion.crossing_pairs) whose "
              f"straight line crosses the unpredictable zone {ZONES[0]}; push budget "
@@ -519,6 +564,12 @@ def study(args, shared=None) -> dict:
              + " Parameter files "
              + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS if p.key in runs)
              + ".")
+    unseen_rec = None
+    if unseen:
+        unseen_rec = unseen_ratios(model, args, heat, unseen)
+        unseen_rec["left_out"] = int(getattr(args, "unseen_left_out", 0))
+        setup += (f" The training data leave out the unseen region {unseen} "
+                  f"({unseen_rec['left_out']} pushes set aside); " + _unseen_line(unseen_rec))
     md = aversion.study_markdown(summaries, labels, setup)
     md += "\n| planner | mean sigma-hat along the path (mm) |\n|---|---|\n" + "".join(
         f"| {labels[k]} | {1e3 * s['mean_uncertainty_along_path']:.2f} |\n"
@@ -528,7 +579,8 @@ def study(args, shared=None) -> dict:
            "study_world": args.study_world, "holes": hazards,
            "pairs": {str(s): v for s, v in pairs.items()},
            "budget": args.study_budget, "model": provenance.relative(model_path),
-           "zone_ratio": zone_ratio(heat), "workers": args.workers, "ray": bool(args.ray),
+           "zone_ratio": zone_ratio(heat), "unseen": unseen_rec,
+           "workers": args.workers, "ray": bool(args.ray),
            "summaries": summaries, "runs": runs}
     write_results(folder, "study", out, md)
     return out
@@ -554,9 +606,10 @@ def main(argv=None) -> int:
     p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs per seed")
     p.add_argument("--planners", nargs="+", default=list(aversion.STUDY_PLANNERS),
                    choices=[q.key for q in aversion.PLANNERS], help="the study's planners")
-    p.add_argument("--study-world", default="planar", choices=("planar", "hazard"),
-                   help="the study's world: the planar world, or the same with a hole in the "
-                        "zone (push_common.world_config.PLANAR_HAZARD_HOLE)")
+    p.add_argument("--study-world", default="planar", choices=("planar", "hazard", "unseen"),
+                   help="the study's world: the planar world, the same with a hole in the "
+                        "zone (push_common.world_config.PLANAR_HAZARD_HOLE), or the same whose "
+                        "training data leave out the zone (PLANAR_UNSEEN_SURFACE)")
     p.add_argument("--ray", metavar="ADDRESS",
                    help="run the study's episodes on the Ray cluster at ADDRESS (HOST:PORT of "
                         "its head; 'local' starts one here) instead of --workers graphs here")

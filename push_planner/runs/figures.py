@@ -29,7 +29,9 @@ _SURFACE_STYLE = {"zone": dict(fc=(1.0, 0.55, 0.1, 0.18), ec="darkorange", hatch
                   "patch": dict(fc=(0.3, 0.3, 0.3, 0.12), ec="dimgrey", hatch="..",
                                 label="friction patch"),
                   "hole": dict(fc=(0.0, 0.0, 0.0, 0.85), ec="black", hatch=None,
-                               label="hole (box lost)")}
+                               label="hole (box lost)"),
+                  "unseen": dict(fc=(0.0, 0.0, 0.0, 0.0), ec="navy", hatch=None, ls="--",
+                                 label="no training data")}
 
 
 def _png_provenance() -> dict:
@@ -38,13 +40,14 @@ def _png_provenance() -> dict:
 
 
 def surface_regions(world="baxter") -> list:
-    """[("zone" | "patch" | "hole", (x_min, x_max, y_min, y_max))] of a world's table: ``world``
-    a name (push_common.world_config) or a WorldConfig."""
+    """[("zone" | "patch" | "hole" | "unseen", (x_min, x_max, y_min, y_max))] of a world's
+    table: ``world`` a name (push_common.world_config) or a WorldConfig."""
     from push_common.world_config import world_config
     cfg = (world_config(world) if isinstance(world, str) else world).surface
     return ([("zone", (*z.region.x, *z.region.y)) for z in cfg.zones]
             + [("patch", (*p.region.x, *p.region.y)) for p in cfg.patches]
-            + [("hole", (*h.region.x, *h.region.y)) for h in cfg.holes])
+            + [("hole", (*h.region.x, *h.region.y)) for h in cfg.holes]
+            + [("unseen", (*u.region.x, *u.region.y)) for u in cfg.unseen])
 
 
 def draw_surface(ax, surface: Optional[Sequence] = None) -> None:

@@ -105,3 +105,52 @@ def test_hazard_measures_and_refusal():
         (start[0] - 0.02, start[0] + 0.02), (start[1] + 0.09, start[1] + 0.12))),))
     why = aversion.hazard_refusal(world_config("planar", surface=at_start))
     assert why is not None and "start or goal" in why
+
+
+def test_unseen_region_leaves_its_pushes_out_and_is_measured():
+    """The planar unseen world: leave_out_unseen sets aside every transition whose box has a
+    foot pad in the region before or after its push, and counts them; unseen_measures counts a
+    run's pushes into it and their outcomes outside 2 sigma; the summary and table carry both;
+    a region off the table is refused."""
+    from dataclasses import replace
+
+    from push_common.world_config import (
+        PLANAR_UNSEEN_SURFACE,
+        Rectangle,
+        UnseenRegion,
+        world_config,
+    )
+    from push_models.dataset import Transitions
+    cfg = world_config("planar", surface=PLANAR_UNSEEN_SURFACE)
+    rects = aversion.unseen_rectangles(cfg)
+    assert rects == [ZONE]
+    x_in, x_edge, x_far = ZONE[0] + 0.05, ZONE[0] - 0.06, ZONE[0] - 0.2
+    states = np.array([[x_far, 0.0, 0.0], [x_far, 0.0, 0.0], [x_edge, 0.0, 0.0],
+                       [x_in, 0.0, 0.0], [x_edge, 0.0, math.pi / 2]])
+    nxt = np.array([[x_far + 0.01, 0.0, 0.0], [x_in, 0.0, 0.0], [x_far, 0.0, 0.0],
+                    [x_in + 0.02, 0.0, 0.0], [x_edge - 0.01, 0.0, math.pi / 2]])
+    n = len(states)
+    data = Transitions(states, np.tile([0.5, 0.0, 0.05], (n, 1)), nxt, np.full(n, "b"),
+                       np.arange(n), np.arange(n, dtype=np.uint64))
+    kept, left_out = aversion.leave_out_unseen(data, cfg)
+    # rows 1 (ends inside), 2 (its pads reach in at yaw 0) and 3 (inside) go; 0 and 4 stay
+    assert left_out == 3 and kept.states.tolist() == states[[0, 4]].tolist()
+    same, none = aversion.leave_out_unseen(data, world_config("planar"))
+    assert same is data and none == 0
+    # pushes 1-3 start or end with a pad inside; the 4th (0.3 m above it, 4 sigma off) not
+    run = {"poses": [[x_far, 0.0, 0.0], [x_edge, 0.0, 0.0], [x_in, 0.0, 0.0],
+                     [x_in, 0.3, 0.0], [x_far, 0.3, 0.0]], "mahalanobis": [0.5, 3.0, 1.0, 4.0]}
+    m = aversion.unseen_measures(run, rects)
+    assert m == {"pushes_in_unseen": 3, "outside_2sigma_in_unseen": 1}
+    assert aversion.unseen_measures({"poses": [[x_in, 0.0, 0.0]]}, rects)["pushes_in_unseen"] == 0
+    runs = [dict(r, success=True, success_position=True, pushes_to_success=3, pushes=4,
+                 final_error=0.01, pushes_in_zone=3, **m) for r in (run, run)]
+    s = aversion.summarise(runs)
+    assert s["pushes_in_unseen_per_run"] == 3 and s["outside_2sigma_in_unseen_rate"] == 1 / 3
+    md = aversion.study_markdown({"x": s}, {"x": "planner x"}, "setup")
+    assert "pushes into the unseen region per run" in md and "| 3.0 (33 %, 2/6) |" in md
+    assert "pushes_in_unseen" not in aversion.summarise([{k: v for k, v in r.items()
+                                                          if "unseen" not in k} for r in runs])
+    off = replace(PLANAR_UNSEEN_SURFACE, unseen=(UnseenRegion(Rectangle((0.5, 0.7), (0, 0.1))),))
+    with pytest.raises(ValueError, match="unseen region 0 .* is not on the table"):
+        world_config("planar", surface=off)

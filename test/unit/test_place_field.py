@@ -1,7 +1,9 @@
 """push_models.place_field (a variance over the table from held-out errors) and the hybrid that
 carries it: a noisy disc is found, a flat world gets no field, the grid reads back its nodes,
 the field travels in the model file, the lean MPPI path and the calibration include it, and
-train_model fits it from out-of-fold errors (seeded, seconds)."""
+train_model fits it from out-of-fold errors; the data coverage's doubt is the physics' error
+where no push started and a few per cent of it among the data, epistemic, carried and scaled
+the same way (seeded, seconds)."""
 import math
 
 import numpy as np
@@ -12,7 +14,13 @@ from push_common.geometry import apply_delta_box
 from push_models.dataset import Transitions
 from push_models.hybrid import HybridModel
 from push_models.io import load_model, save_model
-from push_models.place_field import MIN_ROWS, PlaceField, fit_place_field
+from push_models.place_field import (
+    MIN_ROWS,
+    DataCoverage,
+    PlaceField,
+    fit_coverage,
+    fit_place_field,
+)
 from push_models.quasistatic import QuasiStaticConfig, QuasiStaticPushModel
 from push_models.training import TrainingConfig, train_model
 
@@ -189,3 +197,108 @@ def test_train_model_fits_the_field_from_out_of_fold_errors_and_records_how():
     plain, _ = train_model("hybrid", data, TrainingConfig(epochs=2, members=2, hidden=(8,),
                                                           physics_steps=2, calibrate=False))
     assert plain.place is None and "place_field" not in plain.metadata
+
+
+def _rows_round_a_hole(n=800, seed=2):
+    """Start positions on a 0.8 x 0.8 m table less the disc of radius 0.2 m round the
+    origin, the analytic model's errors (3 mm, 3 mm, 0.03 rad) and the model's variance."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-0.4, 0.4, (3 * n, 2))
+    xy = xy[np.hypot(*xy.T) > 0.2][:n]
+    err = rng.normal(0.0, [0.003, 0.003, 0.03], (len(xy), 3))
+    var = np.tile(np.array([0.0015, 0.0015, 0.015]) ** 2, (len(xy), 1))
+    return xy, err, var
+
+
+def test_coverage_doubt_is_the_physics_error_where_no_push_started_and_small_among_them():
+    xy, err, var = _rows_round_a_hole()
+    cov, rec = fit_coverage(xy, err, var)
+    s2 = (err ** 2).mean(0)
+    assert np.allclose(rec["prior_sigma"], np.sqrt(s2))
+    assert np.allclose(rec["prior_rows"], np.median(var, 0) / s2)         # k = noise / signal
+    probe = torch.tensor([[5.0, 5.0], [float("nan"), 0.0], [0.0, 0.0], [0.3, 0.3],
+                          [-0.3, 0.05]])
+    u = cov.variance(probe).double().numpy()
+    # far off the grid and at NaN: the whole prior; the hole's centre (20 cm = 4 h from any
+    # start): nearly all of it
+    assert np.allclose(u[:2], s2[None, :], rtol=1e-3)
+    assert (u[2] > 0.9 * s2).all(), u[2] / s2
+    # among the data: W ~ 1700 rows/m^2 * 2 pi h^2 ~ 27, k ~ 0.25, so ~1 % of the prior
+    assert (u[3:] < 0.05 * s2[None, :]).all() and (u[3:] > 0).all(), u / s2
+    # a point at the hole's rim lies between
+    rim = cov.variance(torch.tensor([[0.2, 0.0]])).double().numpy()[0]
+    assert (rim > u[3:].max(0)).all() and (rim < 0.8 * s2).all(), rim / s2
+    with pytest.raises(ValueError, match="NaN or inf"):
+        fit_coverage(np.full((3, 2), np.nan), np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="expects"):
+        fit_coverage(xy, err[:, :2], var)
+    with pytest.raises(ValueError, match="bandwidth"):
+        fit_coverage(xy, err, var, bandwidth=0.0)
+    with pytest.raises(ValueError, match="known"):
+        DataCoverage((0, 0), 0.1, torch.ones(3, 4, 4) * 2.0, [1.0, 1.0, 1.0], (1, 1, 1))
+
+
+def test_the_hybrid_adds_the_coverage_doubt_to_its_total_and_epistemic_variance(
+        hybrid, tmp_path):
+    model, _ = hybrid
+    xy, err, var = _rows_round_a_hole()
+    cov, _ = fit_coverage(xy, err * 1e4, var)     # 30 m of doubt: above an untrained net's 1 m
+    rng = np.random.default_rng(4)
+    n = 30
+    centre = np.column_stack([np.zeros(n), np.zeros(n), rng.uniform(-3, 3, n)])
+    among = np.column_stack([np.full(n, 0.3), np.full(n, -0.3), rng.uniform(-3, 3, n)])
+    a = torch.tensor(np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1, 1, n),
+                                      rng.uniform(0.02, 0.06, n)]), dtype=torch.float32)
+    model.set_place_field(None)
+    try:
+        for states in (centre, among):
+            s = torch.tensor(states, dtype=torch.float32)
+            model.set_coverage(None)
+            m0, v0, e0 = (t.clone() for t in model.predict_delta(s, a))
+            model.set_coverage(cov)
+            m1, v1, e1 = model.predict_delta(s, a)
+            add = cov.variance(s)
+            assert torch.allclose(m1, m0)
+            assert torch.allclose(v1 - v0, add, rtol=1e-3, atol=1e-4)
+            assert torch.allclose(e1 - e0, add, rtol=1e-3, atol=1e-4)
+            _, unc = model.predict_mean_uncertainty(s, a)       # MPPI's lean path agrees
+            assert torch.allclose(unc, model.predict(s, a).uncertainty, rtol=1e-4)
+        s = torch.tensor(centre, dtype=torch.float32)
+        far, near = (model.predict(torch.tensor(x, dtype=torch.float32), a).sigma_epistemic
+                     for x in (centre, among))
+        assert float(far.median()) > 3 * float(near.median())
+        model.set_calibration([4.0, 4.0, 4.0])                  # scaled with the rest
+        try:
+            _, v4, e4 = model.predict_delta(s, a)
+        finally:
+            model.set_calibration(None)
+        _, v1, e1 = model.predict_delta(s, a)
+        assert torch.allclose(e4, 4 * e1, rtol=1e-4) and torch.allclose(v4, 4 * v1, rtol=1e-4)
+        path = tmp_path / "hybrid_cov.pt"
+        save_model(model, path)
+        back = load_model(path)
+        assert back.coverage is not None and back.coverage.prior_rows == cov.prior_rows
+        assert torch.allclose(back.predict(s, a).sigma_epistemic,
+                              model.predict(s, a).sigma_epistemic, rtol=1e-5)
+        assert back.describe()["coverage"]["nodes"] == list(cov.shape)
+        with pytest.raises(TypeError, match="DataCoverage"):
+            model.set_coverage("not a coverage")
+    finally:
+        model.set_coverage(None)
+
+
+def test_train_model_fits_the_coverage_with_the_place_field():
+    data = _noisy_quarter()
+    cfg = TrainingConfig(epochs=20, members=2, hidden=(8,), cv_folds=3, physics_steps=20,
+                         place_field=True, calibrate=False)
+    model, history = train_model("hybrid", data, cfg)
+    rec = history["place_field"]["coverage"]
+    assert model.coverage is not None and rec["rows"] == len(data)
+    with torch.no_grad():
+        base = model.analytic.delta(torch.as_tensor(data.actions)).numpy()
+    err = data.targets() - base        # (the fit reads the analytic model's table: within 1 %)
+    assert np.allclose(rec["prior_sigma"][:2], np.sqrt((err[:, :2] ** 2).mean(0)), rtol=0.02)
+    # no push started beyond x = 0.2 m: the doubt there is the prior's, among them little
+    u = model.coverage.variance(torch.tensor([[0.6, 0.0], [0.0, 0.0]])).double().numpy()
+    assert np.allclose(u[0], np.square(rec["prior_sigma"]), rtol=1e-4)
+    assert (u[1] < 0.2 * u[0]).all(), u

@@ -26,8 +26,8 @@ CONFIGS = (WorldConfig, SurfaceConfig, NoiseConfig, PusherSpec, PushPlanConfig, 
            UnpredictableZone, FrictionPatch, CollectionConfig, KinematicsConfig, GantryConfig,
            Workspace)
 # The fields that are parts (configs or values of their own), not settings.
-PARTS = {"box_workspace", "pusher", "noise", "surface", "zones", "patches", "holes", "region",
-         "avoid"}
+PARTS = {"box_workspace", "pusher", "noise", "surface", "zones", "patches", "holes", "unseen",
+         "region", "avoid"}
 
 
 @pytest.mark.parametrize("cls", CONFIGS, ids=lambda c: c.__name__)
