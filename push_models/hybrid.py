@@ -102,6 +102,7 @@ class HybridModel(ForwardModel):
         self._place_grid = None
         self.coverage: Optional[DataCoverage] = None
         self._coverage_grid = None
+        self._stacked = None
         self.metadata: dict = {}
 
     def set_place_field(self, field: Optional[PlaceField]) -> None:
@@ -127,6 +128,23 @@ class HybridModel(ForwardModel):
         scale = self.residual.calibration
         self._place_grid = None if self.place is None else self.place.scaled(scale)
         self._coverage_grid = None if self.coverage is None else self.coverage.scaled(scale)
+        # the place field and the doubt as one table on the coverage's grid when it holds the
+        # field's (push_models.training fits it so): one read for the total variance
+        self._stacked = None
+        if self.coverage is not None and (self.place is None or self.coverage.holds(self.place)):
+            self._stacked = self.coverage.stacked(self.place, self._place_grid,
+                                                  self._coverage_grid)
+
+    def _added_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[3, N] the place field's and the doubt's variance at ``states``, calibrated; None
+        without either."""
+        if self._stacked is not None:
+            return self.coverage.sample_stacked(states, self._stacked, self._coverage_grid[1])
+        add = None if self.place is None else self.place.sample(states, self._place_grid)
+        if self.coverage is not None:
+            cv = self.coverage.sample(states, self._coverage_grid)
+            add = cv if add is None else add + cv
+        return add
 
     def coverage_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
         """[N, 3] the doubt where the data have no pushes at ``states``, calibrated; None
@@ -158,12 +176,12 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             a = self.analytic.fast_delta(actions.float())
             m, v, e = self.residual.predict_delta(states, actions)
-            pv = self.place_variance(states)
-            if pv is not None:
-                v = v + pv
+            add = self._added_variance(states)
+            if add is not None:
+                v = v + add.t()
             cv = self.coverage_variance(states)
             if cv is not None:
-                v, e = v + cv, e + cv
+                e = e + cv
             return a, m, v, e
 
     @property
@@ -194,10 +212,9 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             st, ac = r._input(states), r._input(actions)
             m, var, _ = r._combine_t(st, ac)                                # [3, N]
-            if self.place is not None:
-                var = var + self.place.sample(st, self._place_grid)
-            if self.coverage is not None:
-                var = var + self.coverage.sample(st, self._coverage_grid)
+            add = self._added_variance(st)
+            if add is not None:
+                var = var + add
             mean = self.analytic.fast_delta(ac).t()
             if self._weighted:
                 mean = torch.addcmul(mean, self._weight_col, m)

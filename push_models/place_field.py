@@ -291,6 +291,43 @@ class DataCoverage:
         """[N, 3] the doubt at positions ``xy`` (:meth:`sample`, transposed)."""
         return self.sample(xy).t()
 
+    def nodes(self) -> torch.Tensor:
+        """[ny * nx, 2] the grid's node positions (world, m), row-major over (y, x)."""
+        ny, nx = self.shape
+        gx = self.origin[0] + self.cell * torch.arange(nx, dtype=torch.float64)
+        gy = self.origin[1] + self.cell * torch.arange(ny, dtype=torch.float64)
+        yy, xx = torch.meshgrid(gy, gx, indexing="ij")
+        return torch.stack((xx, yy), -1).reshape(-1, 2).float()
+
+    def holds(self, place: PlaceField) -> bool:
+        """Whether ``place``'s grid lies within this grid with its nodes among ours (its cell
+        a whole multiple of ours): then :meth:`stacked` reproduces the field exactly."""
+        ratio = place.cell / self.cell
+        off = (np.subtract(place.origin, self.origin)) / self.cell
+        ny, nx = self.shape
+        ny_p, nx_p = place.shape
+        end = off + ratio * np.array([nx_p - 1, ny_p - 1])
+        whole = lambda v: np.all(np.abs(v - np.round(v)) < 1e-6)
+        return bool(whole(ratio) and whole(off) and (off > -1e-6).all()
+                    and end[0] < nx - 1 + 1e-6 and end[1] < ny - 1 + 1e-6)
+
+    def stacked(self, place: Optional[PlaceField], place_grid, scaled: tuple) -> torch.Tensor:
+        """[1, 3, ny, nx] one table of the place field's variance (``place_grid``, its
+        :meth:`PlaceField.scaled`, read at this grid's nodes; 0 without a field) less the
+        known part (``scaled``, :meth:`scaled`): ``prior + sample`` of it is the field plus
+        the doubt, in one read (MPPI's path and the total variance)."""
+        grid, _ = scaled
+        if place is None:
+            return -grid
+        ny, nx = self.shape
+        return place.sample(self.nodes(), place_grid).view(1, 3, ny, nx) - grid
+
+    def sample_stacked(self, xy: torch.Tensor, stacked: torch.Tensor,
+                       prior: torch.Tensor) -> torch.Tensor:
+        """[3, N] ``prior`` [3, 1] plus the :meth:`stacked` table read at ``xy``, never below
+        0: the place field and the doubt together."""
+        return self._field.sample(xy, stacked).add_(prior).clamp_min_(0.0)
+
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
         """The JSON-ready part (``known`` travels as a tensor)."""
@@ -308,8 +345,8 @@ class DataCoverage:
                     prior_sigma=[float(v) ** 0.5 for v in self.prior_var])
 
 
-def fit_coverage(xy, physics_errors, var, bandwidth: float = COVERAGE_BANDWIDTH
-                 ) -> tuple[DataCoverage, dict]:
+def fit_coverage(xy, physics_errors, var, bandwidth: float = COVERAGE_BANDWIDTH,
+                 cover: Optional[PlaceField] = None) -> tuple[DataCoverage, dict]:
     """The doubt where the training data have no pushes (module docstring).
 
     Args:
@@ -318,6 +355,8 @@ def fit_coverage(xy, physics_errors, var, bandwidth: float = COVERAGE_BANDWIDTH
             is wrapped here).
         var: [n, 3] the model's variance of those rows (k_d's numerator).
         bandwidth: h (m), > 0.
+        cover: a place field whose grid the coverage's grid must contain (so that a model
+            can read both from one table: :meth:`DataCoverage.stacked`).
     Returns:
         (coverage, record): the record names s_d, k_d, the bandwidth and the grid.
     Raises:
@@ -341,6 +380,15 @@ def fit_coverage(xy, physics_errors, var, bandwidth: float = COVERAGE_BANDWIDTH
     k = np.clip(np.median(np.clip(var, 0.0, None), 0) / prior, *COVERAGE_K)     # k_d
     cell = h / 2.0
     lo, hi = xy.min(0) - 3 * h, xy.max(0) + 3 * h
+    if cover is not None:
+        # the field's cell split into whole parts and its nodes among ours: the field read at
+        # our nodes and interpolated here is the field itself (bilinear in each of its cells)
+        cell = cover.cell / math.ceil(cover.cell / cell - 1e-9)
+        ny_p, nx_p = cover.shape
+        o = np.asarray(cover.origin, dtype=float)
+        top = o + cover.cell * np.array([nx_p - 1, ny_p - 1])
+        lo = o - cell * np.ceil(np.maximum(o - lo, 0.0) / cell - 1e-9)
+        hi = np.maximum(hi, top)
     nx, ny = (int(math.ceil((hi[j] - lo[j]) / cell)) + 1 for j in (0, 1))
     gx, gy = lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny)
     nodes = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)            # row-major over (y, x)

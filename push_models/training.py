@@ -371,7 +371,8 @@ def _fit_coverage(model, train) -> dict:
     with torch.no_grad():
         base, _, var, _ = model.parts(s, a)
     err = train.targets() - base.double().numpy()
-    coverage, record = fit_coverage(train.states[:, :2], err, var.double().numpy())
+    coverage, record = fit_coverage(train.states[:, :2], err, var.double().numpy(),
+                                    cover=model.place)
     model.set_coverage(coverage)
     return record
 

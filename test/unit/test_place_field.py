@@ -287,6 +287,46 @@ def test_the_hybrid_adds_the_coverage_doubt_to_its_total_and_epistemic_variance(
         model.set_coverage(None)
 
 
+def test_the_field_and_the_doubt_are_read_from_one_table(hybrid):
+    """With both, the hybrid reads one table on the coverage's grid (fitted to hold the
+    field's): its added variance is the field's plus the doubt, to the re-interpolation of
+    the field at the coverage's nodes, and MPPI's lean path says the same."""
+    model, field = hybrid
+    xy, err, var = _rows_round_a_hole()
+    cov, _ = fit_coverage(xy, err * 1e4, var, cover=field)
+    assert cov.holds(field)
+    loose, _ = fit_coverage(xy, err * 1e4, var)         # its own grid: read apart, the same sums
+    assert not loose.holds(field)
+    ny, nx = cov.shape
+    far = np.add(cov.origin, cov.cell * np.array([nx - 1, ny - 1]))
+    ny_p, nx_p = field.shape
+    assert (np.array(cov.origin) <= np.array(field.origin) + 1e-9).all()
+    assert (far >= np.add(field.origin, field.cell * np.array([nx_p - 1, ny_p - 1])) - 1e-9).all()
+    rng = np.random.default_rng(6)
+    n = 50
+    s = torch.tensor(np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(-3, 3, n)]),
+                     dtype=torch.float32)
+    a = torch.tensor(np.column_stack([rng.uniform(0, 4, n), rng.uniform(-1, 1, n),
+                                      rng.uniform(0.02, 0.06, n)]), dtype=torch.float32)
+    model.set_place_field(None)
+    _, v_none, e_none = (t.clone() for t in model.predict_delta(s, a))
+    model.set_place_field(field)
+    model.set_coverage(cov)
+    try:
+        _, v, e = model.predict_delta(s, a)
+        want = field.variance(s) + cov.variance(s)
+        assert torch.allclose(v - v_none, want, rtol=1e-3, atol=1e-4 * float(want.max()))
+        assert torch.allclose(e - e_none, cov.variance(s), rtol=1e-3, atol=1e-4)
+        _, unc = model.predict_mean_uncertainty(s, a)
+        assert torch.allclose(unc, model.predict(s, a).uncertainty, rtol=1e-4)
+        model.set_coverage(loose)
+        _, v, _ = model.predict_delta(s, a)
+        want = field.variance(s) + loose.variance(s)
+        assert torch.allclose(v - v_none, want, rtol=1e-3, atol=1e-4 * float(want.max()))
+    finally:
+        model.set_coverage(None)
+
+
 def test_train_model_fits_the_coverage_with_the_place_field():
     data = _noisy_quarter()
     cfg = TrainingConfig(epochs=20, members=2, hidden=(8,), cv_folds=3, physics_steps=20,
