@@ -88,7 +88,9 @@ def make_model(name: str = "emdn"):
     0.3 and the uniform limit surface, plus that E-MDN as its residual, weight 1), the analytic
     model alone (``"analytic"``) or the synthetic field model of the planner's tests
     (``"field"``); ``"hybrid_place"`` is the hybrid with a place field (push_models.place_field)
-    of the size the study's model has (47 x 40 nodes, 3 cm apart, over the planar table)."""
+    of the size the study's model has (47 x 40 nodes, 3 cm apart, over the planar table) and
+    the data coverage that comes with it (fitted on 600 random starts over that table, its grid
+    holding the field's: one table read, as a trained model has)."""
     from push_models.emdn import EMDNConfig, EnsembleMDN
     if name == "emdn":
         return EnsembleMDN(EMDNConfig())
@@ -103,7 +105,16 @@ def make_model(name: str = "emdn"):
         if name == "hybrid_place":
             from push_models.place_field import PlaceField
             values = 1e-5 * torch.rand(3, 40, 47, generator=torch.Generator().manual_seed(0))
-            model.set_place_field(PlaceField((-0.68, -0.58), 0.03, values, bandwidth=0.06))
+            field = PlaceField((-0.68, -0.58), 0.03, values, bandwidth=0.06)
+            model.set_place_field(field)
+            import numpy as np
+
+            from push_models.place_field import fit_coverage
+            rng = np.random.default_rng(0)
+            xy = rng.uniform([-0.5, -0.4], [0.5, 0.4], (600, 2))
+            coverage, _ = fit_coverage(xy, rng.normal(0, [0.004, 0.004, 0.05], (600, 3)),
+                                       np.full((600, 3), 1e-5), cover=field)
+            model.set_coverage(coverage)
         return model
     if name == "field":
         from push_models.field import FieldPushModel, UncertaintyBlob
