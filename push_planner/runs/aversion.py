@@ -195,30 +195,31 @@ def near_hazard(poses, holes: Sequence, radius: float = HAZARD_RADIUS) -> np.nda
 
 
 def hazard_refusal(world_cfg, margin: float = 0.10) -> Optional[str]:
-    """Why the holes of ``world_cfg`` do not suit :func:`crossing_pairs` (None when they do):
-    a hole that a box at a start or goal of the distribution (any such pose, yaw 0, plus
-    HAZARD_RADIUS) would touch."""
+    """Why the holes or unseen regions of ``world_cfg`` do not suit :func:`crossing_pairs`
+    (None when they do): a hole that a box at a start or goal of the distribution (any such
+    pose, yaw 0, plus HAZARD_RADIUS) would touch, or an unseen region such a box would."""
     holes = hole_rectangles(world_cfg)
-    if not holes:
+    unseen = unseen_rectangles(world_cfg)
+    if not holes and not unseen:
         return None
     zones = [(z.region.x[0], z.region.x[1], z.region.y[0], z.region.y[1])
              for z in world_cfg.surface.zones]
     if not zones:
-        return "the world has holes but no unpredictable zone to cross"
+        return "the world has holes or unseen regions but no unpredictable zone to cross"
     zx0, zx1, zy0, zy1 = zones[0]
     w = world_cfg.box_workspace
     a, b = world_cfg.half_extents
     half = world_cfg.box_size[0] / 2.0
     ylo, yhi = zy0 + 0.3 * (zy1 - zy0), zy1 - 0.3 * (zy1 - zy0)
     ends = [(w.x[0] + half, zx0 - margin), (zx1 + margin, w.x[1] - half)]
-    grow = HAZARD_RADIUS
-    for k, (hx0, hx1, hy0, hy1) in enumerate(holes):
-        for ex0, ex1 in ends:
-            if (hx0 < ex1 + a + grow and ex0 - a - grow < hx1
-                    and hy0 < yhi + b + grow and ylo - b - grow < hy1):
-                return (f"hole {k} (x {hx0:.3f}..{hx1:.3f}, y {hy0:.3f}..{hy1:.3f}) lies within "
-                        f"{grow * 100:.0f} cm of a box at a start or goal of the pairs (x "
-                        f"{ex0:.3f}..{ex1:.3f}, y {ylo:.3f}..{yhi:.3f}): move it")
+    for kind, rects, grow in (("hole", holes, HAZARD_RADIUS), ("unseen region", unseen, 0.0)):
+        for k, (hx0, hx1, hy0, hy1) in enumerate(rects):
+            for ex0, ex1 in ends:
+                if (hx0 < ex1 + a + grow and ex0 - a - grow < hx1
+                        and hy0 < yhi + b + grow and ylo - b - grow < hy1):
+                    return (f"{kind} {k} (x {hx0:.3f}..{hx1:.3f}, y {hy0:.3f}..{hy1:.3f}) lies "
+                            f"within {grow * 100:.0f} cm of a box at a start or goal of the "
+                            f"pairs (x {ex0:.3f}..{ex1:.3f}, y {ylo:.3f}..{yhi:.3f}): move it")
     return None
 
 

@@ -469,7 +469,7 @@ def study_world(name: str):
     """(WorldConfig, sim_node parameters, mppi_node hazards) of the study's world: "planar",
     "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner) or "unseen"
     (the planar world whose training data leave out the zone: PLANAR_UNSEEN_SURFACE).
-    ValueError when its holes do not suit the pairs (aversion.hazard_refusal)."""
+    ValueError when its holes or unseen regions do not suit the pairs (aversion.hazard_refusal)."""
     from push_common.world_config import PLANAR_HAZARD_SURFACE, PLANAR_UNSEEN_SURFACE, world_config
     surfaces = {"hazard": PLANAR_HAZARD_SURFACE, "unseen": PLANAR_UNSEEN_SURFACE}
     if name not in ("planar", *surfaces):

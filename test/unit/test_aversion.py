@@ -151,6 +151,12 @@ def test_unseen_region_leaves_its_pushes_out_and_is_measured():
     assert "pushes into the unseen region per run" in md and "| 3.0 (33 %, 2/6) |" in md
     assert "pushes_in_unseen" not in aversion.summarise([{k: v for k, v in r.items()
                                                           if "unseen" not in k} for r in runs])
+    assert aversion.hazard_refusal(cfg) is None
+    start = aversion.crossing_pairs(1, seed=0)[0][0]
+    at_start = replace(PLANAR_UNSEEN_SURFACE, unseen=(UnseenRegion(Rectangle(
+        (start[0] - 0.02, start[0] + 0.02), (start[1] - 0.02, start[1] + 0.02))),))
+    why = aversion.hazard_refusal(world_config("planar", surface=at_start))
+    assert why is not None and why.startswith("unseen region 0") and "start or goal" in why
     off = replace(PLANAR_UNSEEN_SURFACE, unseen=(UnseenRegion(Rectangle((0.5, 0.7), (0, 0.1))),))
     with pytest.raises(ValueError, match="unseen region 0 .* is not on the table"):
         world_config("planar", surface=off)
