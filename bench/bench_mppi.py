@@ -107,8 +107,6 @@ def make_model(name: str = "emdn"):
             values = 1e-5 * torch.rand(3, 40, 47, generator=torch.Generator().manual_seed(0))
             field = PlaceField((-0.68, -0.58), 0.03, values, bandwidth=0.06)
             model.set_place_field(field)
-            import numpy as np
-
             from push_models.place_field import fit_coverage
             rng = np.random.default_rng(0)
             xy = rng.uniform([-0.5, -0.4], [0.5, 0.4], (600, 2))

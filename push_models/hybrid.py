@@ -153,13 +153,6 @@ class HybridModel(ForwardModel):
             return None
         return self.coverage.sample(states, self._coverage_grid).t()
 
-    def place_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
-        """[N, 3] the place field's box-frame variance at ``states``, calibrated; None without
-        a field."""
-        if self.place is None:
-            return None
-        return self.place.sample(states, self._place_grid).t()
-
     def set_residual_weight(self, weight) -> None:
         """The residual's weight per box-frame dimension (dx, dy, dtheta), each in [0, 1]."""
         w = torch.as_tensor(weight, dtype=torch.float32).reshape(-1).clone()

@@ -222,10 +222,10 @@ class HeldOut:
         return HeldOut(self.target, self.base + np.asarray(weight) * self.residual, self.var,
                        self.base, self.residual, self.states)
 
-    def with_place(self, field) -> "HeldOut":
-        """The predictions with a place field's (or a data coverage's) variance (raw) added to
-        theirs."""
-        add = field.variance(torch.as_tensor(self.states[:, :2])).double().numpy()
+    def with_variance_of(self, part) -> "HeldOut":
+        """The predictions with the variance (raw) of ``part``, a place field or a data
+        coverage (push_models.place_field), added to theirs."""
+        add = part.variance(torch.as_tensor(self.states[:, :2])).double().numpy()
         return dataclasses.replace(self, var=self.var + add)
 
     def errors(self) -> np.ndarray:
@@ -321,7 +321,7 @@ def train_model(kind: str, data, config: Optional[TrainingConfig] = None, valida
         if held is not None and len(held.target):
             for part in (model.place, model.coverage):
                 if part is not None:
-                    held = held.with_place(part)
+                    held = held.with_variance_of(part)
     if learned and cfg.calibrate:
         if held is not None and len(held.target) >= MIN_ROWS:
             record = calibrate_on_errors(model, held.errors(), cfg.calibration_method, how)

@@ -148,7 +148,9 @@ def unseen_rectangles(world_cfg) -> list:
 def leave_out_unseen(data, world_cfg, world: str = WORLD):
     """(the transitions of ``data`` (push_models.dataset.Transitions) whose box has no foot pad
     in an unseen region of ``world_cfg`` before or after its push, the number set aside): the
-    training data of a world with UnseenRegion. ``data`` itself when it has none."""
+    training data of a world with UnseenRegion. ``data`` itself when it has none. Unlike
+    Transitions.lesion (Experiment 1: by the start's centre) it goes by the box's foot pads at
+    both ends, the test :func:`unseen_measures` counts a run's pushes with."""
     rects = unseen_rectangles(world_cfg)
     if not rects or not len(data):
         return data, 0

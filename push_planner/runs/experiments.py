@@ -107,16 +107,21 @@ def lesion_ratio(grid, xs, ys, region) -> dict:
     return out
 
 
+def _inside_against_clear(grid, xs, ys, inside_of, clear_of) -> dict:
+    """A heat map's mean inside the rectangles ``inside_of`` against its cells 0.08 m or more
+    from every rectangle of ``clear_of`` (where the box cannot touch them)."""
+    from push_models.dataset import in_regions
+    X, Y = np.meshgrid(xs, ys)
+    inside = in_regions(np.stack([X.ravel(), Y.ravel()], -1), inside_of).reshape(X.shape)
+    clear = _clear_of(xs, ys, clear_of, 0.08)
+    mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
+    return {"inside": mi, "clear": mo, "ratio": mi / mo}
+
+
 def zone_ratio(heat) -> dict:
     """The heat map's mean uncertainty inside the zone against the cells whose box cannot touch
     it (0.08 m or more away): whether the model sees the zone at all."""
-    grid, xs, ys = heat
-    X, Y = np.meshgrid(xs, ys)
-    x0, x1, y0, y1 = ZONES[0]
-    inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
-    clear = _clear_of(xs, ys, ZONES, 0.08)
-    mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
-    return {"inside": mi, "clear": mo, "ratio": mi / mo}
+    return _inside_against_clear(*heat, ZONES[:1], ZONES)
 
 
 def unseen_ratios(model, args, heat, rects) -> dict:
@@ -125,16 +130,9 @@ def unseen_ratios(model, args, heat, rects) -> dict:
     touch them (0.08 m or more away)."""
     epi = planar_runs.heatmap(model, args.resolution, args.actions, args.seed,
                               component="epistemic", through_centre=False)
-    out = {"rectangles": [list(map(float, r)) for r in rects]}
-    for name, (grid, xs, ys) in (("epistemic", epi), ("total", heat)):
-        X, Y = np.meshgrid(xs, ys)
-        inside = np.zeros(X.shape, bool)
-        for x0, x1, y0, y1 in rects:
-            inside |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
-        clear = _clear_of(xs, ys, rects, 0.08)
-        mi, mo = float(grid[inside].mean()), float(grid[clear].mean())
-        out[name] = {"inside": mi, "clear": mo, "ratio": mi / mo}
-    return out
+    return {"rectangles": [list(map(float, r)) for r in rects],
+            "epistemic": _inside_against_clear(*epi, rects, rects),
+            "total": _inside_against_clear(*heat, rects, rects)}
 
 
 def _unseen_line(rec) -> str:
