@@ -64,20 +64,23 @@ def test_model_server_dies_and_comes_back(launch, graph):
 
 def test_mirrored_planner_plans_on_when_the_model_server_dies(launch, graph):
     """With model_source mirror the planner holds model_server's model in-process: the server's
-    death stops nothing, and every push says it was planned with the mirrored file.
+    death stops nothing, and every push after it says it was planned with the mirrored file.
 
-    Before the mirror has loaded, the planner may wait for the service (it is the model until
-    then); what the server's death must not bring back is that wait."""
+    Before the mirror has loaded, the planner may plan through the service (it is the model
+    until then; on a slow machine the first push is), so the server is killed once a push was
+    planned with the mirror; what its death must not bring back is the service or the wait."""
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
     results = graph.collect(PushResult, "/push_result")
     server, planner = start_graph(launch)
     send_goal(graph)
-    assert results.wait_count(1, 120.0), planner.log()[-2000:]
+    mirrored = (lambda s: any(m.phase == PlannerStatus.PHASE_PUSHING
+                              and m.model == "mirror physics v1" for m in s))
+    assert status.wait_for(mirrored, 120.0), planner.log()[-2000:]
     server.stop(sig=signal.SIGKILL)
     killed_at = len(status)
     done = len(results)
     assert results.wait_for(lambda r: len(r) >= done + 2, 120.0), planner.log()[-2000:]
-    pushing = [m for m in status.messages if m.phase == PlannerStatus.PHASE_PUSHING]
+    pushing = [m for m in status.messages[killed_at:] if m.phase == PlannerStatus.PHASE_PUSHING]
     assert pushing and all(m.model == "mirror physics v1" for m in pushing), \
         {m.model for m in pushing}
     after = status.messages[killed_at:]
