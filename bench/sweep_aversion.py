@@ -14,9 +14,18 @@ provenance, and Markdown): the planner files quote it.
 
 With ``--hazard`` the world is the planar hazard world (a hole beside the zone,
 push_common.world_config.PLANAR_HAZARD_HOLE) and the planner knows the hole (MPPIConfig.hazards).
+With ``--unseen`` the runs are measured against the planar unseen world's region
+(PLANAR_UNSEEN_SURFACE: the pushes into it and their outcomes outside 2 sigma; the physics is the
+planar world's, the region is what the model's training data left out).
+
+``--uncertainty epistemic`` is a trial beyond the paper: the sigma-hat in the running cost is the
+model's epistemic part alone (Prediction.sigma_epistemic, through ``predict``, not the lean
+path) instead of the total (the paper's Eq. ensemble_variance). It asks whether weighing only the
+lack of data keeps the box out of a region without data; the planner nodes weigh the total.
 
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
-[--pairs 10] [--hazard] [--json out.json] [--markdown out.md] [--figure out.png]``
+[--pairs 10] [--hazard | --unseen] [--uncertainty total|epistemic] [--json out.json]
+[--markdown out.md] [--figure out.png]``
 """
 from __future__ import annotations
 
@@ -38,10 +47,12 @@ LOG = logging.getLogger("sweep_aversion")
 STUDY_SEEDS = (0, 1, 2)
 
 
-def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
+def episode(world, kin, ws, plan, mppi, start, goal, budget: int, model=None,
+            unseen=()) -> dict:
     """One in-process episode: reset to ``start``, push towards ``goal`` until reached, lost or
     the budget is used up. Returns the aversion measures with ``lost`` (and, in a world with
-    holes, the pushes near them)."""
+    holes, the pushes near them; with ``model``, the outcomes outside its 2 sigma; with
+    ``unseen`` rectangles, the pushes into them)."""
     from push_planner.runs import aversion
     from push_sim.collection import STATUS_BOX_OFF_TABLE, STATUS_SUCCESS
     from push_sim.direct import push_once
@@ -64,10 +75,25 @@ def episode(world, kin, ws, plan, mppi, start, goal, budget: int) -> dict:
                 abs(math.remainder(x[2] - goal[2], 2 * math.pi)) <= aversion.ANGLE_TOLERANCE:
             break
     m = aversion.run_measures(np.array(poses), np.array(actions).reshape(-1, 3), goal,
-                              budget=budget, holes=aversion.hole_rectangles(world.config))
+                              model=model, budget=budget,
+                              holes=aversion.hole_rectangles(world.config))
     m["lost"] = lost
     m["poses"] = np.array(poses).tolist()
+    if unseen:
+        m.update(aversion.unseen_measures(m, unseen))
     return m
+
+
+def epistemic_dynamics(model):
+    """The planner's view of ``model`` with its epistemic sigma-hat as the uncertainty
+    (``--uncertainty epistemic``; module docstring)."""
+    from push_models.base import scalar_uncertainty
+
+    def dynamics(states, actions):
+        p = model.predict(states, actions)
+        return p.mean, scalar_uncertainty(p.sigma_epistemic, model.angle_length_scale).to(
+            p.mean.dtype)
+    return dynamics
 
 
 def main(argv=None) -> int:
@@ -84,6 +110,12 @@ def main(argv=None) -> int:
                    help="the planar hazard world: a hole beside the zone "
                         "(push_common.world_config.PLANAR_HAZARD_HOLE), known to the planner "
                         "(MPPIConfig.hazards)")
+    p.add_argument("--unseen", action="store_true",
+                   help="measure the pushes into the planar unseen world's region "
+                        "(PLANAR_UNSEEN_SURFACE; plan with a model trained without it)")
+    p.add_argument("--uncertainty", choices=("total", "epistemic"), default="total",
+                   help="the sigma-hat in the running cost: the total (the paper's) or its "
+                        "epistemic part alone (a trial; module docstring)")
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
     p.add_argument("--figure", type=Path,
@@ -91,7 +123,7 @@ def main(argv=None) -> int:
                         "heat map of general pushes, with the zone, patch and holes")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    from push_common.world_config import PLANAR_HAZARD_SURFACE, world_config
+    from push_common.world_config import PLANAR_HAZARD_SURFACE, PLANAR_UNSEEN_SURFACE, world_config
     from push_models.base import set_torch_threads
     from push_models.io import load_model
     from push_planner.config import GammaSchedule, gamma_schedule, mppi_preset
@@ -105,6 +137,11 @@ def main(argv=None) -> int:
     why = aversion.hazard_refusal(world_cfg)
     if why:
         raise SystemExit(f"the world does not suit the pairs: {why}")
+    if args.hazard and args.unseen:
+        raise SystemExit("--hazard and --unseen are two worlds: give one")
+    unseen = aversion.unseen_rectangles(world_config(aversion.WORLD,
+                                                     surface=PLANAR_UNSEEN_SURFACE)
+                                        ) if args.unseen else []
     holes = aversion.hole_rectangles(world_cfg)
     pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
     study = [sg for seed in STUDY_SEEDS for sg in aversion.crossing_pairs(20, seed)]
@@ -116,6 +153,7 @@ def main(argv=None) -> int:
     provenance.current().add_data([args.model])
     provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
     model = load_model(args.model)
+    planned = epistemic_dynamics(model) if args.uncertainty == "epistemic" else model
     base = replace(mppi_preset(args.params), hazards=tuple(v for h in holes for v in h))
     schedule = gamma_schedule(args.params)
     rows = []
@@ -127,10 +165,11 @@ def main(argv=None) -> int:
                 for gamma in args.gammas:
                     t0 = time.monotonic()
                     cfg = replace(base, gamma=gamma, horizon=horizon, seed=0)
-                    mppi = MPPI(model, cfg, gamma_schedule=GammaSchedule(
+                    mppi = MPPI(planned, cfg, gamma_schedule=GammaSchedule(
                         gamma=gamma, pushes=schedule.pushes))
                     runs = [episode(world, kin, ws, plan, mppi, np.asarray(s), np.asarray(g),
-                                    args.budget) for s, g in pairs]
+                                    args.budget, model=model if unseen else None,
+                                    unseen=unseen) for s, g in pairs]
                     s = aversion.summarise(runs)
                     row = {"gamma": gamma, "horizon": horizon, "runs": runs,
                            "summary": s, "seconds": round(time.monotonic() - t0, 1)}
@@ -142,11 +181,15 @@ def main(argv=None) -> int:
                              f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
                              s["pushes_in_zone_per_run"],
                              "" if not holes else
-                             f", near the hole {s['pushes_near_hazard_per_run']:.1f}",
+                             f", near the hole {s['pushes_near_hazard_per_run']:.1f}"
+                             + ("" if not unseen else
+                                f", into the unseen region "
+                                f"{s['pushes_in_unseen_per_run']:.1f}"),
                              row["seconds"])
         finally:
             kin.close()
     out = {"params": args.params, "model": provenance.relative(Path(args.model)),
+           "uncertainty": args.uncertainty, "unseen": unseen,
            "pairs": [[list(map(float, a)), list(map(float, b))] for a, b in pairs],
            "pair_seed": args.pair_seed, "budget": args.budget,
            "gamma_pushes": schedule.pushes, "holes": holes, "rows": rows}
@@ -165,19 +208,34 @@ def main(argv=None) -> int:
                       + ", ".join(f"x {h[0]:g}..{h[1]:g}, y {h[2]:g}..{h[3]:g}" for h in holes)
                       + f" m; pushes near a hole: box centre within "
                         f"{aversion.HAZARD_RADIUS * 100:.0f} cm of it)")
+        if unseen:
+            world_text += (", the unseen world (region " + ", ".join(
+                f"x {u[0]:g}..{u[1]:g}, y {u[2]:g}..{u[3]:g}" for u in unseen)
+                + " m; a push into it: a foot pad of the box in it before or after)")
+        if args.uncertainty != "total":
+            world_text += f"; the running cost weighs the {args.uncertainty} sigma-hat"
+        extra = ((" pushes near a hole per run |" if holes else "")
+                 + (" pushes into the unseen region per run (outside 2 sigma there) |"
+                    if unseen else ""))
         md = [f"# Aversion sweep: config/{args.params}.yaml, {len(pairs)} pairs (seed "
               f"{args.pair_seed}), budget {args.budget}, model {out['model']}{world_text}", "",
               "| gamma | T | success | lost | pushes to success | final error mm | "
-              "pushes in the zone per run |" + (" pushes near a hole per run |" if holes else ""),
-              "|---|---|---|---|---|---|---|" + ("---|" if holes else "")]
+              "pushes in the zone per run |" + extra,
+              "|---|---|---|---|---|---|---|" + "---|" * extra.count("|")]
         for r in rows:
             s = r["summary"]
-            md.append(f"| {r['gamma']:g} | {r['horizon']} | {s['successes']}/{s['runs']} | "
-                      f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
-                                          f"{s['pushes_to_success_mean']:.1f}")
-                      + f" | {1e3 * s['final_error_mean']:.1f} | "
-                      f"{s['pushes_in_zone_per_run']:.1f} |"
-                      + (f" {s['pushes_near_hazard_per_run']:.1f} |" if holes else ""))
+            line = (f"| {r['gamma']:g} | {r['horizon']} | {s['successes']}/{s['runs']} | "
+                    f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
+                                        f"{s['pushes_to_success_mean']:.1f}")
+                    + f" | {1e3 * s['final_error_mean']:.1f} | "
+                    f"{s['pushes_in_zone_per_run']:.1f} |")
+            if holes:
+                line += f" {s['pushes_near_hazard_per_run']:.1f} |"
+            if unseen:
+                rate = s["outside_2sigma_in_unseen_rate"]
+                line += (f" {s['pushes_in_unseen_per_run']:.1f} ("
+                         + ("-" if rate is None else f"{100 * rate:.0f} %") + ") |")
+            md.append(line)
         provenance.write_markdown(args.markdown, "\n".join(md) + "\n",
                                   provenance.current().record())
     return 0

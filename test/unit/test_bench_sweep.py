@@ -1,0 +1,27 @@
+"""bench/sweep_aversion.py: the epistemic trial's planner view and the refusal of two worlds."""
+import pytest
+import torch
+
+from bench import sweep_aversion
+from push_models.base import scalar_uncertainty
+from push_models.field import FieldPushModel, UncertaintyBlob
+
+
+def test_epistemic_dynamics_weighs_only_the_lack_of_data():
+    # the field's epistemic part is its blob, the aleatoric part its base sigma: far from the
+    # blob the planner's sigma-hat is ~0 (the total keeps base_sigma), at it the blob's share
+    model = FieldPushModel(base_sigma=0.004, blobs=[UncertaintyBlob((0.0, 0.0), 0.05, 0.02)])
+    dyn = sweep_aversion.epistemic_dynamics(model)
+    states = torch.tensor([[0.0, 0.0, 0.0], [0.4, 0.4, 0.0]], dtype=torch.float64)
+    actions = torch.tensor([[0.5, 0.0, 0.02]] * 2, dtype=torch.float64)
+    mean, unc = dyn(states, actions)
+    p = model.predict(states, actions)
+    assert torch.allclose(mean, p.mean)
+    assert torch.allclose(unc, scalar_uncertainty(p.sigma_epistemic, model.angle_length_scale))
+    assert unc[1] < 1e-6 < 0.004 < float(p.uncertainty[1])
+    assert float(unc[0]) > 0.01 and float(unc[0]) < float(p.uncertainty[0])
+
+
+def test_hazard_and_unseen_together_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="two worlds"):
+        sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--hazard", "--unseen"])
