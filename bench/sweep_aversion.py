@@ -180,8 +180,8 @@ def main(argv=None) -> int:
                              "-" if s["pushes_to_success_mean"] is None else
                              f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
                              s["pushes_in_zone_per_run"],
-                             "" if not holes else
-                             f", near the hole {s['pushes_near_hazard_per_run']:.1f}"
+                             ("" if not holes else
+                              f", near the hole {s['pushes_near_hazard_per_run']:.1f}")
                              + ("" if not unseen else
                                 f", into the unseen region "
                                 f"{s['pushes_in_unseen_per_run']:.1f}"),

@@ -92,7 +92,9 @@ def test_executor_dies_mid_push_and_comes_back(launch, graph):
     status = graph.collect(PlannerStatus, "/planner/status", LATCHED)
     commands = graph.collect(PushCommand, "/push_command")
     results = graph.collect(PushResult, "/push_result")
-    start_graph(launch)
+    # 8 s: twice a push's length on a loaded machine; the planner's wait for the lost result is
+    # the test's longest step
+    start_graph(launch, result_timeout=8.0)
     executor = launch.processes[1]
     run = send_goal(graph)
     assert commands.wait_count(1, 120.0), launch.processes[3].log()[-2000:]

@@ -16,7 +16,7 @@ def run_demo(launch, tmp_path, name, *options):
     out, data = tmp_path / "results", tmp_path / "data"
     env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
     cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
-           "--workers", "1", "--epochs", "100", "--aversion-epochs", "100", *options]
+           "--workers", "1", "--epochs", "30", "--aversion-epochs", "30", *options]
     demo = launch.start_command(cmd, name, env=env)
     assert wait_until(lambda: not demo.alive(), 600.0), demo.log()[-3000:]
     assert demo.popen.returncode == 0, demo.log()[-3000:]

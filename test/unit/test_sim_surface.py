@@ -138,7 +138,9 @@ def _spread(ends) -> float:
 
 @pytest.mark.parametrize("name, inside, outside, repeats", [
     ("planar", (0.0, 0.0, 0.0), (-0.32, -0.24, 0.0), 6),
-    ("baxter", (0.70, -0.26, 0.0), (0.58, -0.42, 0.0), 5),
+    # 4 repeats (16 arm pushes, 45 s on a loaded 2-core machine): inside 8.6 and 16.7 mm,
+    # outside 1.9 and 2.4 mm, 5.9x (5 repeats: 5.4x)
+    ("baxter", (0.70, -0.26, 0.0), (0.58, -0.42, 0.0), 4),
 ])
 def test_zone_spreads_the_same_push(name, inside, outside, repeats, baxter_kin):
     """The issue's target, measured with a few repeats: the same push from the same pose
