@@ -77,6 +77,10 @@ class TrainingConfig:
         calibrate: fit the sigma scales (learned models: emdn, gp, hybrid).
         calibration_method: "coverage" or "mle" (push_models.calibration).
         cv_folds: folds of the cross-validated calibration (>= 2).
+        fold_workers: processes that train the cross-validation's folds at once (1: one after
+            the other, in this process). Each fold trains with this process's torch thread
+            count, so the folds' models, and what is fitted from them, are the same with any
+            number of workers.
         physics_steps: most Adam steps of the hybrid's analytic fit after its grid (it stops earlier
             once its loss no longer falls: QuasiStaticPushModel.fit's tol; None:
             QuasiStaticPushModel.fit's default; the analytic kind alone takes ``epochs``).
@@ -100,6 +104,7 @@ class TrainingConfig:
     calibrate: bool = True
     calibration_method: str = "coverage"
     cv_folds: int = 5
+    fold_workers: int = 1
     physics_steps: Optional[int] = None
     model_config: Optional[object] = None
     place_field: bool = False
@@ -107,6 +112,10 @@ class TrainingConfig:
     def __post_init__(self):
         if self.cv_folds < 2:
             raise ValueError(f"TrainingConfig.cv_folds must be >= 2, got {self.cv_folds}")
+        if isinstance(self.fold_workers, bool) or int(self.fold_workers) != self.fold_workers \
+                or self.fold_workers < 1:
+            raise ValueError(f"TrainingConfig.fold_workers must be a whole number >= 1, got "
+                             f"{self.fold_workers!r}")
         if self.hidden is not None:
             self.hidden = tuple(int(h) for h in self.hidden)
 
@@ -258,14 +267,27 @@ def out_of_fold(kind: str, data, cfg: TrainingConfig) -> HeldOut:
     seeded and stable (Transitions.split_index), each model uncalibrated."""
     k = min(cfg.cv_folds, len(data))
     part = data.split_index(tuple([1.0 / k] * k), seed=cfg.seed + 7919)
-    held = []
-    for i in range(k):
-        rows, kept = data.select(part == i), data.select(part != i)
-        if not len(rows) or len(kept) < 2:
-            continue
-        model, _ = _fit(kind, kept, cfg)
-        held.append(HeldOut.of(model, rows))
+    folds = [(data.select(part == i), data.select(part != i)) for i in range(k)]
+    folds = [(rows, kept) for rows, kept in folds if len(rows) and len(kept) >= 2]
+    workers = min(int(cfg.fold_workers), len(folds))
+    if workers <= 1:
+        held = [_held_out_fold(kind, rows, kept, cfg) for rows, kept in folds]
+    else:
+        import concurrent.futures as cf
+        import multiprocessing
+        threads = torch.get_num_threads()
+        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                    initializer=torch.set_num_threads,
+                                    initargs=(threads,)) as pool:
+            held = list(pool.map(_held_out_fold, [kind] * len(folds), *zip(*folds),
+                                 [cfg] * len(folds)))
     return HeldOut.concat(held) if held else HeldOut(*(np.zeros((0, 3)),) * 3)
+
+
+def _held_out_fold(kind: str, rows, kept, cfg: TrainingConfig) -> HeldOut:
+    """One fold of :func:`out_of_fold`: ``rows`` predicted by a model trained on ``kept``."""
+    model, _ = _fit(kind, kept, cfg)
+    return HeldOut.of(model, rows)
 
 
 def train_model(kind: str, data, config: Optional[TrainingConfig] = None, validation=None,

@@ -12,7 +12,7 @@
 # Defaults: --out results/demo, --data data/demo (bags there are reused), --pushes 160,
 #   --workers 2, --epochs 3000 (the paper's), --budget 30, --seed 0, --world baxter,
 #   --treatments box2d emdn gp, --aversion-pushes 300 (0: no step 5), --aversion-budget 60,
-#   --aversion-epochs 3000 (the hybrid's E-MDN; 300 trains 8x faster).
+#   --aversion-epochs 300 (the hybrid's E-MDN, as the study's; it has a place field).
 # e.g. scripts/demo.sh                      (the whole main job, about 30 minutes)
 #      scripts/demo.sh --pushes 40 --epochs 300 --treatments emdn --aversion-pushes 0
 set -euo pipefail

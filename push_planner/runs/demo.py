@@ -367,7 +367,7 @@ def aversion_run(args, out: Path) -> dict:
     """Step 5: the three planners of push_planner.runs.aversion from one start across the zone."""
     from push_models.dataset import read_transitions
     from push_models.io import load_model
-    from push_planner.runs import aversion, planar_runs
+    from push_planner.runs import aversion, parallel, planar_runs
     from push_planner.runs.figures import paths_over_heatmap
     data_dir = Path(args.data).with_name(Path(args.data).name + "_aversion_general")
     say(f"step 5/5: uncertainty-averse pushing in the planar world ({args.aversion_pushes} "
@@ -379,8 +379,12 @@ def aversion_run(args, out: Path) -> dict:
     provenance.current().add_data([data_dir])
     path = out / "models" / "hybrid_planar.pt"
     t0 = time.monotonic()
-    planar_runs.train_model_file("hybrid", data, path, args.aversion_epochs, args.seed)
-    say(f"          hybrid (analytic + E-MDN M=10, 3x20, {args.aversion_epochs} epochs) trained "
+    # with a place field, as the study's hybrid: general pushes otherwise hide the zone from
+    # the heat map (README, "Forward models"), and Algorithm 2's path has nothing to go round
+    planar_runs.train_model_file("hybrid", data, path, args.aversion_epochs, args.seed,
+                                 place_field=True, fold_workers=args.workers)
+    say(f"          hybrid (analytic + E-MDN M=10, 3x20, {args.aversion_epochs} epochs, place "
+        f"field) trained "
         f"on {len(data)} planar pushes "
         f"in {time.monotonic() - t0:.0f} s -> {path}")
     model = load_model(path)
@@ -389,16 +393,24 @@ def aversion_run(args, out: Path) -> dict:
     common = {"push_budget": args.aversion_budget, "seed": args.seed,
               "position_tolerance": aversion.POSITION_TOLERANCE,
               "angle_tolerance": aversion.ANGLE_TOLERANCE}
-    runs, waypoints = {}, None
-    for planner in aversion.PLANNERS[:3]:   # gamma = 0, Algorithm 1, Algorithm 2 + 1
-        rec = planar_runs.run_pairs(out / "logs" / f"aversion_{planner.key}", path, model, heat,
-                                    planner.params_file, common, [(start, goal)], args.seed,
-                                    optimiser=planner.path_optimiser,
-                                    label=f"          {planner.label}:",
-                                    say=print, through_centre=False)[0]
-        waypoints = rec.get("waypoints", waypoints)
-        runs[planner.key] = rec
-    labels = {p.key: p.label for p in aversion.PLANNERS[:3]}
+    planners = aversion.PLANNERS[:3]   # gamma = 0, Algorithm 1, Algorithm 2 + 1
+    # One episode per planner, each on a graph of its own, on --workers graphs at once
+    # (push_planner.runs.parallel: each episode starts with /sim/reset_box and the world seed,
+    # so its record is the same whatever the number of workers); Algorithm 2's, the longest,
+    # first
+    chunks = [parallel.Chunk(p.key, p.params_file, p.path_optimiser, dict(common), {},
+                             str(out / "logs" / f"aversion_{p.key}"), str(path),
+                             tuple(np.asarray(a) for a in heat),
+                             (parallel.Episode(p.key, tuple(start), tuple(goal),
+                                               world_seed=args.seed, pair=0, seed=args.seed),))
+              for p in sorted(planners, key=lambda q: not q.path_optimiser)]
+    workers = min(args.workers, len(chunks))
+    say(f"          the three planners on {workers} graph{'s' if workers > 1 else ''} at once")
+    results = parallel.run_chunks(chunks, workers,
+                                  progress=lambda done, total, line: say(f"          {line}"))
+    runs = {c.planner: recs[0] for c, recs in zip(chunks, results)}
+    waypoints = runs["alg2"].get("waypoints")
+    labels = {p.key: p.label for p in planners}
     paths_over_heatmap(out / "aversion.png", *heat,
                        {labels[k]: r["poses"] for k, r in runs.items()}, waypoints=waypoints,
                        start=start, goal=goal, surface=surface_regions(aversion.WORLD),
@@ -450,9 +462,9 @@ def main(argv=None) -> int:
                         "leaves the step out")
     p.add_argument("--aversion-budget", type=int, default=60,
                    help="step 5: push budget per run (general pushes of 1-7 cm, position and yaw)")
-    p.add_argument("--aversion-epochs", type=int, default=3000,
-                   help="step 5: the hybrid's E-MDN epochs (3000; 300, as the study's hybrid, "
-                        "trains in 29 s instead of 244 s, but there Algorithm 2 missed its goal)")
+    p.add_argument("--aversion-epochs", type=int, default=300,
+                   help="step 5: the hybrid's E-MDN epochs (300, as the study's hybrid; with "
+                        "its place field Algorithm 2's path goes round the zone)")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -77,7 +77,8 @@ def train_on(kind, transitions, args, path: Path, hidden=None):
     E-MDN with ``args.prior_scale`` (0: the paper's network)."""
     return planar_runs.train_model_file(kind, transitions, path, args.epochs, args.seed, hidden,
                                         args.prior_scale,
-                                        place_field=getattr(args, "place_field", False))
+                                        place_field=getattr(args, "place_field", False),
+                                        fold_workers=getattr(args, "workers", 1))
 
 
 def heatmap(model, args, component: str = "total"):

@@ -167,8 +167,13 @@ def test_a_second_goal_preempts_the_first_and_no_push_runs_twice(launch, graph):
     goal_pub.publish(goal_msg(graph.node, 0.75, -0.20, 0.0))
     c = third.wait(30.0)
     assert c is not None and c.result.outcome == R.OUTCOME_PREEMPTED, c
-    assert status.wait_for(lambda m: m[-1].phase == PlannerStatus.PHASE_REACHED
-                           and math.isclose(m[-1].goal[0], 0.75), 90.0), planner.log()[-2000:]
+    # pursued to its end: reached, or (on a loaded machine, once in a CI run: 1.5 cm but 0.32
+    # rad off after 40 pushes) its budget used up; what is tested here is the preemption
+    ended = (PlannerStatus.PHASE_REACHED, PlannerStatus.PHASE_BUDGET_EXHAUSTED)
+    assert status.wait_for(lambda m: m[-1].phase in ended and math.isclose(m[-1].goal[0], 0.75),
+                           120.0), planner.log()[-2000:]
+    assert any(m.phase == PlannerStatus.PHASE_PUSHING and math.isclose(m.goal[0], 0.75)
+               for m in status.messages), planner.log()[-2000:]
     assert planner.alive()
 
 

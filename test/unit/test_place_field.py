@@ -199,6 +199,22 @@ def test_train_model_fits_the_field_from_out_of_fold_errors_and_records_how():
     assert plain.place is None and "place_field" not in plain.metadata
 
 
+def test_folds_trained_on_two_processes_give_the_field_of_one():
+    """TrainingConfig.fold_workers: the out-of-fold errors, and so the field, do not depend on
+    how many processes train the folds."""
+    from push_models.training import out_of_fold
+    data = _noisy_quarter(n=45)
+    cfg = TrainingConfig(epochs=5, members=2, hidden=(8,), cv_folds=3, physics_steps=5,
+                         calibrate=False)
+    one = out_of_fold("hybrid", data, cfg)
+    two = out_of_fold("hybrid", data, TrainingConfig(**{**cfg.__dict__, "fold_workers": 2}))
+    assert len(one.target) == len(data)
+    for name in ("target", "mean", "var", "base", "residual", "states"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    with pytest.raises(ValueError, match="fold_workers"):
+        TrainingConfig(fold_workers=0)
+
+
 def _rows_round_a_hole(n=800, seed=2):
     """Start positions on a 0.8 x 0.8 m table less the disc of radius 0.2 m round the
     origin, the analytic model's errors (3 mm, 3 mm, 0.03 rad) and the model's variance."""
