@@ -88,7 +88,7 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                 batch_size: Optional[int] = None, adversarial: bool = True,
                 progress: bool = True, validation: Optional[Transitions] = None,
                 calibration_method: str = "coverage", prior_scale: Optional[float] = None,
-                calibrate: bool = True, place_field: bool = False):
+                calibrate: bool = True, place_field: bool = False, fold_workers: int = 1):
     """push_models.training.train_model with these settings and, with ``progress``, a tqdm bar
     of the epochs; returns (model, history)."""
     from push_models.training import KINDS, TrainingConfig
@@ -99,7 +99,8 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                          hidden=tuple(hidden) if hidden else None, batch_size=batch_size,
                          adversarial=adversarial, prior_scale=prior_scale,
                          calibrate=calibrate and validation is not None,
-                         calibration_method=calibration_method, place_field=place_field)
+                         calibration_method=calibration_method, place_field=place_field,
+                         fold_workers=fold_workers)
     if not progress or kind in ("box2d", "analytic"):
         return train_one(kind, train, cfg, validation)
     from tqdm import tqdm
@@ -182,6 +183,10 @@ def train_main(argv=None) -> int:
                    help="hybrid: add a variance over the table fitted on out-of-fold errors, and "
                    "the doubt where the data have no pushes (push_models.place_field; "
                    "cross-validation folds cost 5 more trainings)")
+    p.add_argument("--fold-workers", type=int, default=1,
+                   help="processes that train the cross-validation's folds at once (place "
+                        "field, or calibration on few validation pushes); the same model with "
+                        "any number (default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -189,6 +194,8 @@ def train_main(argv=None) -> int:
     try:
         if args.place_field and args.model != "hybrid":
             raise CliError(f"--place-field is for --model hybrid, not {args.model}")
+        if args.fold_workers < 1:
+            raise CliError(f"--fold-workers must be >= 1, got {args.fold_workers}")
         hidden = None
         if args.hidden:
             try:
@@ -210,7 +217,8 @@ def train_main(argv=None) -> int:
                                      progress=not args.quiet, validation=val,
                                      calibration_method=args.calibration_method,
                                      calibrate=not args.no_calibrate,
-                                     place_field=args.place_field)
+                                     place_field=args.place_field,
+                                     fold_workers=args.fold_workers)
         seconds = time.perf_counter() - t0
         meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))

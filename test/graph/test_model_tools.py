@@ -129,8 +129,8 @@ def test_push_train_hybrid_with_a_place_field_says_what_it_fitted(trained, tmp_p
     path = tmp_path / "hybrid.pt"
     r = subprocess.run([str(executable("push_train")), "--bags", str(trained["bag"]), "--model",
                         "hybrid", "--out", str(path), "--quiet", "--epochs", "10", "--members",
-                        "2", "--hidden", "8", "--place-field"], capture_output=True, text=True,
-                       timeout=240)
+                        "2", "--hidden", "8", "--place-field", "--fold-workers", "2"],
+                       capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout + r.stderr
     record = load_model(path).metadata["place_field"]
     assert record["rows"] > 0 and "5-fold out-of-fold errors" in record["how"]
@@ -159,6 +159,8 @@ def test_push_heatmap_writes_map_and_figure(trained, tmp_path):
     (["--bags", "BAG", "--model", "emdn", "--out", "x.pt", "--lesion", "1,2,3"], "expected four"),
     (["--bags", "BAG", "--model", "gp", "--out", "x.pt", "--place-field"],
      "--place-field is for --model hybrid"),
+    (["--bags", "BAG", "--model", "hybrid", "--out", "x.pt", "--fold-workers", "0"],
+     "--fold-workers must be >= 1"),
 ])
 def test_push_train_bad_input_is_one_clear_line(trained, tmp_path, args, words):
     args = [str(trained["bag"]) if a == "BAG" else a for a in args]
