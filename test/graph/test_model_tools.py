@@ -318,8 +318,15 @@ def test_a_newly_trained_model_reaches_the_mirroring_planner(launch, graph, trai
         assert status.wait_for(lambda m: len(m) > n and m[-1].phase in final
                                and any(x.phase == PlannerStatus.PHASE_PLANNING for x in m[n:]),
                                120.0), planner.log()[-2000:]
-        models = {m.model for m in status.messages[n:] if m.phase == PlannerStatus.PHASE_PUSHING}
-        assert models and all(x.startswith(label_start) for x in models), models
+        models = [m.model for m in status.messages[n:] if m.phase == PlannerStatus.PHASE_PUSHING]
+        # until the mirror has loaded, the planner plans through the service (on a loaded
+        # machine the first pushes of the first goal; a CI run at decb141): from the first
+        # mirrored push on, every push is the mirror's
+        first = next((i for i, x in enumerate(models) if x.startswith(label_start)), None)
+        assert first is not None and all(x.startswith(label_start) for x in models[first:]), \
+            models
+        assert all(x.startswith("service /forward_model/predict") for x in models[:first]), \
+            models
 
     push_with((0.70, -0.15, 0.0), f"mirror {trained['gp']} v1")
     assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
