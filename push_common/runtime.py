@@ -107,6 +107,39 @@ def run_node(factory, name: str, num_threads: int = 1, args=None,
     return spin(node, num_threads=num_threads, until=finished if callable(finished) else None)
 
 
+def in_spin_thread(node, fn: Callable, *args, timeout: float = 10.0, **kwargs):
+    """``fn(*args, **kwargs)`` run by the executor that spins ``node``, in its thread; its value.
+
+    rclpy's ActionClient (7.1) files a request's future only after it has sent the request, and
+    does so without a lock: called from another thread than the spin's, the spin thread can take
+    the server's answer in between, drop it ("Ignoring unexpected goal response") and leave the
+    future unanswered for ever (ros2/rclpy#1123). Send goals, result and cancel requests through
+    this and the answer is taken by the same thread after the future is filed. TimeoutError when
+    the executor did not run it within ``timeout`` s (it is not spinning)."""
+    executor = node.executor
+    if executor is None:
+        raise RuntimeError(f"node {node.get_name()} is not added to an executor")
+    done, out = threading.Event(), []
+
+    def call():
+        # what fn raises is handed back here: raised in the task, it would end the spin
+        try:
+            out.append((True, fn(*args, **kwargs)))
+        except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            out.append((False, exc))
+        finally:
+            done.set()
+    task = executor.create_task(call)
+    if not done.wait(timeout):
+        task.cancel()
+        raise TimeoutError(f"{getattr(fn, '__name__', fn)} was not run by node "
+                           f"{node.get_name()}'s executor within {timeout} s")
+    ok, value = out[0]
+    if not ok:
+        raise value
+    return value
+
+
 class BackgroundNode:
     """An rclpy node in a context of its own, spun by a single-threaded executor in a daemon
     thread, for code that is not itself a node (the demo's episode client, the tests' graph

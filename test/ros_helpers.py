@@ -14,7 +14,7 @@ from typing import Callable, Optional
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from push_common.runtime import BackgroundNode
+from push_common.runtime import BackgroundNode, in_spin_thread
 
 # Re-exported for the tests, which import them from here.
 from push_planner.runs.launching import (  # noqa: F401 - re-exported
@@ -151,9 +151,11 @@ class GoalRun:
         self.feedback = Collector()  # PushBox.Feedback messages
         self._answered, self._ended = threading.Event(), threading.Event()
         self.handle = self.result = None
-        future = client.send_goal_async(request,
-                                        feedback_callback=lambda m: self.feedback._on_msg(
-                                            m.feedback))
+        # sent from the spin thread (rclpy#1123: see push_common.runtime.in_spin_thread); the
+        # result request below is made in the goal's answer callback, in that thread too
+        self._node = client._node
+        future = in_spin_thread(self._node, client.send_goal_async, request,
+                                feedback_callback=lambda m: self.feedback._on_msg(m.feedback))
         future.add_done_callback(self._on_answer)
 
     def _on_answer(self, future):
@@ -180,7 +182,7 @@ class GoalRun:
     def cancel(self, timeout: float = 10.0):
         """Ask for a cancel; the CancelGoal response (its goals_canceling)."""
         done, out = threading.Event(), []
-        self.handle.cancel_goal_async().add_done_callback(
+        in_spin_thread(self._node, self.handle.cancel_goal_async).add_done_callback(
             lambda f: (out.append(f.result()), done.set()))
         assert done.wait(timeout), f"no answer to the cancel within {timeout} s"
         return out[0]

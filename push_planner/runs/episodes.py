@@ -22,7 +22,7 @@ from rclpy.action import ActionClient
 from visualization_msgs.msg import MarkerArray
 
 from push_common.qos import LATCHED
-from push_common.runtime import BackgroundNode
+from push_common.runtime import BackgroundNode, in_spin_thread
 from push_interfaces.action import PushBox
 from push_interfaces.msg import PlannerStatus, PushResult
 from push_interfaces.srv import ResetBox
@@ -434,9 +434,10 @@ class EpisodeClient(BackgroundNode):
         with self._lock:
             seen = len(self._status) if n_status is None else n_status
         accepted = threading.Event()
-        sent = self.action.send_goal_async(
-            request, feedback_callback=None if feedback is None else (
-                lambda m: feedback(m.feedback)))
+        # from the spin thread: rclpy#1123 (push_common.runtime.in_spin_thread)
+        sent = in_spin_thread(self.node, self.action.send_goal_async, request,
+                              feedback_callback=None if feedback is None else (
+                                  lambda m: feedback(m.feedback)))
         sent.add_done_callback(lambda _f: accepted.set())
         if not accepted.wait(30.0):
             raise TimeoutError("/push_box did not answer the goal within 30 s")
@@ -444,13 +445,13 @@ class EpisodeClient(BackgroundNode):
         if not handle.accepted:
             return None
         done = threading.Event()
-        result = handle.get_result_async()
+        result = in_spin_thread(self.node, handle.get_result_async)
         result.add_done_callback(lambda _f: (done.set(), self._poke()))
         deadline = time.monotonic() + timeout
         while not done.is_set():
             _, seen = self._next_statuses(seen, deadline, on_status, done.is_set)
             if not done.is_set() and time.monotonic() >= deadline:
-                handle.cancel_goal_async()
+                in_spin_thread(self.node, handle.cancel_goal_async)
                 raise TimeoutError(f"the /push_box goal did not finish within {timeout} s "
                                    "(cancelled)")
         return result.result().result
