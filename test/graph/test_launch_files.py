@@ -86,18 +86,27 @@ def test_every_parameter_a_launch_file_sets_is_declared_by_its_node(launch, grap
     for _file, _args, spec in specs():
         exe, params = wanted.setdefault(node_name(spec), (spec["executable"], set()))
         params |= set(spec.get("parameters", {})) - {"use_sim_time"}
-    # one node at a time: it lists its parameters, and nothing else happens (no graph to push on)
-    for name, (exe, params) in wanted.items():
-        # the recorder's default bag folder is under the working directory: not here
-        proc = launch.start(exe, params={"output": str(tmp_path / "bag")}
-                            if exe == "recorder_node" else None)
-        lister = graph.client(ListParameters, f"/{name}/list_parameters")
-        assert wait_until(lambda c=lister, p=proc: c.service_is_ready() or not p.alive(), 60.0), \
-            proc.log()[-2000:]
-        answer = graph.call(lister, ListParameters.Request(), 30.0, resend_every=5.0)
-        declared = set(answer.result.names)
-        assert params <= declared, f"{name} declares no {sorted(params - declared)}"
-        assert proc.stop() in (0, 130), proc.log()[-2000:]  # 130: a collection interrupted
+    # All at once but the collector (with no collector nothing pushes: every node only lists
+    # its parameters), then the collector alone (no graph to push on).
+    for batch in ([n for n in wanted if wanted[n][0] != "collector_node"],
+                  [n for n in wanted if wanted[n][0] == "collector_node"]):
+        procs = {}
+        for name in batch:
+            exe = wanted[name][0]
+            # the recorder's default bag folder is under the working directory: not here
+            procs[name] = launch.start(exe, params={"output": str(tmp_path / "bag")}
+                                       if exe == "recorder_node" else None)
+        for name in batch:
+            proc, params = procs[name], wanted[name][1]
+            lister = graph.client(ListParameters, f"/{name}/list_parameters")
+            assert wait_until(lambda c=lister, p=proc: c.service_is_ready() or not p.alive(),
+                              60.0), proc.log()[-2000:]
+            answer = graph.call(lister, ListParameters.Request(), 30.0, resend_every=5.0)
+            declared = set(answer.result.names)
+            assert params <= declared, f"{name} declares no {sorted(params - declared)}"
+        for name in batch:
+            proc = procs[name]
+            assert proc.stop() in (0, 130), proc.log()[-2000:]  # 130: a collection interrupted
 
 
 @pytest.mark.parametrize("exe,params,reason", [
