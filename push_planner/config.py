@@ -332,6 +332,10 @@ class PathOptimizerNodeSettings(ModelSettings):
                                    "are).")
     seed: int = setting(0, "Seed of the optimiser's and the heat map's random numbers.", lo=0,
                         hi=MAX_SEED)
+    footprint: float = setting(0.0, "Radius of the box on the heat map, m: each cell takes the "
+                               "largest sigma-hat within it, so a path keeps the box's parts, "
+                               "not only its centre, off uncertainty; 0: the box as a point "
+                               "(the paper).", lo=0.0, hi=1.0)
 
     def __post_init__(self):
         check_settings(self)

@@ -71,6 +71,11 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   samples that cross less of a hazard still weigh more than those that cross more of it; the
   depth term makes the cost change as a point moves out, so the stopping rule on the cost's
   change does not end the search while the path is still in the hole.
+* Footprint (path_optimizer_node's ``footprint`` = r > 0, not in the paper, which plans the box
+  as a point): the heat map is dilated by a disk of radius r (:meth:`Heatmap.dilated`: each
+  cell takes the largest sigma-hat within r of it), so a path keeps the box's parts, not only
+  its centre, r away from uncertainty (the planar box's foot pads reach 6.9 cm from its centre,
+  and MPPI follows a path to within a few cm).
 """
 from __future__ import annotations
 
@@ -129,6 +134,25 @@ class Heatmap:
         X, Y = np.meshgrid(x, y)
         return cls(np.asarray(fn(np.stack([X, Y], -1)), dtype=float), x, y, outside)
 
+    def dilated(self, radius: float) -> "Heatmap":
+        """This map with every cell the largest value of the cells within ``radius`` m of it
+        (a disk in cell units of each axis; beyond the map's border the border's values, as
+        ``outside="edge"`` reads them). ``radius`` 0: the same values. ValueError when it is
+        negative or not finite."""
+        r = float(radius)
+        if not (np.isfinite(r) and r >= 0.0):
+            raise ValueError(f"the footprint radius must be a finite number >= 0 m, got {radius!r}")
+        dx, dy = float(np.min(np.diff(self.xs))), float(np.min(np.diff(self.ys)))
+        kx, ky = int(np.floor(r / dx + 1e-9)), int(np.floor(r / dy + 1e-9))
+        padded = np.pad(self.grid, ((ky, ky), (kx, kx)), mode="edge")
+        H, W = self.grid.shape
+        out = self.grid.copy()
+        for j in range(-ky, ky + 1):
+            for i in range(-kx, kx + 1):
+                if (i * dx) ** 2 + (j * dy) ** 2 <= r * r * (1 + 1e-9):
+                    np.maximum(out, padded[ky + j:ky + j + H, kx + i:kx + i + W], out=out)
+        return Heatmap(out, self.xs, self.ys, self.outside)
+
     def __call__(self, xy) -> np.ndarray:
         """Bilinear sigma at points ``xy`` [..., 2] -> [...] (float64)."""
         p = np.asarray(xy, dtype=float)
@@ -152,13 +176,15 @@ class Heatmap:
 
 def heatmap_from_model(model, workspace: Sequence[float], cell_size: float,
                        num_actions: int = 32, seed: int = 0, through_centre: bool = False,
-                       max_rows: int = 65536, outside: str = "edge") -> Heatmap:
+                       max_rows: int = 65536, outside: str = "edge",
+                       footprint: float = 0.0) -> Heatmap:
     """The paper's Monte Carlo heat map over ``workspace`` [x_min, x_max, y_min, y_max] (m), as
     Experiment 1 builds it: push_models.heatmap.uncertainty_heatmap (cells of about
     ``cell_size`` m, each cell's centre; mean sigma-hat over ``num_actions`` random actions and
     box yaws, the same samples in every cell; ``through_centre``: the pushes pass through the box
     centre, as the data of the planar experiments did).
 
+    ``footprint`` > 0: the map dilated by a disk of that radius (m; :meth:`Heatmap.dilated`).
     A cell whose uncertainty is not finite gets the largest finite cell's value. Raises
     ValueError if no cell is finite (a model that answers NaN or inf everywhere gives no path to
     optimise).
@@ -178,7 +204,7 @@ def heatmap_from_model(model, workspace: Sequence[float], cell_size: float,
                          "answered no finite uncertainty")
     if not finite.all():  # unknown cells are taken to be as uncertain as the worst known one
         grid = np.where(finite, grid, grid[finite].max())
-    return Heatmap(grid, xs, ys, outside)
+    return Heatmap(grid, xs, ys, outside).dilated(footprint)
 
 
 @dataclass

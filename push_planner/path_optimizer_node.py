@@ -187,13 +187,15 @@ class PathOptimizerNode(Node):
 
     def heatmap(self, settings: Optional[PathOptimizerNodeSettings] = None,
                 model=None) -> Heatmap:
-        """The heat map of Experiment 1's builder (path_optimizer.heatmap_from_model)."""
+        """The heat map of Experiment 1's builder (path_optimizer.heatmap_from_model), dilated
+        by the ``footprint``: the map the path is optimised over (and published)."""
         settings = settings or self._settings
         model = model if model is not None else self._model
         return heatmap_from_model(model if model is not None else self._service_model,
                                   list(settings.workspace), settings.resolution,
                                   num_actions=settings.num_actions, seed=settings.seed,
-                                  through_centre=settings.through_centre, max_rows=50000)
+                                  through_centre=settings.through_centre, max_rows=50000,
+                                  footprint=settings.footprint)
 
     def _plan(self, pose: np.ndarray, goal: np.ndarray, settings: PathOptimizerNodeSettings,
               config: PathOptimizerConfig, model) -> None:

@@ -61,6 +61,10 @@ PLANNERS = (
             "planar_alg2_smooth.yaml", True),
     Planner("alg2_averse", "Algorithm 2, then Algorithm 1 with gamma > 0 (both)",
             "planar_alg2_averse.yaml", True),
+    Planner("alg2_footprint", "Algorithm 2 with the box's footprint, then Algorithm 1 "
+            "(gamma = 0)", "planar_alg2_footprint.yaml", True),
+    Planner("alg2_footprint_averse", "Algorithm 2 with the box's footprint, then Algorithm 1 "
+            "with gamma > 0", "planar_alg2_footprint_averse.yaml", True),
 )
 #: The study's four planners (issue: gamma = 0, averse Algorithm 1, Algorithm 2, and both).
 STUDY_PLANNERS = ("gamma0", "averse", "alg2", "alg2_averse")

@@ -414,3 +414,56 @@ def test_a_patient_search_leaves_the_straight_line_that_one_calm_iteration_would
     patient = [best(patience, s) for s in range(5)]
     assert max(hasty) > 0.006                       # some search stopped inside the square
     assert max(patient) < 0.0051, patient           # every one went round it (0.005 outside)
+
+
+# --- the box's footprint (path_optimizer_node's `footprint`, not in the paper) -----------------
+def test_dilated_spreads_every_cell_over_a_disk_of_the_radius():
+    xs = ys = np.round(np.arange(21) * 0.01, 10)
+    grid = np.zeros((21, 21))
+    grid[10, 10], grid[0, 20] = 1.0, 0.5                   # the middle and a corner
+    hm = Heatmap(grid, xs, ys)
+    out = hm.dilated(0.035)
+    j, i = np.mgrid[0:21, 0:21]
+    near_middle = (i - 10) ** 2 + (j - 10) ** 2 <= 3.5 ** 2
+    near_corner = (i - 20) ** 2 + j ** 2 <= 3.5 ** 2
+    expected = np.where(near_middle, 1.0, np.where(near_corner, 0.5, 0.0))
+    np.testing.assert_array_equal(out.grid, expected)
+    assert near_middle.sum() == 37                          # the cells of a 3.5-cell disk
+    assert (out.grid >= hm.grid).all() and out.outside == hm.outside
+    np.testing.assert_array_equal(out.xs, hm.xs)
+    np.testing.assert_array_equal(hm.dilated(0.0).grid, grid)
+    np.testing.assert_array_equal(hm.dilated(0.009).grid, grid)   # under one cell: the same
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="footprint radius"):
+            hm.dilated(bad)
+
+
+def _distance_to_square(points, lo, hi):
+    """Euclidean distance of points [..., 2] to the axis-aligned square [lo, hi]^2 (0 inside)."""
+    d = np.maximum(np.maximum(lo - points, points - hi), 0.0)
+    return np.linalg.norm(d, axis=-1)
+
+
+def test_a_footprint_keeps_the_path_its_radius_off_uncertainty():
+    """A square of high sigma-hat between start and goal: the path over the plain map goes
+    round it close to its edge, over the map dilated by 10 cm it keeps about 10 cm off (the box's
+    pads, not its centre, stay off the square)."""
+    lo, hi = np.array([0.2, -0.1]), np.array([0.4, 0.1])
+
+    def square(xy):
+        xy = np.asarray(xy, float)
+        inside = np.all((xy >= lo) & (xy <= hi), axis=-1)
+        return np.where(inside, PEAK, BASE)
+    plain = Heatmap.from_function(square, np.linspace(LO[0], HI[0], 76),
+                                  np.linspace(LO[1], HI[1], 61))
+    cfg = PathOptimizerConfig(x_min=LO, x_max=HI, densify=4, max_iterations=400, patience=10)
+    gaps = {}
+    for r in (0.0, 0.10):
+        res = optimise_path(START, GOAL, plain.dilated(r), cfg, np.random.default_rng(3))
+        check_path(res, cfg)
+        w = res.best_waypoints
+        f = np.linspace(0.0, 1.0, 50)
+        pts = w[:-1, None] + f[None, :, None] * (w[1:] - w[:-1])[:, None]
+        gaps[r] = float(_distance_to_square(pts, lo, hi).min())
+    assert gaps[0.0] < 0.05, gaps
+    assert gaps[0.10] > 0.07, gaps

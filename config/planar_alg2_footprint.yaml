@@ -1,0 +1,41 @@
+# config/planar_alg2.yaml with the box's footprint on Algorithm 2's heat map: Algorithm 2,
+# then Algorithm 1 with gamma = 0.
+# path_optimizer_node's `footprint` (not in the paper, which plans the box as a point)
+# dilates the map by a disk of 10 cm, each cell the largest sigma-hat within it: the
+# planar box's foot pads reach 6.9 cm from its centre and MPPI follows the path to
+# within 1.5-4.5 cm (the unseen study's Algorithm 2 runs, median distance of the box
+# from the path while its pads touched the region), so the path keeps the pads off
+# what the model doubts, not only the centre.
+#   ros2 run push_planner path_optimizer_node --ros-args \
+#       --params-file config/planar_alg2_footprint.yaml
+#   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2_footprint.yaml
+mppi_node:
+  ros__parameters:
+    q_diag: [1.5, 1.5, 0.01]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 0.0
+    gamma_pushes: -1
+    horizon: 8
+    num_samples: 150
+    decay_steps: 20
+    temperature: 1.0
+    rho: 1.0
+    dt: 0.05
+    contact_mode: free
+    workspace: [-0.55, 0.55, -0.45, 0.45]
+    wait_for_waypoints: 120.0
+    waypoint_tolerance: 0.04
+    waypoint_lookahead: 0.14
+path_optimizer_node:
+  ros__parameters:
+    num_waypoints: 20
+    num_samples: 30
+    alpha: 1.0
+    smoothness_weight: 0.0
+    workspace: [-0.45, 0.45, -0.35, 0.35]
+    resolution: 0.02
+    through_centre: false
+    footprint: 0.10
+    # the search stops after 10 calm iterations, not 1: with 1 it stopped after 1-9 iterations
+    # at the straight line's cost in 4 of the hazard study's 10 pairs (README, hazard section)
+    patience: 10
