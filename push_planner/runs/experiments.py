@@ -28,6 +28,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
@@ -509,6 +510,20 @@ def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dic
     return chunks
 
 
+def kept_runs(old: Optional[dict], pairs: dict, budget: int, holes: list, model: str,
+              planners) -> tuple[dict, dict]:
+    """The runs of an earlier study.json ``old`` that a new study keeps: those of the planners
+    not run again, when ``old`` has the same pairs, budget, holes and model (else none); and for
+    each kept planner where its runs were made ({commit, dirty, command}: the provenance of the
+    study that ran it, carried on when a study keeps them again)."""
+    if not old or not (old.get("pairs") == pairs and old.get("budget") == budget
+                       and old.get("holes") == holes and old.get("model") == model):
+        return {}, {}
+    runs = {k: v for k, v in old["runs"].items() if k not in planners}
+    made = {k: old.get("provenance", {}).get(k) for k in ("commit", "dirty", "command")}
+    return runs, {k: old.get("kept_from", {}).get(k, made) for k in runs}
+
+
 def study(args, shared=None) -> dict:
     from push_planner.runs import parallel
     from push_planner.runs.figures import study_figure, surface_regions
@@ -520,15 +535,11 @@ def study(args, shared=None) -> dict:
     planners = [p for p in aversion.PLANNERS if p.key in args.planners]
     pairs = {s: [[list(map(float, a)), list(map(float, b))]
                  for a, b in aversion.crossing_pairs(args.pairs, s)] for s in args.seeds}
-    runs, labels = {}, {}
     earlier = folder / "study.json"
-    if earlier.exists():   # keep the runs of planners not run again, if on the same episodes
-        old = json.loads(earlier.read_text())
-        if (old.get("pairs") == {str(s): v for s, v in pairs.items()}
-                and old.get("budget") == args.study_budget and old.get("holes") == hazards
-                and old.get("model") == provenance.relative(model_path)):
-            runs = {k: v for k, v in old["runs"].items() if k not in args.planners}
-            labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
+    runs, kept_from = kept_runs(json.loads(earlier.read_text()) if earlier.exists() else None,
+                                {str(s): v for s, v in pairs.items()}, args.study_budget,
+                                hazards, provenance.relative(model_path), args.planners)
+    labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
     chunks = study_chunks(args, folder, model_path, heat, planners, sim_params, hazards)
     where = (f"on the Ray cluster at {args.ray}" if args.ray
              else f"on {args.workers} graph{'s' if args.workers > 1 else ''} at once")
@@ -563,6 +574,12 @@ def study(args, shared=None) -> dict:
              + " Parameter files "
              + ", ".join(f"config/{p.params_file}" for p in aversion.PLANNERS if p.key in runs)
              + ".")
+    if kept_from:
+        setup += (" Kept from the earlier study.json in this folder (same pairs, budget, holes "
+                  "and model), not run again: " + "; ".join(
+                      f"{labels[k]} (commit {str(v.get('commit'))[:12]}"
+                      f"{', dirty' if v.get('dirty') else ''})" for k, v in kept_from.items())
+                  + ".")
     unseen_rec = None
     if unseen:
         unseen_rec = unseen_ratios(model, args, heat, unseen)
@@ -579,7 +596,7 @@ def study(args, shared=None) -> dict:
            "pairs": {str(s): v for s, v in pairs.items()},
            "budget": args.study_budget, "model": provenance.relative(model_path),
            "zone_ratio": zone_ratio(heat), "unseen": unseen_rec,
-           "workers": args.workers, "ray": bool(args.ray),
+           "workers": args.workers, "ray": bool(args.ray), "kept_from": kept_from,
            "summaries": summaries, "runs": runs}
     write_results(folder, "study", out, md)
     return out
