@@ -166,6 +166,7 @@ class MPPINode(Node):
 
         self._service_model, self._model = model_sources(self, settings,
                                                           MutuallyExclusiveCallbackGroup())
+        self._service_model.stop = self._stop  # a call in flight ends with the node
         self._mirror = ModelMirror(self, settings.model_info_topic, self._cb)
         self._file_loads = 1 if self._model is not None else 0
         self._log_model()

@@ -105,6 +105,7 @@ class PathOptimizerNode(Node):
         self._goal: Optional[np.ndarray] = None
         self._goal_seq = 0
         self._stop = threading.Event()
+        self._service_model.stop = self._stop  # a call in flight ends with the node
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()

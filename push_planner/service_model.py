@@ -8,6 +8,7 @@ thread for this reason).
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import torch
@@ -47,6 +48,8 @@ class ServiceForwardModel(ForwardModel):
         self.timeout = timeout
         self.calls = 0
         self.model_name = "no answer yet"  # model_name of the last answer
+        # set by the node when it stops: a call waiting for an answer gives up at once
+        self.stop = threading.Event()
 
     def available(self, wait: float = 0.0) -> bool:
         return self._client.wait_for_service(timeout_sec=wait)
@@ -58,10 +61,16 @@ class ServiceForwardModel(ForwardModel):
         done = threading.Event()
         future = self._client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.timeout):
-            self._client.remove_pending_request(future)
-            raise ModelUnavailable(
-                f"no answer from {self.service_name} within {self.timeout:.1f} s")
+        # in slices, so that a node shutting down (SIGINT) does not sit out the timeout
+        deadline = time.monotonic() + self.timeout
+        while not done.wait(min(0.1, max(0.0, deadline - time.monotonic()))):
+            stopping = self.stop.is_set() or not self._node.context.ok()
+            if stopping or time.monotonic() >= deadline:
+                self._client.remove_pending_request(future)
+                if stopping:
+                    raise ModelUnavailable(f"stopped while waiting for {self.service_name}")
+                raise ModelUnavailable(
+                    f"no answer from {self.service_name} within {self.timeout:.1f} s")
         response = future.result()
         if response is None:
             raise ModelUnavailable(f"{self.service_name} returned no response")

@@ -94,11 +94,18 @@ class NodeProcess:
             return self.popen.returncode
         if self.alive():
             self.send_signal(sig)
-            try:
-                self.popen.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.send_signal(_signal.SIGKILL)
-                self.popen.wait(timeout=5.0)
+        return self._reap(timeout)
+
+    def _reap(self, timeout: float) -> Optional[int]:
+        """Wait up to ``timeout`` s for the signalled process, SIGKILL it after that; end what
+        is left of its group, close the log. Returns the exit code."""
+        if self._stopped:
+            return self.popen.returncode
+        try:
+            self.popen.wait(timeout=max(0.0, timeout))
+        except subprocess.TimeoutExpired:
+            self.send_signal(_signal.SIGKILL)
+            self.popen.wait(timeout=5.0)
         # Children of a node that left them behind: end the group in any case.
         self.send_signal(_signal.SIGKILL)
         self._log.close()
@@ -176,8 +183,15 @@ class Launcher:
         self.processes.append(proc)
         return proc
 
-    def stop_all(self) -> dict:
-        codes = {}
+    def stop_all(self, timeout: float = 20.0) -> dict:
+        """Stop every process started: SIGINT to all of them at once (the last started first),
+        then wait for each, SIGKILL for one still running after ``timeout`` s. All at once, as
+        ``ros2 launch`` ends its nodes: one after the other, a graph of five nodes took 2-6 s
+        to stop on a loaded machine (rclpy's shutdown of a node is about a second). Returns
+        {name: exit code}."""
         for proc in reversed(self.processes):
-            codes[proc.name] = proc.stop()
-        return codes
+            if not proc._stopped and proc.alive():
+                proc.send_signal(_signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        return {proc.name: proc._reap(deadline - time.monotonic())
+                for proc in reversed(self.processes)}

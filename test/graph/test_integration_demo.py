@@ -4,6 +4,8 @@ import json
 import os
 import re
 
+import pytest
+
 from push_common import provenance
 
 from ros_helpers import ROOT, wait_until
@@ -11,26 +13,28 @@ from ros_helpers import ROOT, wait_until
 
 def run_demo(launch, tmp_path, name, *options):
     """scripts/demo.sh with ``options`` at a tiny size, in this test's domain; it must end with
-    status 0 within the timeout (ten minutes: a hang, not a slow machine, is what it catches; the
-    planar demo takes 3.5 min on a loaded 2-core machine). Returns (process, results folder)."""
+    status 0 within ten minutes (a hang, not a slow machine, is what it catches: the demo test
+    takes about 2 min alone on a 2-core machine, 5 min on a slower one under the suite's load;
+    its pytest timeout is above the ten minutes). Returns (process, results folder)."""
     out, data = tmp_path / "results", tmp_path / "data"
     env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
     cmd = ["bash", str(ROOT / "scripts" / "demo.sh"), "--out", str(out), "--data", str(data),
-           "--workers", "1", "--epochs", "30", "--aversion-epochs", "30", *options]
+           "--workers", "1", "--epochs", "30", "--aversion-epochs", "10", *options]
     demo = launch.start_command(cmd, name, env=env)
     assert wait_until(lambda: not demo.alive(), 600.0), demo.log()[-3000:]
     assert demo.popen.returncode == 0, demo.log()[-3000:]
     return demo, out
 
 
+@pytest.mark.timeout(660)  # run_demo's own ten minutes, not the suite's five (pytest.ini)
 def test_demo_pushes_box_closer_writes_table_and_says_what_aversion_bought(launch, tmp_path):
     """The whole graph (sim, executor, collector, recorder, trainer, model server, planner) in
     the Baxter world for Table I, then step 5 in the planar world: collection, the hybrid on
     general pushes and the three planners across the zone. One demo run for both worlds (two
     runs cost four minutes more; the planar world's planning over the graph is also
     test_parallel_episodes')."""
-    demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "20", "--budget", "3",
-                         "--treatments", "emdn", "--aversion-pushes", "20",
+    demo, out = run_demo(launch, tmp_path, "demo", "--pushes", "12", "--budget", "3",
+                         "--treatments", "emdn", "--aversion-pushes", "12",
                          "--aversion-budget", "2")
     rows = provenance.csv_rows(out / "table.csv")
     assert {r["start_pose"] for r in rows} == {"Pose 1", "Pose 2"}
@@ -44,10 +48,10 @@ def test_demo_pushes_box_closer_writes_table_and_says_what_aversion_bought(launc
         assert noise not in log, noise
     assert (out / "pushes_emdn_pose1.png").stat().st_size > 10000
     assert (out / "baxter_pushing.png").stat().st_size > 0
-    assert "collecting 20 random pushes" in log and "done in" in log
+    assert "collecting 12 random pushes" in log and "done in" in log
     # progress: the collection's done/total with rate (collect.sh's lines, every 10 s) and one
     # line per push of every planning run (push k of the budget, cost, sigma-hat)
-    assert re.search(r"\d+/20 pushes, [\d.]+/min", log), log[-3000:]
+    assert re.search(r"\d+/12 pushes, [\d.]+/min", log), log[-3000:]
     assert re.search(r"push 1/3: cost [\d.]+, predicted sigma-hat [\d.]+ mm", log), log[-3000:]
     # step 5: the three planners across the zone, the figure and the one-line summary
     runs = json.loads((out / "aversion.json").read_text())

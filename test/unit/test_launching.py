@@ -87,3 +87,44 @@ def test_sigterm_on_the_demo_stops_the_step_it_is_running(tmp_path):
         for pid in (step, proc.pid):
             if pid and not _gone(pid):
                 os.killpg(pid, signal.SIGKILL)
+
+
+SLOW_TO_STOP = textwrap.dedent("""
+    import signal, sys, time
+    def on_int(*_):
+        time.sleep(1.0)   # a node's shutdown: about a second
+        sys.exit(3)
+    signal.signal(signal.SIGINT, on_int)
+    print("up", flush=True)
+    while True:
+        time.sleep(0.1)
+""")
+
+DEAF = ("import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        "print('up', flush=True); time.sleep(600)")
+
+
+def test_stop_all_stops_every_process_at_once_and_kills_one_that_does_not_listen(tmp_path):
+    """Launcher.stop_all signals every process before it waits for any: four processes that take
+    1 s each to end on SIGINT stop in well under 4 s; one that ignores SIGINT is killed at the
+    deadline, and every exit code comes back."""
+    import time
+
+    from push_planner.runs.launching import Launcher
+    launcher = Launcher(tmp_path / "logs")
+    try:
+        slow = [launcher.start_command([sys.executable, "-c", SLOW_TO_STOP], f"slow{k}")
+                for k in range(4)]
+        deaf = launcher.start_command([sys.executable, "-c", DEAF], "deaf")
+        assert wait_until(lambda: all("up" in p.log() for p in [*slow, deaf]), 30.0)
+        t0 = time.monotonic()
+        codes = launcher.stop_all(timeout=2.0)
+        took = time.monotonic() - t0
+        assert codes == {**{f"slow{k}": 3 for k in range(4)}, "deaf": -signal.SIGKILL}, codes
+        assert 1.0 <= took < 3.5, took      # one second and the deadline, not four seconds
+        assert all(_gone(p.pid) for p in [*slow, deaf])
+        assert launcher.stop_all() == codes  # stopped ones only report their codes again
+    finally:
+        for p in launcher.processes:
+            if not _gone(p.pid):
+                os.killpg(p.pid, signal.SIGKILL)
