@@ -5,7 +5,7 @@
 # Usage: scripts/experiments.sh exp1|exp2|exp3|exp4|study|all [--out DIR] [--data DIR]
 #            [--pushes N] [--workers K] [--epochs E] [--budget B] [--study-budget B] [--pairs P]
 #            [--planners gamma0 averse alg2 alg2_averse averse_h2 alg2_smooth] [--seed S]
-#            [--seeds S...] [--study-world planar|hazard] [--ray ADDRESS] [--exp2-pushes N]
+#            [--seeds S...] [--study-world W] [--ray ADDRESS] [--exp2-pushes N]
 #            [--exp2-budget B] [--resolution R] [--actions A] [--prior-scale P] [--verbose]
 # Results (JSON, Markdown, PNG) go to results/experiments/<exp>/ unless --out says otherwise.
 # Defaults: --data data (bags reused), --pushes 800, --workers 2 (collectors, and the study's

@@ -395,7 +395,8 @@ def study_markdown(summaries: dict, labels: dict, setup: str) -> str:
                      + ") |" if unseen else ""))
     md += ["", f"Success: within {POSITION_TOLERANCE * 100:.0f} cm and {ANGLE_TOLERANCE} rad of "
            "the goal at some pose inside the push budget (95 % Wilson interval). Boxes lost: runs "
-           "in which a push sent the box off the table (the run ends there). Final error: "
+           "in which a push sent the box off the table or into a hole (the run ends there). "
+           "Final error: "
            "position error after the last executed push, whatever its status (95 % bootstrap "
            "intervals over pairs). Outside 2 "
            "sigma: the push's outcome lies more than 2 predicted sigmas from the predicted "

@@ -129,7 +129,8 @@ class Episode:
 
     @property
     def lost(self) -> bool:
-        """Whether a push of this episode sent the box off the table."""
+        """Whether a push of this episode sent the box off the table or into a hole (both
+        STATUS_BOX_OFF_TABLE)."""
         return any(r.status == PushResult.STATUS_BOX_OFF_TABLE for r in self.results)
 
     @property

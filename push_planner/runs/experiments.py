@@ -467,19 +467,26 @@ def _paths_md(title, runs, baselines: dict, out: dict) -> str:
 # --- What aversion buys ---------------------------------------------------------------------
 def study_world(name: str):
     """(WorldConfig, sim_node parameters, mppi_node hazards) of the study's world: "planar",
-    "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner) or "unseen"
-    (the planar world whose training data leave out the zone: PLANAR_UNSEEN_SURFACE).
-    ValueError when its holes or unseen regions do not suit the pairs (aversion.hazard_refusal)."""
+    "hazard" (the planar world with PLANAR_HAZARD_HOLE, known to the planner),
+    "hazard_unmapped" (the same hole, not on the planner's map: only the box that falls in
+    tells of it) or "unseen" (the planar world whose training data leave out the zone:
+    PLANAR_UNSEEN_SURFACE). ValueError when its holes or unseen regions do not suit the pairs
+    (aversion.hazard_refusal)."""
     from push_common.world_config import PLANAR_HAZARD_SURFACE, PLANAR_UNSEEN_SURFACE, world_config
-    surfaces = {"hazard": PLANAR_HAZARD_SURFACE, "unseen": PLANAR_UNSEEN_SURFACE}
-    if name not in ("planar", *surfaces):
-        raise ValueError(f"unknown study world {name!r}: planar, hazard or unseen")
+    surfaces = {"hazard": PLANAR_HAZARD_SURFACE, "hazard_unmapped": PLANAR_HAZARD_SURFACE,
+                "unseen": PLANAR_UNSEEN_SURFACE}
+    if name not in STUDY_WORLDS:
+        raise ValueError(f"unknown study world {name!r}: {', '.join(STUDY_WORLDS)}")
     cfg = world_config(WORLD, **({"surface": surfaces[name]} if name in surfaces else {}))
     why = aversion.hazard_refusal(cfg)
     if why:
         raise ValueError(f"the {name} world does not suit the study's pairs: {why}")
     flat = [float(v) for h in aversion.hole_rectangles(cfg) for v in h]
-    return cfg, ({"holes": flat} if flat else {}), flat
+    return cfg, ({"holes": flat} if flat else {}), ([] if name == "hazard_unmapped" else flat)
+
+
+#: The study's worlds (study_world)
+STUDY_WORLDS = ("planar", "hazard", "hazard_unmapped", "unseen")
 
 
 def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dict,
@@ -511,13 +518,15 @@ def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dic
 
 
 def kept_runs(old: Optional[dict], pairs: dict, budget: int, holes: list, model: str,
-              planners) -> tuple[dict, dict]:
+              planners, world: Optional[str] = None) -> tuple[dict, dict]:
     """The runs of an earlier study.json ``old`` that a new study keeps: those of the planners
-    not run again, when ``old`` has the same pairs, budget, holes and model (else none); and for
-    each kept planner where its runs were made ({commit, dirty, command}: the provenance of the
-    study that ran it, carried on when a study keeps them again)."""
+    not run again, when ``old`` has the same pairs, budget, holes and model, and the same study
+    world when ``world`` is given (else none); and for each kept planner where its runs were
+    made ({commit, dirty, command}: the provenance of the study that ran it, carried on when a
+    study keeps them again)."""
     if not old or not (old.get("pairs") == pairs and old.get("budget") == budget
-                       and old.get("holes") == holes and old.get("model") == model):
+                       and old.get("holes") == holes and old.get("model") == model
+                       and (world is None or old.get("study_world", "planar") == world)):
         return {}, {}
     runs = {k: v for k, v in old["runs"].items() if k not in planners}
     made = {k: old.get("provenance", {}).get(k) for k in ("commit", "dirty", "command")}
@@ -538,7 +547,8 @@ def study(args, shared=None) -> dict:
     earlier = folder / "study.json"
     runs, kept_from = kept_runs(json.loads(earlier.read_text()) if earlier.exists() else None,
                                 {str(s): v for s, v in pairs.items()}, args.study_budget,
-                                hazards, provenance.relative(model_path), args.planners)
+                                hazards, provenance.relative(model_path), args.planners,
+                                args.study_world)
     labels = {p.key: p.label for p in aversion.PLANNERS if p.key in runs}
     chunks = study_chunks(args, folder, model_path, heat, planners, sim_params, hazards)
     where = (f"on the Ray cluster at {args.ray}" if args.ray
@@ -563,6 +573,8 @@ def study(args, shared=None) -> dict:
             [r["mean_uncertainty"] for r in v]))
     n_runs = len(args.seeds) * args.pairs
     world = {"hazard": " with a hole in the zone (hazard world)",
+             "hazard_unmapped": " with a hole in the zone that the planner is not told of "
+                                "(hazard world, unmapped)",
              "unseen": " whose training data leave out the zone (unseen world)"}
     setup = (f"Planar world{world.get(args.study_world, '')}; "
              f"{args.pairs} start/goal pairs per seed, seeds {', '.join(map(str, args.seeds))} "
@@ -593,6 +605,7 @@ def study(args, shared=None) -> dict:
     study_figure(folder / "study.png", *heat, runs, labels, surface=surface_regions(cfg))
     out = {"study": "aversion", "seeds": list(args.seeds), "world": WORLD,
            "study_world": args.study_world, "holes": hazards,
+           "world_holes": sim_params.get("holes", []),
            "pairs": {str(s): v for s, v in pairs.items()},
            "budget": args.study_budget, "model": provenance.relative(model_path),
            "zone_ratio": zone_ratio(heat), "unseen": unseen_rec,
@@ -622,10 +635,12 @@ def main(argv=None) -> int:
     p.add_argument("--pairs", type=int, default=20, help="the study's start/goal pairs per seed")
     p.add_argument("--planners", nargs="+", default=list(aversion.STUDY_PLANNERS),
                    choices=[q.key for q in aversion.PLANNERS], help="the study's planners")
-    p.add_argument("--study-world", default="planar", choices=("planar", "hazard", "unseen"),
+    p.add_argument("--study-world", default="planar", choices=STUDY_WORLDS,
                    help="the study's world: the planar world, the same with a hole in the "
-                        "zone (push_common.world_config.PLANAR_HAZARD_HOLE), or the same whose "
-                        "training data leave out the zone (PLANAR_UNSEEN_SURFACE)")
+                        "zone (push_common.world_config.PLANAR_HAZARD_HOLE; the planner is "
+                        "told where it is), the same hole not on the planner's map "
+                        "(hazard_unmapped), or the planar world whose training data leave out "
+                        "the zone (PLANAR_UNSEEN_SURFACE)")
     p.add_argument("--ray", metavar="ADDRESS",
                    help="run the study's episodes on the Ray cluster at ADDRESS (HOST:PORT of "
                         "its head; 'local' starts one here) instead of --workers graphs here")
