@@ -104,9 +104,10 @@ def test_every_parameter_a_launch_file_sets_is_declared_by_its_node(launch, grap
             answer = graph.call(lister, ListParameters.Request(), 30.0, resend_every=5.0)
             declared = set(answer.result.names)
             assert params <= declared, f"{name} declares no {sorted(params - declared)}"
-        for name in batch:
-            proc = procs[name]
-            assert proc.stop() in (0, 130), proc.log()[-2000:]  # 130: a collection interrupted
+        launch.stop_all()  # the batch's nodes, all at once (those stopped before: no-op)
+        for proc in procs.values():
+            # 130: a collection interrupted
+            assert proc.popen.returncode in (0, 130), proc.log()[-2000:]
 
 
 @pytest.mark.parametrize("exe,params,reason", [
