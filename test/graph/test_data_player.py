@@ -25,14 +25,17 @@ def test_replays_every_message_in_order_at_rate(launch, graph, tmp_path):
     clock = graph.collect(Clock, "/clock", 100)
     player = launch.start("bag_player", args=[str(bag)], params={
         "rate": 2.0, "topics": ["/push_result"], "clock": True, "wait_for_subscribers": 1})
-    assert results.wait_count(1, timeout=20.0), player.log()
-    t_first = time.monotonic()
+    # Timed from the 10th message, not the first: the first few can come late together (the
+    # reliable writer still matching the subscriber; CI measured 0.68 s first to last).
+    assert results.wait_count(10, timeout=20.0), player.log()
+    t_tenth = time.monotonic()
     assert results.wait_count(40, timeout=20.0), f"got {len(results)}: {player.log()}"
     t_last = time.monotonic()
     assert [m.command.id for m in results.messages] == [p.id for p in pushes]
     assert results.messages[5].command.contact == pushes[5].contact
-    # 1.95 s of bag time at rate 2: about 0.98 s between the first and the last message.
-    assert 0.7 < t_last - t_first < 2.0, t_last - t_first
+    # 30 x 50 ms of bag time from the 10th to the 40th at rate 2: about 0.75 s (at rate 1,
+    # 1.5 s; with no pacing, none).
+    assert 0.5 < t_last - t_tenth < 1.45, t_last - t_tenth
     player.popen.wait(timeout=20.0)
     assert player.popen.returncode == 0, player.log()
     assert "played 40 messages" in player.log()
