@@ -13,7 +13,9 @@ pushes to success, final error, pushes in the zone. The table is a result file (
 provenance, and Markdown): the planner files quote it.
 
 With ``--hazard`` the world is the planar hazard world (a hole beside the zone,
-push_common.world_config.PLANAR_HAZARD_HOLE) and the planner knows the hole (MPPIConfig.hazards).
+push_common.world_config.PLANAR_HAZARD_HOLE) and the planner knows the hole (MPPIConfig.hazards);
+with ``--hazard-unmapped`` the same world, its hole on no planner's map (the study world
+``hazard_unmapped``: only a box that falls in tells of it).
 With ``--unseen`` the runs are measured against the planar unseen world's region
 (PLANAR_UNSEEN_SURFACE: the pushes into it and their outcomes outside 2 sigma; the physics is the
 planar world's, the region is what the model's training data left out).
@@ -24,8 +26,8 @@ path) instead of the total (the paper's Eq. ensemble_variance). It asks whether 
 lack of data keeps the box out of a region without data; the planner nodes weigh the total.
 
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
-[--pairs 10] [--hazard | --unseen] [--uncertainty total|epistemic] [--json out.json]
-[--markdown out.md] [--figure out.png]``
+[--pairs 10] [--hazard | --hazard-unmapped | --unseen] [--uncertainty total|epistemic]
+[--json out.json] [--markdown out.md] [--figure out.png]``
 """
 from __future__ import annotations
 
@@ -110,6 +112,9 @@ def main(argv=None) -> int:
                    help="the planar hazard world: a hole beside the zone "
                         "(push_common.world_config.PLANAR_HAZARD_HOLE), known to the planner "
                         "(MPPIConfig.hazards)")
+    p.add_argument("--hazard-unmapped", action="store_true",
+                   help="the planar hazard world with its hole on no planner's map (the study "
+                        "world hazard_unmapped): the box can fall in, the planner is not told")
     p.add_argument("--unseen", action="store_true",
                    help="measure the pushes into the planar unseen world's region "
                         "(PLANAR_UNSEEN_SURFACE; plan with a model trained without it)")
@@ -132,12 +137,15 @@ def main(argv=None) -> int:
     from push_sim.direct import kinematics_for, plan_config_for
     from push_sim.world import PushWorld
     set_torch_threads()
-    world_cfg = (world_config(aversion.WORLD, surface=PLANAR_HAZARD_SURFACE) if args.hazard
+    if args.hazard and args.hazard_unmapped:
+        raise SystemExit("--hazard and --hazard-unmapped are two worlds: give one")
+    hazard = args.hazard or args.hazard_unmapped
+    world_cfg = (world_config(aversion.WORLD, surface=PLANAR_HAZARD_SURFACE) if hazard
                  else world_config(aversion.WORLD))
     why = aversion.hazard_refusal(world_cfg)
     if why:
         raise SystemExit(f"the world does not suit the pairs: {why}")
-    if args.hazard and args.unseen:
+    if hazard and args.unseen:
         raise SystemExit("--hazard and --unseen are two worlds: give one")
     unseen = aversion.unseen_rectangles(world_config(aversion.WORLD,
                                                      surface=PLANAR_UNSEEN_SURFACE)
@@ -154,7 +162,8 @@ def main(argv=None) -> int:
     provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
     model = load_model(args.model)
     planned = epistemic_dynamics(model) if args.uncertainty == "epistemic" else model
-    base = replace(mppi_preset(args.params), hazards=tuple(v for h in holes for v in h))
+    mapped = [] if args.hazard_unmapped else holes  # the holes the planner is told of
+    base = replace(mppi_preset(args.params), hazards=tuple(v for h in mapped for v in h))
     schedule = gamma_schedule(args.params)
     rows = []
     with PushWorld(world_cfg, seed=args.world_seed) as world:
@@ -192,7 +201,8 @@ def main(argv=None) -> int:
            "uncertainty": args.uncertainty, "unseen": unseen,
            "pairs": [[list(map(float, a)), list(map(float, b))] for a, b in pairs],
            "pair_seed": args.pair_seed, "budget": args.budget,
-           "gamma_pushes": schedule.pushes, "holes": holes, "rows": rows}
+           "gamma_pushes": schedule.pushes, "holes": mapped, "world_holes": holes,
+           "rows": rows}
     write_json(args.json, out)
     if args.figure:
         from push_planner.runs.figures import study_figure, surface_regions
@@ -206,7 +216,8 @@ def main(argv=None) -> int:
     if args.markdown:
         world_text = ("" if not holes else ", the hazard world (holes "
                       + ", ".join(f"x {h[0]:g}..{h[1]:g}, y {h[2]:g}..{h[3]:g}" for h in holes)
-                      + f" m; pushes near a hole: box centre within "
+                      + (" m, on no planner's map" if args.hazard_unmapped else " m")
+                      + f"; pushes near a hole: box centre within "
                         f"{aversion.HAZARD_RADIUS * 100:.0f} cm of it)")
         if unseen:
             world_text += (", the unseen world (region " + ", ".join(

@@ -25,3 +25,12 @@ def test_epistemic_dynamics_weighs_only_the_lack_of_data():
 def test_hazard_and_unseen_together_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="two worlds"):
         sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--hazard", "--unseen"])
+
+
+def test_the_mapped_and_unmapped_hazard_worlds_together_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="two worlds"):
+        sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--hazard",
+                             "--hazard-unmapped"])
+    with pytest.raises(SystemExit, match="two worlds"):
+        sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--hazard-unmapped",
+                             "--unseen"])
