@@ -24,6 +24,10 @@ planar world's, the region is what the model's training data left out).
 model's epistemic part alone (Prediction.sigma_epistemic, through ``predict``, not the lean
 path) instead of the total (the paper's Eq. ensemble_variance). It asks whether weighing only the
 lack of data keeps the box out of a region without data; the planner nodes weigh the total.
+``--uncertainty place`` (a trial too, for a hybrid with a place field) weighs the part of the
+variance that the place field and the data coverage add at the push's start (what held-out
+errors show at a place beyond the model's own, push_models.place_field), not the network's
+variance, which follows the push more than the place.
 
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
 [--pairs 10] [--hazard | --hazard-unmapped | --unseen] [--uncertainty total|epistemic]
@@ -98,6 +102,23 @@ def epistemic_dynamics(model):
     return dynamics
 
 
+def place_dynamics(model):
+    """The planner's view of a hybrid ``model`` with the variance its place field and data
+    coverage add at the start as the uncertainty (``--uncertainty place``; module docstring).
+    ValueError for a model without either."""
+    from push_models.base import scalar_uncertainty
+    if getattr(model, "place", None) is None and getattr(model, "coverage", None) is None:
+        raise ValueError("--uncertainty place needs a hybrid with a place field "
+                         "(push_train --model hybrid --place-field)")
+
+    def dynamics(states, actions):
+        mean, _ = model.predict_mean_uncertainty(states, actions)
+        add = model._added_variance(model.residual._input(states))      # [3, N] box frame
+        sigma = add.clamp_min(0.0).sqrt().t()
+        return mean, scalar_uncertainty(sigma, model.angle_length_scale).to(mean.dtype)
+    return dynamics
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="model file to plan with (push_train's)")
@@ -118,9 +139,10 @@ def main(argv=None) -> int:
     p.add_argument("--unseen", action="store_true",
                    help="measure the pushes into the planar unseen world's region "
                         "(PLANAR_UNSEEN_SURFACE; plan with a model trained without it)")
-    p.add_argument("--uncertainty", choices=("total", "epistemic"), default="total",
-                   help="the sigma-hat in the running cost: the total (the paper's) or its "
-                        "epistemic part alone (a trial; module docstring)")
+    p.add_argument("--uncertainty", choices=("total", "epistemic", "place"), default="total",
+                   help="the sigma-hat in the running cost: the total (the paper's), its "
+                        "epistemic part alone, or the part a hybrid's place field and data "
+                        "coverage add (trials; module docstring)")
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
     p.add_argument("--figure", type=Path,
@@ -161,7 +183,8 @@ def main(argv=None) -> int:
     provenance.current().add_data([args.model])
     provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
     model = load_model(args.model)
-    planned = epistemic_dynamics(model) if args.uncertainty == "epistemic" else model
+    planned = {"epistemic": epistemic_dynamics, "place": place_dynamics}.get(
+        args.uncertainty, lambda m: m)(model)
     mapped = [] if args.hazard_unmapped else holes  # the holes the planner is told of
     base = replace(mppi_preset(args.params), hazards=tuple(v for h in mapped for v in h))
     schedule = gamma_schedule(args.params)

@@ -34,3 +34,28 @@ def test_the_mapped_and_unmapped_hazard_worlds_together_are_refused(tmp_path):
     with pytest.raises(SystemExit, match="two worlds"):
         sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--hazard-unmapped",
                              "--unseen"])
+
+
+def test_place_dynamics_weighs_the_place_fields_variance_alone(tmp_path):
+    # a hybrid whose place field is large at one cell and zero elsewhere: the planner's
+    # sigma-hat is the field's there and ~0 away from it, while the model's total keeps the
+    # network's variance everywhere; a model without a field is refused
+    import numpy as np
+
+    from push_models.hybrid import HybridModel
+    from push_models.place_field import PlaceField
+    model = HybridModel()
+    with pytest.raises(ValueError, match="place field"):
+        sweep_aversion.place_dynamics(model)
+    values = np.zeros((3, 9, 9))
+    values[:, 4, 4] = [1e-4, 1e-4, 1e-2]
+    model.set_place_field(PlaceField(origin=(-0.4, -0.4), cell=0.1, values=values,
+                                     bandwidth=0.05))
+    dyn = sweep_aversion.place_dynamics(model)
+    states = torch.tensor([[0.0, 0.0, 0.0], [0.4, 0.4, 0.0]], dtype=torch.float64)
+    actions = torch.tensor([[0.5, 0.0, 0.02]] * 2, dtype=torch.float64)
+    mean, unc = dyn(states, actions)
+    lean_mean, total = model.predict_mean_uncertainty(states, actions)
+    assert torch.allclose(mean, lean_mean)
+    assert float(unc[1]) < 1e-6 < float(total[1])
+    assert float(unc[0]) > 0.005
