@@ -8,15 +8,18 @@ the outcomes, per dimension and in the planner's scalar metric (push_models.base
 scalar_uncertainty: sqrt(sd_x^2 + sd_y^2 + (l sd_theta)^2), l the model's angle length scale).
 Beside it, the model's sigma-hat for the push (the scalar that MPPI's running cost weighs,
 gamma * sigma-hat) and, for a hybrid with a place field, the part the field and the data
-coverage add at the start. Then the model's RMS errors on ``--random`` random general pushes off
-the zone (its mean's accuracy where the world is all but deterministic).
+coverage add at the start. Then ``--random-actions`` random general pushes (any contact, up to 70
+deg off the normal, 1-7 cm), each repeated the same way at every place: the world's mean spread
+over general pushes in the zone against off it, the ratio any sigma-hat that tracks the world
+could show on a heat map of general pushes. Last, the model's RMS errors on ``--random`` random
+general pushes off the zone (its mean's accuracy there).
 
 It measures why a sigma-hat penalty buys little in this world: the world's spread grows with
 the push's length in the zone and hardly varies off it, while a model's sigma-hat is set by its
 own error floor off the zone and rises little with the length.
 
-Run: ``python bench/bench_zone_spread.py --model FILE [--repeats 12] [--random 80]
-[--json out.json] [--markdown out.md]``
+Run: ``python bench/bench_zone_spread.py --model FILE [--repeats 12] [--random-actions 20]
+[--random 80] [--json out.json] [--markdown out.md]``
 """
 from __future__ import annotations
 
@@ -58,36 +61,57 @@ def model_sigma(model, pose, action) -> tuple[float, float]:
     return total, place
 
 
-def spread_rows(world, kin, ws, plan, model, repeats: int) -> list:
+def repeated(world, kin, ws, plan, model, label, x, y, action, repeats: int) -> dict:
+    """The world's spread of ``action`` repeated from (x, y, 0) and the model's sigma-hat."""
     from push_sim.direct import push_once
+    outs, pose = [], None
+    for _ in range(repeats):
+        world.reset_box(np.array([x, y, 0.0]))
+        pose = world.box_pose()
+        _, after = push_once(world, kin, ws, action, plan)
+        d = after - pose
+        d[2] = math.remainder(d[2], 2 * math.pi)
+        outs.append(d)
+    o = np.array(outs)
+    sd = o.std(axis=0)
+    total, place = model_sigma(model, pose, action)
+    scale = model.angle_length_scale
+    return {"place": label, "x": x, "y": y, "s": float(action[0]), "alpha": float(action[1]),
+            "length": float(action[2]), "moved": float(np.linalg.norm(o[:, :2].mean(0))),
+            "world_sd": sd.tolist(),
+            "world_spread": float(math.sqrt(sd[0] ** 2 + sd[1] ** 2 + (scale * sd[2]) ** 2)),
+            "sigma_hat": total, "place_part": place}
+
+
+def spread_rows(world, kin, ws, plan, model, repeats: int) -> list:
     rows = []
     for label, x, y in PLACES:
         for s, alpha in PUSHES:
             for length in LENGTHS:
-                action = np.array([s, alpha, length])
-                outs, pose = [], None
-                for _ in range(repeats):
-                    world.reset_box(np.array([x, y, 0.0]))
-                    pose = world.box_pose()
-                    _, after = push_once(world, kin, ws, action, plan)
-                    d = after - pose
-                    d[2] = math.remainder(d[2], 2 * math.pi)
-                    outs.append(d)
-                o = np.array(outs)
-                sd = o.std(axis=0)
-                total, place = model_sigma(model, pose, action)
-                scale = model.angle_length_scale
-                rows.append({"place": label, "x": x, "y": y, "s": s, "alpha": alpha,
-                             "length": length, "moved": float(np.linalg.norm(o[:, :2].mean(0))),
-                             "world_sd": sd.tolist(),
-                             "world_spread": float(math.sqrt(sd[0] ** 2 + sd[1] ** 2
-                                                             + (scale * sd[2]) ** 2)),
-                             "sigma_hat": total, "place_part": place})
+                r = repeated(world, kin, ws, plan, model, label, x, y,
+                             np.array([s, alpha, length]), repeats)
+                rows.append(r)
                 print(f"{label:<20} s {s:.1f} alpha {alpha:.1f} L {100 * length:.0f} cm: world "
-                      f"spread {1e3 * rows[-1]['world_spread']:5.2f} mm (yaw "
-                      f"{math.degrees(sd[2]):.2f} deg), sigma-hat {1e3 * total:5.2f} mm"
-                      + ("" if math.isnan(place) else f" (place part {1e3 * place:.2f})"),
-                      flush=True)
+                      f"spread {1e3 * r['world_spread']:5.2f} mm (yaw "
+                      f"{math.degrees(r['world_sd'][2]):.2f} deg), sigma-hat "
+                      f"{1e3 * r['sigma_hat']:5.2f} mm"
+                      + ("" if math.isnan(r["place_part"]) else
+                         f" (place part {1e3 * r['place_part']:.2f})"), flush=True)
+    return rows
+
+
+def random_action_rows(world, kin, ws, plan, model, n: int, repeats: int, seed: int) -> list:
+    """``n`` random general pushes, each repeated at every place of PLACES."""
+    rng = np.random.default_rng(seed + 1)
+    actions = np.column_stack([rng.uniform(0, 1, n), rng.uniform(-1.22, 1.22, n),
+                               rng.uniform(0.01, 0.07, n)])
+    rows = [repeated(world, kin, ws, plan, model, label, x, y, a, repeats)
+            for a in actions for label, x, y in PLACES]
+    for label, _, _ in PLACES:
+        mine = [r for r in rows if r["place"] == label]
+        print(f"{label:<20} {n} random pushes: mean world spread "
+              f"{1e3 * np.mean([r['world_spread'] for r in mine]):.2f} mm, mean sigma-hat "
+              f"{1e3 * np.mean([r['sigma_hat'] for r in mine]):.2f} mm", flush=True)
     return rows
 
 
@@ -129,6 +153,16 @@ def markdown(out: dict) -> str:
                      f"{1e3 * r['sigma_hat']:.2f} | "
                      + ("-" if math.isnan(r["place_part"]) else f"{1e3 * r['place_part']:.2f}")
                      + " |")
+    rand = out.get("random_actions") or []
+    if rand:
+        zone = [r for r in rand if r["place"] == PLACES[0][0]]
+        plain = [r for r in rand if r["place"] != PLACES[0][0]]
+        wz, wp = (float(np.mean([r["world_spread"] for r in g])) for g in (zone, plain))
+        sz, sp = (float(np.mean([r["sigma_hat"] for r in g])) for g in (zone, plain))
+        lines += ["", f"{len(zone)} random general pushes, each repeated {out['repeats']} times "
+                  f"at every place: the world's mean spread {1e3 * wz:.2f} mm in the zone, "
+                  f"{1e3 * wp:.2f} mm off it (**{wz / wp:.2f}x**); the model's mean sigma-hat "
+                  f"{1e3 * sz:.2f} and {1e3 * sp:.2f} mm ({sz / sp:.2f}x)."]
     e = out["random"]
     lines += ["", f"Off the zone ({e['pushes']} random general pushes, |x| >= 0.2 m): the model's "
               f"RMS position error {1e3 * e['rms_position']:.2f} mm, yaw "
@@ -153,13 +187,15 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="model file (push_train's)")
     p.add_argument("--repeats", type=int, default=12)
+    p.add_argument("--random-actions", type=int, default=20,
+                   help="random general pushes repeated at every place (0: none)")
     p.add_argument("--random", type=int, default=80, help="random pushes off the zone")
     p.add_argument("--world-seed", type=int, default=3)
     p.add_argument("--json", type=Path)
     p.add_argument("--markdown", type=Path)
     args = p.parse_args(argv)
-    if args.repeats < 2 or args.random < 1:
-        raise SystemExit("--repeats must be >= 2 and --random >= 1")
+    if args.repeats < 2 or args.random < 1 or args.random_actions < 0:
+        raise SystemExit("--repeats must be >= 2, --random >= 1 and --random-actions >= 0")
     from push_common.world_config import world_config
     from push_models.base import set_torch_threads
     from push_models.io import load_model
@@ -175,12 +211,14 @@ def main(argv=None) -> int:
         plan = plan_config_for(world)
         try:
             rows = spread_rows(world, kin, ws, plan, model, args.repeats)
+            rand_rows = random_action_rows(world, kin, ws, plan, model, args.random_actions,
+                                           args.repeats, args.world_seed)
             rand = random_errors(world, kin, ws, plan, model, args.random, args.world_seed)
         finally:
             kin.close()
     out = {"model": provenance.relative(Path(args.model)), "repeats": args.repeats,
            "world_seed": args.world_seed, "angle_length_scale": model.angle_length_scale,
-           "rows": rows, "random": rand}
+           "rows": rows, "random_actions": rand_rows, "random": rand}
     md = markdown(out)
     print(md)
     write_json(args.json, out)

@@ -29,9 +29,17 @@ def test_markdown_says_how_the_world_and_the_model_see_the_zone():
     assert "7 cm: the world 11.2x, sigma-hat 1.50x" in md
     assert "RMS position error 3.00 mm, yaw 2.86 deg" in md
     assert md.count("| in the zone |") == len(bzs.PUSHES) * len(bzs.LENGTHS)
+    assert "random general pushes, each" not in md
+    # the random pushes repeated at every place: the mean spreads and their ratio
+    out["random_actions"] = [dict(r, world_spread=0.006 if r["place"] == bzs.PLACES[0][0]
+                                  else 0.002) for r in _rows()]
+    md = bzs.markdown(out)
+    assert "6.00 mm in the zone, 2.00 mm off it (**3.00x**)" in md
+    assert "sigma-hat 9.00 and 6.00 mm (1.50x)" in md
 
 
-@pytest.mark.parametrize("argv", [["--repeats", "1"], ["--random", "0"]])
+@pytest.mark.parametrize("argv", [["--repeats", "1"], ["--random", "0"],
+                                  ["--random-actions", "-1"]])
 def test_too_few_repeats_or_pushes_are_refused(argv, tmp_path):
     with pytest.raises(SystemExit, match="--repeats must be"):
         bzs.main(["--model", str(tmp_path / "m.pt"), *argv])
