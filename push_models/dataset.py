@@ -104,9 +104,11 @@ def in_regions(xy: np.ndarray, regions: Iterable[Sequence[float]]) -> np.ndarray
     return mask
 
 
-def _split_unit(seed: int, bag: str, stamp: int, cid: int) -> float:
-    """A number in [0, 1) fixed by (seed, bag, stamp, command id): the split key of a row."""
-    digest = hashlib.blake2b(f"{seed}\0{bag}\0{stamp}\0{cid}".encode(), digest_size=8).digest()
+def _split_unit(seed: int, bag: str, cid: int) -> float:
+    """A number in [0, 1) fixed by (seed, bag, command id): the split key of a row. Not the
+    stamp: it is the wall clock of the recording, so the same pushes recorded twice (the same
+    seeds, a fresh collection) would split, and train, differently."""
+    digest = hashlib.blake2b(f"{seed}\0{bag}\0{cid}".encode(), digest_size=8).digest()
     return int.from_bytes(digest, "little") / 2.0 ** 64
 
 
@@ -213,16 +215,16 @@ class Transitions:
                     ) -> np.ndarray:
         """[N] int: which part each row belongs to.
 
-        A row's part depends only on (seed, bag, stamp, command id), never on the other rows, so
-        adding bags never moves a transition from training to test.
+        A row's part depends only on (seed, bag, command id), never on the other rows, so
+        adding bags never moves a transition from training to test, and never on when the row
+        was recorded, so a collection run again with the same seeds splits the same way.
         """
         f = np.asarray(fractions, dtype=float)
         if f.ndim != 1 or len(f) < 1 or np.any(f < 0) or not np.isclose(f.sum(), 1.0):
             raise ValueError(f"fractions must be >= 0 and sum to 1, got {tuple(fractions)}")
         edges = np.cumsum(f)
         edges[-1] = 1.0
-        u = np.array([_split_unit(seed, b, int(s), int(c))
-                      for b, s, c in zip(self.bag, self.stamp_ns, self.command_id)])
+        u = np.array([_split_unit(seed, b, int(c)) for b, c in zip(self.bag, self.command_id)])
         return np.searchsorted(edges, u, side="right").clip(0, len(f) - 1)
 
     def split(self, fractions: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0

@@ -238,6 +238,20 @@ def test_split_is_seeded_and_stable_when_bags_are_added(tmp_path):
         a.split((0.5, 0.2))
 
 
+def test_the_same_pushes_recorded_at_another_time_split_the_same_way(tmp_path):
+    # a collection run again with the same seeds records the same pushes under new wall-clock
+    # stamps: the split, and so every model trained on it, must not change; another bag name
+    # (another robot's recording) splits its rows independently
+    first, _ = read_transitions([write_bag(tmp_path / "one" / "worker_0",
+                                           random_pushes(200, seed=8))])
+    again, _ = read_transitions([write_bag(tmp_path / "two" / "worker_0",
+                                           random_pushes(200, seed=8, t0_ns=2 * 10**18))])
+    assert not np.array_equal(first.stamp_ns, again.stamp_ns)
+    assert np.array_equal(first.split_index(seed=0), again.split_index(seed=0))
+    other, _ = read_transitions([write_bag(tmp_path / "worker_1", random_pushes(200, seed=8))])
+    assert not np.array_equal(first.split_index(seed=0), other.split_index(seed=0))
+
+
 def test_files_and_coverage(tmp_path, mixed_bag):
     bag, _ = mixed_bag
     t, _ = read_transitions([bag])
