@@ -18,7 +18,7 @@
    (aversion.json), and says in one line what aversion bought in success, boxes lost and pushes.
 
 Every step says what it does; a failing step stops the graph, names the step and its log, and
-exits non-zero.
+exits non-zero. ``--aversion-only`` runs step 5 alone (with its timings.json).
 """
 from __future__ import annotations
 
@@ -465,7 +465,11 @@ def main(argv=None) -> int:
     p.add_argument("--aversion-epochs", type=int, default=300,
                    help="step 5: the hybrid's E-MDN epochs (300, as the study's hybrid; with "
                         "its place field Algorithm 2's path goes round the zone)")
+    p.add_argument("--aversion-only", action="store_true",
+                   help="run step 5 alone (the planar world: no Baxter pushes, models or Table I)")
     args = p.parse_args(argv)
+    if args.aversion_only and args.aversion_pushes <= 0:
+        p.error("--aversion-only needs --aversion-pushes > 0")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run = provenance.begin(seeds={"seed": args.seed}, configs=[config_file(TABLE1)])
@@ -473,6 +477,14 @@ def main(argv=None) -> int:
     launcher = None
     clock = StepClock()
     try:
+        if args.aversion_only:
+            with clock("step 5: uncertainty-averse runs (collection, training, 3 runs)"):
+                aversion_run(args, out)
+            clock.record("total", time.monotonic() - t0)
+            provenance.write_json(out / "timings.json", {"seconds": clock.seconds},
+                                  provenance.current().record())
+            say("wall time by step:\n" + clock.table())
+            return 0
         with clock("collection"):
             collect(args, out)
         run.add_data([args.data])

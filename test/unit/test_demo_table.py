@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from push_planner.runs import demo
 from push_planner.runs.demo import Q_TABLE, table_measures, write_table
 from push_planner.runs.episodes import weighted_cost
 
@@ -48,3 +49,12 @@ def test_table1_poses_lie_on_the_table_inside_the_planner_workspace_clear_of_the
                 # the whole box, at any yaw (aversion.pads_in_zone checks one), clear of every zone
                 assert x + r < zone.region.x[0] or x - r > zone.region.x[1] \
                     or y + r < zone.region.y[0] or y - r > zone.region.y[1], (world, x, y, zone)
+
+
+def test_aversion_only_without_aversion_pushes_is_refused(tmp_path, capsys):
+    # step 5 alone with no pushes to collect would run nothing: refused before any work
+    with pytest.raises(SystemExit) as exc:
+        demo.main(["--aversion-only", "--aversion-pushes", "0", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    assert "--aversion-only needs --aversion-pushes > 0" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
