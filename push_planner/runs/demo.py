@@ -477,36 +477,29 @@ def main(argv=None) -> int:
     launcher = None
     clock = StepClock()
     try:
-        if args.aversion_only:
-            with clock("step 5: uncertainty-averse runs (collection, training, 3 runs)"):
-                aversion_run(args, out)
-            clock.record("total", time.monotonic() - t0)
-            provenance.write_json(out / "timings.json", {"seconds": clock.seconds},
-                                  provenance.current().record())
-            say("wall time by step:\n" + clock.table())
-            return 0
-        with clock("collection"):
-            collect(args, out)
-        run.add_data([args.data])
-        with clock("training"):
-            models = train(args, out)
-        say("          starting sim_node, executor_node, model_server and mppi_node")
-        with clock("Table I runs"):
-            launcher = start_graph(args, out)
-            rows = run_episodes(args, out, models, launcher)
-        for r in rows:
-            clock.record(f"  {r['treatment']}, {r['pose']}", r["seconds"])
-        table = write_table(rows, out)
-        provenance.write_json(out / "runs.json", {"runs": rows}, provenance.current().record())
-        say("step 4/5: results")
-        print(table)
-        if args.world == "baxter":
-            say("          rendering the Baxter replaying the first run's pushes (pybullet, "
-                "headless)")
-            with clock("rendering"):
-                render_strip(args, out, rows[0])
-        _stop(launcher, out)
-        launcher = None
+        if not args.aversion_only:  # steps 1-4: the Baxter pushes, models and Table I
+            with clock("collection"):
+                collect(args, out)
+            run.add_data([args.data])
+            with clock("training"):
+                models = train(args, out)
+            say("          starting sim_node, executor_node, model_server and mppi_node")
+            with clock("Table I runs"):
+                launcher = start_graph(args, out)
+                rows = run_episodes(args, out, models, launcher)
+            for r in rows:
+                clock.record(f"  {r['treatment']}, {r['pose']}", r["seconds"])
+            table = write_table(rows, out)
+            provenance.write_json(out / "runs.json", {"runs": rows}, provenance.current().record())
+            say("step 4/5: results")
+            print(table)
+            if args.world == "baxter":
+                say("          rendering the Baxter replaying the first run's pushes (pybullet, "
+                    "headless)")
+                with clock("rendering"):
+                    render_strip(args, out, rows[0])
+            _stop(launcher, out)
+            launcher = None
         if args.aversion_pushes > 0:
             with clock("step 5: uncertainty-averse runs (collection, training, 3 runs)"):
                 aversion_run(args, out)
