@@ -47,18 +47,12 @@ LENGTHS = (0.01, 0.03, 0.07)
 def model_sigma(model, pose, action) -> tuple[float, float]:
     """(sigma-hat, the place field's part or nan) of ``action`` from ``pose``, in m."""
     import torch
-
-    from push_models.base import scalar_uncertainty
     st = torch.tensor(np.array([pose]), dtype=torch.float64)
     ac = torch.tensor(np.array([action]), dtype=torch.float64)
     total = float(model.predict(st, ac).uncertainty[0])
-    added = getattr(model, "_added_variance", None)
-    place = math.nan
-    if added is not None and (getattr(model, "place", None) is not None
-                              or getattr(model, "coverage", None) is not None):
-        v = added(model.residual._input(st)).clamp_min(0.0).sqrt().t()
-        place = float(scalar_uncertainty(v, model.angle_length_scale)[0])
-    return total, place
+    added = getattr(model, "added_uncertainty", None)
+    place = None if added is None else added(st)
+    return total, (math.nan if place is None else float(place[0]))
 
 
 def repeated(world, kin, ws, plan, model, label, x, y, action, repeats: int) -> dict:

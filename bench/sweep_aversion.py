@@ -106,16 +106,13 @@ def place_dynamics(model):
     """The planner's view of a hybrid ``model`` with the variance its place field and data
     coverage add at the start as the uncertainty (``--uncertainty place``; module docstring).
     ValueError for a model without either."""
-    from push_models.base import scalar_uncertainty
     if getattr(model, "place", None) is None and getattr(model, "coverage", None) is None:
         raise ValueError("--uncertainty place needs a hybrid with a place field "
                          "(push_train --model hybrid --place-field)")
 
     def dynamics(states, actions):
         mean, _ = model.predict_mean_uncertainty(states, actions)
-        add = model._added_variance(model.residual._input(states))      # [3, N] box frame
-        sigma = add.clamp_min(0.0).sqrt().t()
-        return mean, scalar_uncertainty(sigma, model.angle_length_scale).to(mean.dtype)
+        return mean, model.added_uncertainty(states).to(mean.dtype)
     return dynamics
 
 

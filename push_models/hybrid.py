@@ -146,6 +146,16 @@ class HybridModel(ForwardModel):
             add = cv if add is None else add + cv
         return add
 
+    def added_uncertainty(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N] the scalar sigma-hat (m, push_models.base.scalar_uncertainty) of the variance the
+        place field and the data coverage add at ``states`` [N, 3], calibrated: the part of the
+        uncertainty that belongs to the place, whatever the push; None without either."""
+        from push_models.base import scalar_uncertainty
+        add = self._added_variance(self.residual._input(states))
+        if add is None:
+            return None
+        return scalar_uncertainty(add.clamp_min(0.0).sqrt().t(), self.angle_length_scale)
+
     def coverage_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
         """[N, 3] the doubt where the data have no pushes at ``states``, calibrated; None
         without a coverage."""

@@ -181,6 +181,15 @@ def test_the_hybrid_adds_the_field_to_its_total_variance_not_to_the_epistemic_pa
     assert back.describe()["place"]["nodes"] == list(field.shape)
     with pytest.raises(TypeError, match="PlaceField"):
         model.set_place_field("not a field")
+    # the place's own part of sigma-hat: the field's variance alone, whatever the push
+    from push_models.base import scalar_uncertainty
+    model.set_place_field(None)
+    assert model.added_uncertainty(s) is None
+    model.set_place_field(field)
+    part = model.added_uncertainty(s)
+    assert torch.allclose(part, scalar_uncertainty(field.variance(s).sqrt(),
+                                                   model.angle_length_scale), rtol=1e-4)
+    assert (part < after.uncertainty).all()
 
 
 def test_train_model_fits_the_field_from_out_of_fold_errors_and_records_how():
