@@ -57,6 +57,9 @@ def model_sigma(model, pose, action) -> tuple[float, float]:
 
 def repeated(world, kin, ws, plan, model, label, x, y, action, repeats: int) -> dict:
     """The world's spread of ``action`` repeated from (x, y, 0) and the model's sigma-hat."""
+    import torch
+
+    from push_models.base import scalar_uncertainty
     from push_sim.direct import push_once
     outs, pose = [], None
     for _ in range(repeats):
@@ -73,7 +76,7 @@ def repeated(world, kin, ws, plan, model, label, x, y, action, repeats: int) -> 
     return {"place": label, "x": x, "y": y, "s": float(action[0]), "alpha": float(action[1]),
             "length": float(action[2]), "moved": float(np.linalg.norm(o[:, :2].mean(0))),
             "world_sd": sd.tolist(),
-            "world_spread": float(math.sqrt(sd[0] ** 2 + sd[1] ** 2 + (scale * sd[2]) ** 2)),
+            "world_spread": float(scalar_uncertainty(torch.tensor(sd), scale)),
             "sigma_hat": total, "place_part": place}
 
 
@@ -111,27 +114,23 @@ def random_action_rows(world, kin, ws, plan, model, n: int, repeats: int, seed: 
 
 def random_errors(world, kin, ws, plan, model, n: int, seed: int) -> dict:
     """RMS position (m) and yaw (rad) errors of ``model`` on ``n`` random general pushes whose
-    start keeps the box off the zone (|x| >= 0.2 m), and its mean sigma per dimension."""
-    import torch
-
+    start keeps the box off the zone (|x| >= 0.2 m), and its mean sigma per dimension
+    (push_models.training.evaluate, world frame)."""
+    from push_models.training import evaluate
     from push_sim.direct import push_once
     rng = np.random.default_rng(seed)
-    err_xy, err_th, sig = [], [], []
+    states, actions, afters = [], [], []
     for k in range(n):
         x = rng.uniform(0.2, 0.45) * (1 if k % 2 else -1)
         start = np.array([x, rng.uniform(-0.35, 0.35), rng.uniform(-math.pi, math.pi)])
         action = np.array([rng.uniform(0, 1), rng.uniform(-1.2, 1.2), rng.uniform(0.01, 0.07)])
         world.reset_box(start)
-        pose = world.box_pose()
-        _, after = push_once(world, kin, ws, action, plan)
-        p = model.predict(torch.tensor(np.array([pose])), torch.tensor(np.array([action])))
-        mu = p.mean[0].numpy()
-        err_xy.append(float(np.linalg.norm(mu[:2] - after[:2])))
-        err_th.append(math.remainder(float(mu[2] - after[2]), 2 * math.pi))
-        sig.append(p.sigma[0].numpy())
-    return {"pushes": n, "rms_position": float(np.sqrt(np.mean(np.square(err_xy)))),
-            "rms_yaw": float(np.sqrt(np.mean(np.square(err_th)))),
-            "mean_sigma": np.mean(sig, axis=0).tolist()}
+        states.append(world.box_pose())
+        actions.append(action)
+        afters.append(push_once(world, kin, ws, action, plan)[1])
+    m = evaluate(model, np.array(states), np.array(actions), np.array(afters))["world"]
+    return {"pushes": n, "rms_position": float(math.hypot(*m["rmse"][:2])),
+            "rms_yaw": float(m["rmse"][2]), "mean_sigma": m["mean_sigma"]}
 
 
 def markdown(out: dict) -> str:
