@@ -28,6 +28,7 @@ hybrid a variance over the table fitted on out-of-fold errors of its training pa
 
 Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 300]
          [--epochs 1000] [--models emdn hybrid] [--place-field] [--json FILE]
+         [--save-models DIR]
 """
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import torch
@@ -98,7 +100,8 @@ def errors(model, states, actions, nexts) -> np.ndarray:
 
 def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
               hidden=(20, 20, 20), through_centre: bool = False, zone=None,
-              models=("emdn", "hybrid"), place_field: bool = False) -> dict:
+              models=("emdn", "hybrid"), place_field: bool = False,
+              save_models: Optional[Path] = None) -> dict:
     t0 = time.time()
     cfg = world_config(name)
     if tile_friction is not None:
@@ -133,6 +136,15 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
             learned[kind], hist = train_model(kind, every.select(tr), cfg,
                                               validation=every.select(va))
             t_train[kind] = time.time() - t1
+            if save_models is not None:
+                from push_models.io import save_model
+                save_models.mkdir(parents=True, exist_ok=True)
+                out = save_models / f"{name}_{kind}_{pushes}.pt"
+                save_model(learned[kind], out, metadata={
+                    "kind": kind, "world": name, "pushes": int(k), "train": int(len(tr)),
+                    "epochs": epochs, "seed": seed, "hidden": list(hidden),
+                    "made_by": "bench/bench_world_models.py"})
+                print(f"{name}: {kind} saved to {out}", flush=True)
             if "place_field" in hist:
                 place[kind] = hist["place_field"]
                 print(f"{name}: {kind} place field: " + (
@@ -220,6 +232,9 @@ def main(argv=None) -> int:
     ap.add_argument("--place-field", action="store_true",
                     help="the hybrid with a variance over the table (push_models.place_field)")
     ap.add_argument("--json", default="")
+    ap.add_argument("--save-models", type=Path, default=None, metavar="DIR",
+                    help="save each trained model to DIR/<world>_<kind>_<pushes>.pt (for "
+                         "bench/bench_plain_floor.py and bench/bench_zone_spread.py)")
     args = ap.parse_args(argv)
     set_torch_threads()
     torch.manual_seed(args.seed)
@@ -227,7 +242,7 @@ def main(argv=None) -> int:
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
                          args.through_centre, args.zone, tuple(args.models),
-                         args.place_field)
+                         args.place_field, args.save_models)
                for w in args.worlds]
     write_json(args.json, results, indent=1)
     return 0
