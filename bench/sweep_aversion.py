@@ -8,7 +8,8 @@ study). The start/goal pairs are push_planner.runs.aversion.crossing_pairs of ``
 sweep's pairs are other draws of the same distribution (disjoint with probability 1; the script
 checks that no pair has both its start and its goal within 1 mm of a study pair's).
 
-Per (gamma, horizon): success (within 2 cm and 0.2 rad inside the push budget), boxes lost,
+Per (gamma, horizon, MPPI's temperature h: ``--temperatures``, default the parameter
+file's): success (within 2 cm and 0.2 rad inside the push budget), boxes lost,
 pushes to success, final error, pushes in the zone. The table is a result file (JSON with
 provenance, and Markdown): the planner files quote it.
 
@@ -30,8 +31,8 @@ errors show at a place beyond the model's own, push_models.place_field), not the
 variance, which follows the push more than the place.
 
 Run: ``python bench/sweep_aversion.py --model FILE [--gammas 0 5 20 100] [--horizons 2 8]
-[--pairs 10] [--hazard | --hazard-unmapped | --unseen] [--uncertainty total|epistemic]
-[--json out.json] [--markdown out.md] [--figure out.png]``
+[--temperatures 1 10] [--pairs 10] [--hazard | --hazard-unmapped | --unseen]
+[--uncertainty total|epistemic] [--json out.json] [--markdown out.md] [--figure out.png]``
 """
 from __future__ import annotations
 
@@ -122,6 +123,9 @@ def main(argv=None) -> int:
     p.add_argument("--params", default="planar_averse", help="config/<name>.yaml of the planner")
     p.add_argument("--gammas", type=float, nargs="+", default=[0.0, 5.0, 20.0, 100.0])
     p.add_argument("--horizons", type=int, nargs="+", default=[2, 8])
+    p.add_argument("--temperatures", type=float, nargs="+", default=None,
+                   help="MPPI's h (the weights' exp(-h (S - S_min) / (S_max - S_min))); "
+                        "default: the parameter file's")
     p.add_argument("--pairs", type=int, default=10)
     p.add_argument("--pair-seed", type=int, default=100)
     p.add_argument("--budget", type=int, default=60, help="push budget (step 5 and the study: 60)")
@@ -185,36 +189,40 @@ def main(argv=None) -> int:
     mapped = [] if args.hazard_unmapped else holes  # the holes the planner is told of
     base = replace(mppi_preset(args.params), hazards=tuple(v for h in mapped for v in h))
     schedule = gamma_schedule(args.params)
+    temperatures = args.temperatures or [base.temperature]
+    if min(temperatures) <= 0:
+        raise SystemExit("--temperatures must be > 0")
     rows = []
     with PushWorld(world_cfg, seed=args.world_seed) as world:
         kin, ws = kinematics_for(world)
         plan = plan_config_for(world)
         try:
-            for horizon in args.horizons:
-                for gamma in args.gammas:
-                    t0 = time.monotonic()
-                    cfg = replace(base, gamma=gamma, horizon=horizon, seed=0)
-                    mppi = MPPI(planned, cfg, gamma_schedule=GammaSchedule(
-                        gamma=gamma, pushes=schedule.pushes))
-                    runs = [episode(world, kin, ws, plan, mppi, np.asarray(s), np.asarray(g),
-                                    args.budget, model=model if unseen else None,
-                                    unseen=unseen) for s, g in pairs]
-                    s = aversion.summarise(runs)
-                    row = {"gamma": gamma, "horizon": horizon, "runs": runs,
-                           "summary": s, "seconds": round(time.monotonic() - t0, 1)}
-                    rows.append(row)
-                    LOG.info("gamma %6.1f T %2d: success %d/%d, lost %d, pushes to success %s, "
-                             "final error %.1f mm, pushes in the zone per run %.1f%s (%.0f s)",
-                             gamma, horizon, s["successes"], s["runs"], s["lost"],
-                             "-" if s["pushes_to_success_mean"] is None else
-                             f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
-                             s["pushes_in_zone_per_run"],
-                             ("" if not holes else
-                              f", near the hole {s['pushes_near_hazard_per_run']:.1f}")
-                             + ("" if not unseen else
-                                f", into the unseen region "
-                                f"{s['pushes_in_unseen_per_run']:.1f}"),
-                             row["seconds"])
+            for temperature, horizon, gamma in ((h, t, g) for h in temperatures
+                                                for t in args.horizons for g in args.gammas):
+                t0 = time.monotonic()
+                cfg = replace(base, gamma=gamma, horizon=horizon, temperature=temperature,
+                              seed=0)
+                mppi = MPPI(planned, cfg, gamma_schedule=GammaSchedule(
+                    gamma=gamma, pushes=schedule.pushes))
+                runs = [episode(world, kin, ws, plan, mppi, np.asarray(s), np.asarray(g),
+                                args.budget, model=model if unseen else None,
+                                unseen=unseen) for s, g in pairs]
+                s = aversion.summarise(runs)
+                row = {"gamma": gamma, "horizon": horizon, "temperature": temperature,
+                       "runs": runs, "summary": s, "seconds": round(time.monotonic() - t0, 1)}
+                rows.append(row)
+                LOG.info("h %g gamma %6.1f T %2d: success %d/%d, lost %d, pushes to success %s, "
+                         "final error %.1f mm, pushes in the zone per run %.1f%s (%.0f s)",
+                         temperature, gamma, horizon, s["successes"], s["runs"], s["lost"],
+                         "-" if s["pushes_to_success_mean"] is None else
+                         f"{s['pushes_to_success_mean']:.1f}", 1e3 * s["final_error_mean"],
+                         s["pushes_in_zone_per_run"],
+                         ("" if not holes else
+                          f", near the hole {s['pushes_near_hazard_per_run']:.1f}")
+                         + ("" if not unseen else
+                            f", into the unseen region "
+                            f"{s['pushes_in_unseen_per_run']:.1f}"),
+                         row["seconds"])
         finally:
             kin.close()
     out = {"params": args.params, "model": provenance.relative(Path(args.model)),
@@ -229,10 +237,11 @@ def main(argv=None) -> int:
         from push_planner.runs.planar_runs import heatmap
         grid, xs, ys = heatmap(model, 40, 64, seed=0, through_centre=False)
         first = [r for r in rows if r["horizon"] == args.horizons[0]]
-        study_figure(args.figure, grid, xs, ys,
-                     {f"gamma {r['gamma']:g}": r["runs"] for r in first},
-                     {f"gamma {r['gamma']:g}": f"gamma {r['gamma']:g}, T {r['horizon']}"
-                      for r in first}, surface=surface_regions(world_cfg))
+        key = ((lambda r: f"gamma {r['gamma']:g}") if len(temperatures) == 1 else
+               (lambda r: f"gamma {r['gamma']:g}, h {r['temperature']:g}"))
+        study_figure(args.figure, grid, xs, ys, {key(r): r["runs"] for r in first},
+                     {key(r): f"{key(r)}, T {r['horizon']}" for r in first},
+                     surface=surface_regions(world_cfg))
     if args.markdown:
         world_text = ("" if not holes else ", the hazard world (holes "
                       + ", ".join(f"x {h[0]:g}..{h[1]:g}, y {h[2]:g}..{h[3]:g}" for h in holes)
@@ -250,12 +259,13 @@ def main(argv=None) -> int:
                     if unseen else ""))
         md = [f"# Aversion sweep: config/{args.params}.yaml, {len(pairs)} pairs (seed "
               f"{args.pair_seed}), budget {args.budget}, model {out['model']}{world_text}", "",
-              "| gamma | T | success | lost | pushes to success | final error mm | "
+              "| gamma | T | h | success | lost | pushes to success | final error mm | "
               "pushes in the zone per run |" + extra,
-              "|---|---|---|---|---|---|---|" + "---|" * extra.count("|")]
+              "|---|---|---|---|---|---|---|---|" + "---|" * extra.count("|")]
         for r in rows:
             s = r["summary"]
-            line = (f"| {r['gamma']:g} | {r['horizon']} | {s['successes']}/{s['runs']} | "
+            line = (f"| {r['gamma']:g} | {r['horizon']} | {r['temperature']:g} | "
+                    f"{s['successes']}/{s['runs']} | "
                     f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
                                         f"{s['pushes_to_success_mean']:.1f}")
                     + f" | {1e3 * s['final_error_mean']:.1f} | "
