@@ -18,9 +18,11 @@ table, in four settings:
 * **all**: random plain positions and yaws, the world as it is (noise, the tiles' layout
   friction): what a box-frame model meets.
 
-For each, the mean over pushes of the outcomes' deviation from that push's mean (box frame,
-position mm, yaw deg, and the planner's scalar sqrt(d_x^2 + d_y^2 + (l d_theta)^2) with the
-model's angle length scale l, push_models.base). Then one push at yaws 0 to 90 deg (the period).
+For each, the mean over pushes of one push's spread (:func:`deviation`: the standard deviations
+of its box-frame outcomes, position sqrt(sd_x^2 + sd_y^2) mm, yaw deg, and the planner's scalar
+sqrt(sd_x^2 + sd_y^2 + (l sd_theta)^2) with the model's angle length scale l, push_models.base;
+what bench/bench_zone_spread.py calls the world's spread): the RMS error that a model whose mean
+is each push's mean outcome would make. Then one push at yaws 0 to 90 deg (the period).
 
 With ``--model FILE``: ``--random`` random general pushes off the zone (|x| >= 0.2 m, any yaw,
 any contact), split by where their error comes from: near a corner (the contact within
@@ -96,14 +98,13 @@ def setting_start(name: str, rng, k: int) -> np.ndarray:
 
 
 def deviation(deltas: np.ndarray, scale: float) -> tuple[float, float, float]:
-    """(position m, yaw rad, scalar m): the mean deviation of box-frame outcomes [K, 3] from
-    their mean (each a sample standard deviation's estimate: times sqrt(K / (K - 1)))."""
-    d = deltas - deltas.mean(0)
-    k = len(d)
-    f = math.sqrt(k / (k - 1))
-    pos = np.hypot(d[:, 0], d[:, 1])
-    return (f * float(pos.mean()), f * float(np.abs(d[:, 2]).mean()),
-            f * float(np.sqrt(pos ** 2 + (scale * d[:, 2]) ** 2).mean()))
+    """(position m, yaw rad, scalar m): the spread of box-frame outcomes [K, 3] of one push, as
+    bench/bench_zone_spread.py measures it: the sample standard deviations sd_d per dimension,
+    position sqrt(sd_x^2 + sd_y^2), yaw sd_theta, scalar sqrt(sd_x^2 + sd_y^2 + (l sd_theta)^2).
+    The RMS error of a model whose mean is the outcomes' mean."""
+    sd = np.asarray(deltas, float).std(0, ddof=1)
+    return (float(math.hypot(sd[0], sd[1])), float(sd[2]),
+            float(math.sqrt(sd[0] ** 2 + sd[1] ** 2 + (scale * sd[2]) ** 2)))
 
 
 def push_from(world, kin, ws, plan, start, action) -> np.ndarray:
@@ -217,8 +218,9 @@ def markdown(out: dict) -> str:
     lines = [f"# The plain table's floor for a box-frame model (planar world, seed "
              f"{out['world_seed']}, angle length scale {out['angle_length_scale']} m/rad)", "",
              f"{out['pushes']} general pushes (contact >= {CORNER_CLEAR:.0%} of the face from a "
-             f"corner), each from {out['starts']} starts; the mean deviation of one push's "
-             "outcomes from their mean:", "",
+             f"corner), each from {out['starts']} starts; the mean over pushes of one push's "
+             "outcomes' spread (standard deviations; the RMS error of a model that predicts each "
+             "push's mean outcome):", "",
              "| setting | what varies | position (mm) | yaw (deg) | scalar (mm) |",
              "|---|---|---|---|---|"]
     what = {"repeat": "nothing but the world's per-push noise",

@@ -22,14 +22,16 @@ def test_random_actions_keep_clear_of_the_corners_when_asked():
     assert (bpf.corner_distance(b[:, 0]) < bpf.CORNER_CLEAR).any()
 
 
-def test_deviation_is_the_mean_distance_from_the_mean_outcome():
-    # two outcomes 2 mm apart along x and 0.02 rad apart: each 1 mm / 0.01 rad from the mean,
-    # times sqrt(2) (two samples)
+def test_deviation_is_the_spread_of_one_push_in_the_zone_spread_bench_s_metric():
+    # two outcomes 2 mm apart along x and 0.02 rad apart: sample sd sqrt(2) mm and sqrt(2) 0.01
     d = np.array([[0.010, 0.0, 0.10], [0.012, 0.0, 0.12]])
     pos, yaw, scalar = bpf.deviation(d, 0.1)
     assert pos == pytest.approx(math.sqrt(2) * 1e-3)
     assert yaw == pytest.approx(math.sqrt(2) * 0.01)
     assert scalar == pytest.approx(math.sqrt(2) * math.hypot(1e-3, 0.1 * 0.01))
+    # x and y spread add in quadrature
+    e = np.array([[0.0, 0.0, 0.0], [0.003, 0.004, 0.0]])
+    assert bpf.deviation(e, 0.1)[0] == pytest.approx(math.sqrt(0.5) * 0.005)
     same = np.array([[0.01, 0.0, 0.1]] * 3)
     assert bpf.deviation(same, 0.1) == pytest.approx((0, 0, 0), abs=1e-12)
 
