@@ -11,6 +11,12 @@
 # 9-10 of 10 successes at every gamma from 0 to 100 and no gamma lowered the pushes in the
 # zone (T = 8: 15.3 at gamma 0, 17.5-20.6 above it); 5, the smallest gamma > 0 tried, costs
 # the fewest extra pushes to success (T = 8: 30.0 against 28.2). No gamma buys anything here.
+# MPPI's temperature h is 10, not the paper's 1: the recorded sweep (bench/sweep_aversion.py
+# --temperatures, docs/results/sweep/temperature/temperature.md: 30 pairs of seed 100, the
+# demo's hybrid, T = 8) took 23.7 / 19.3 / 13.1 / 11.9 pushes to success at h = 1 / 3 / 10 / 30
+# with gamma 0 and 25.3 / 19.7 / 15.8 / 15.8 with gamma 5, every pair reached. The weights are
+# exp(-h (S - S_min) / (S_max - S_min)): at h = 1 the worst sample weighs e^-1 of the best, the
+# update is close to the samples' plain mean, and the box dithers round the goal.
 mppi_node:
   ros__parameters:
     q_diag: [1.5, 1.5, 0.01]
@@ -20,7 +26,7 @@ mppi_node:
     horizon: 8
     num_samples: 150
     decay_steps: 20
-    temperature: 1.0
+    temperature: 10.0
     rho: 1.0
     dt: 0.05
     contact_mode: free
