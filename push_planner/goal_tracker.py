@@ -271,7 +271,16 @@ class GoalTracker:
         (the goal after the last). A box that went past a waypoint wide of it is not dragged
         back to it. The target is the first waypoint not passed that lies at least
         waypoint_lookahead from the box (0: the first not passed); when none does, the goal.
+        Once the box is nearer the goal than waypoint_lookahead, every waypoint is passed and
+        the target is the goal: a path that zig-zags at its end (Algorithm 2's noise) leaves
+        waypoints behind the box unpassed, and one of them 14 cm back would otherwise become
+        the target each time the box came near the goal (measured: the main job's Algorithm
+        2 run pushed the box round 3-6 cm from its goal for 36 pushes).
         """
+        lookahead = self.settings.waypoint_lookahead
+        if lookahead > 0.0 and float(np.hypot(*(task.goal[:2] - pose[:2]))) < lookahead:
+            task.index = len(task.waypoints)
+            return task.goal, -1
         while task.index < len(task.waypoints):
             wp = task.waypoints[task.index]
             nxt = (task.waypoints[task.index + 1] if task.index + 1 < len(task.waypoints)
@@ -281,7 +290,6 @@ class GoalTracker:
             if float(np.hypot(*off)) > self.settings.waypoint_tolerance and not beyond:
                 break
             task.index += 1
-        lookahead = self.settings.waypoint_lookahead
         for i in range(task.index, len(task.waypoints)):
             wp = task.waypoints[i]
             if float(np.hypot(*(wp[:2] - pose[:2]))) >= lookahead:

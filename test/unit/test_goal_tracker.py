@@ -153,6 +153,33 @@ def test_the_lookahead_aims_at_the_first_waypoint_far_enough_ahead():
     assert t0.decide(task0, np.array([0.55, -0.10, 0.0]), 0.0).index == 0
 
 
+def test_near_the_goal_the_lookahead_aims_at_the_goal_not_at_a_waypoint_left_behind():
+    """The end of the main job's Algorithm 2 path (planar world, goal (0.35, 0.04)): it zig-zags,
+    so the box near the goal is not beyond (0.25, 0.139) along the path and that waypoint stays
+    unpassed. With a look-ahead of 14 cm, (0.275, 0.203), 16 cm behind the box, was the target
+    whenever the box came within 3 cm of the goal; within the look-ahead of the goal the target
+    is the goal and every waypoint is passed."""
+    goal = np.array([0.35, 0.04, 0.0])
+    t, task = with_goal(goal=goal, workspace=(-0.55, 0.55, -0.45, 0.45), waypoint_tolerance=0.04,
+                        waypoint_lookahead=0.14)
+    path = [(0.223, 0.196), (0.25, 0.139), (0.262, 0.187), (0.275, 0.203), (0.281, 0.137),
+            (0.286, 0.071), (0.301, 0.118), (0.315, 0.165), (0.34, 0.105)]
+    assert t.offer_waypoints([np.array([x, y, 0.0]) for x, y in path] + [goal.copy()]) is None
+    d = t.decide(task, np.array([0.20, 0.20, 0.0]), 0.0)             # 20 cm away: a waypoint
+    assert d.index >= 0
+    d = t.decide(task, np.array([0.355, 0.062, 0.0]), 0.0)
+    assert d.index == -1 and np.array_equal(d.target, goal)
+    assert task.index == len(path)
+    # back beyond the look-ahead (pushed away), the waypoints stay passed: still the goal
+    d = t.decide(task, np.array([0.20, 0.04, 0.0]), 0.0)
+    assert d.index == -1
+    # the rule needs a look-ahead: with 0 (the paper's), the next waypoint not passed
+    t0, task0 = with_goal(goal=goal, workspace=(-0.55, 0.55, -0.45, 0.45),
+                          waypoint_tolerance=0.04)
+    t0.offer_waypoints([np.array([x, y, 0.0]) for x, y in path] + [goal.copy()])
+    assert t0.decide(task0, np.array([0.355, 0.062, 0.0]), 0.0).index >= 0
+
+
 def test_a_goal_reached_past_its_last_waypoint_needs_no_detour():
     t, task = with_goal(waypoint_tolerance=0.04)
     t.offer_waypoints([np.array([0.84, -0.10, 0.0]), GOAL.copy()])
