@@ -160,6 +160,8 @@ def main(argv=None) -> int:
     from push_sim.direct import kinematics_for, plan_config_for
     from push_sim.world import PushWorld
     set_torch_threads()
+    if args.temperatures and min(args.temperatures) <= 0:
+        raise SystemExit(f"--temperatures must be > 0, got {args.temperatures}")
     if args.hazard and args.hazard_unmapped:
         raise SystemExit("--hazard and --hazard-unmapped are two worlds: give one")
     hazard = args.hazard or args.hazard_unmapped
@@ -190,8 +192,6 @@ def main(argv=None) -> int:
     base = replace(mppi_preset(args.params), hazards=tuple(v for h in mapped for v in h))
     schedule = gamma_schedule(args.params)
     temperatures = args.temperatures or [base.temperature]
-    if min(temperatures) <= 0:
-        raise SystemExit("--temperatures must be > 0")
     rows = []
     with PushWorld(world_cfg, seed=args.world_seed) as world:
         kin, ws = kinematics_for(world)

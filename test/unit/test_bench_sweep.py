@@ -36,6 +36,12 @@ def test_the_mapped_and_unmapped_hazard_worlds_together_are_refused(tmp_path):
                              "--unseen"])
 
 
+def test_a_temperature_that_is_not_positive_is_refused_before_any_work(tmp_path):
+    # the model file does not exist: the refusal comes before it is read
+    with pytest.raises(SystemExit, match="--temperatures must be > 0"):
+        sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--temperatures", "10", "0"])
+
+
 def test_place_dynamics_weighs_the_place_fields_variance_alone(tmp_path):
     # a hybrid whose place field is large at one cell and zero elsewhere: the planner's
     # sigma-hat is the field's there and ~0 away from it, while the model's total keeps the
