@@ -11,6 +11,9 @@
 # 9-10 of 10 successes at every gamma from 0 to 100 and no gamma lowered the pushes in the
 # zone (T = 8: 15.3 at gamma 0, 17.5-20.6 above it); 5, the smallest gamma > 0 tried, costs
 # the fewest extra pushes to success (T = 8: 30.0 against 28.2). No gamma buys anything here.
+# At h = 10 (below) the unmapped hazard world's sweep (docs/results/sweep/hazard_unmapped/
+# total_T8_h10.md) finds no gamma > 0 better than 0 either (0 / 2 / 7 / 2 of 30 boxes lost at
+# gamma 0 / 5 / 20 / 50); 5 stays, the smallest gamma > 0 tried, so that this planner is averse.
 # MPPI's temperature h is 10, not the paper's 1: the recorded sweep (bench/sweep_aversion.py
 # --temperatures, docs/results/sweep/temperature/temperature.md: 30 pairs of seed 100, the
 # demo's hybrid, T = 8) took 23.7 / 19.3 / 13.1 / 11.9 pushes to success at h = 1 / 3 / 10 / 30
