@@ -98,13 +98,17 @@ def setting_start(name: str, rng, k: int) -> np.ndarray:
 
 
 def deviation(deltas: np.ndarray, scale: float) -> tuple[float, float, float]:
-    """(position m, yaw rad, scalar m): the spread of box-frame outcomes [K, 3] of one push, as
-    bench/bench_zone_spread.py measures it: the sample standard deviations sd_d per dimension,
-    position sqrt(sd_x^2 + sd_y^2), yaw sd_theta, scalar sqrt(sd_x^2 + sd_y^2 + (l sd_theta)^2).
-    The RMS error of a model whose mean is the outcomes' mean."""
+    """(position m, yaw rad, scalar m): the spread of box-frame outcomes [K, 3] of one push: the
+    sample standard deviations sd_d per dimension, position sqrt(sd_x^2 + sd_y^2), yaw sd_theta,
+    and the planner's scalar of them (push_models.base.scalar_uncertainty, the metric of
+    bench/bench_zone_spread.py's world spread). The RMS error of a model whose mean is the
+    outcomes' mean."""
+    import torch
+
+    from push_models.base import scalar_uncertainty
     sd = np.asarray(deltas, float).std(0, ddof=1)
     return (float(math.hypot(sd[0], sd[1])), float(sd[2]),
-            float(math.sqrt(sd[0] ** 2 + sd[1] ** 2 + (scale * sd[2]) ** 2)))
+            float(scalar_uncertainty(torch.tensor(sd), scale)))
 
 
 def push_from(world, kin, ws, plan, start, action) -> np.ndarray:
