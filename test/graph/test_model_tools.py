@@ -269,9 +269,11 @@ def test_trainer_node_learns_from_a_replayed_bag(launch, graph, trained, tmp_pat
     assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
     player = launch.start("bag_player", params={"bag": str(trained["bag"]), "rate": 50.0,
                                                 "topics": ["/push_result"],
-                                                "wait_for_subscribers": 1})
+                                                "wait_for_subscribers": 1,
+                                                "wait_timeout": 60.0})
     assert wait_until(lambda: not player.alive(), 120.0), player.log()
     assert player.popen.returncode == 0, player.log()
+    assert "playing without" not in player.log(), player.log()
     client = graph.client(Trigger, "/trainer/train")
     result = graph.call(client, Trigger.Request(), 240.0)
     assert result.success, result.message
@@ -330,10 +332,15 @@ def test_a_newly_trained_model_reaches_the_mirroring_planner(launch, graph, trai
 
     push_with((0.70, -0.15, 0.0), f"mirror {trained['gp']} v1")
     assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
+    # /push_result has two subscribers here, mppi_node and trainer_node: with 1 the player
+    # could start when only mppi_node had matched it and the trainer missed the first pushes
+    # (a CI run at cc015f4: 31 of 160 heard)
     player = launch.start("bag_player", params={"bag": str(trained["bag"]), "rate": 50.0,
                                                 "topics": ["/push_result"],
-                                                "wait_for_subscribers": 1})
+                                                "wait_for_subscribers": 2,
+                                                "wait_timeout": 60.0})
     assert wait_until(lambda: not player.alive(), 120.0), player.log()
+    assert "playing without" not in player.log(), player.log()
     result = graph.call(graph.client(Trigger, "/trainer/train"), Trigger.Request(), 240.0)
     assert "model_server loaded it" in result.message, result.message
     assert status.wait_for(lambda m: m[-1].model == f"mirror {out} v2", 30.0), \
