@@ -25,6 +25,12 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
 * Cost scale: ``cost_scaling="mean"`` is the algorithm's loop, ``alpha / P * sum`` over the P
   points checked; ``"sum"`` is Eq. sigma_cost, ``alpha * sum``. The scale changes nothing in the
   normalised weighting; it matters for ``epsilon`` and for the plain-softmax weighting.
+  ``"length"`` (not in the paper) is ``alpha * integral of sigma ds`` along the polyline: each
+  checked point of a segment weighs the segment's length over k + 1 (the goal weighs nothing).
+  With the paper's scales a path's cost is its points' sigma whatever its length, so a detour
+  round a region costs nothing for its length; with ``"length"`` a detour pays off only where
+  the sigma-hat it avoids exceeds the sigma-hat of the extra way it takes (the box meets
+  sigma-hat once per push, and a longer way takes more pushes).
 * Noise: the paper draws ``N(0, I)``; in metres that is larger than most workspaces, so the
   standard deviation is ``noise_std`` (``noise_std=1`` is the paper's literal choice).
 * Weights: ``weighting="path"`` gives each sample one weight from its whole path cost (the
@@ -53,7 +59,7 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   projections on the start-goal line (:func:`order_path`: a loop or a zig-zag that turns back
   is undone): the waypoints stay in order from start to goal, evenly spaced and moving on
   towards the goal, and the cost still only sees sigma (a detour round a region costs no
-  length). ``ordered=False`` is the paper's literal algorithm.
+  length unless ``cost_scaling="length"``). ``ordered=False`` is the paper's literal algorithm.
 * Kinematic constraint (``max_spacing`` > 0): a sampled path whose waypoints lie more than
   ``max_spacing`` apart (along the path, after resampling; each segment, without) is infeasible
   (weight zero), and an update that would break it is shortened by halving until it holds (or
@@ -258,7 +264,8 @@ def _points(paths: np.ndarray, densify: int) -> np.ndarray:
 
 def path_critics(config: PathOptimizerConfig, num_points: int) -> list[Critic]:
     """The cost terms of a path checked at ``num_points`` points: the uncertainty (alpha, or
-    alpha / P for ``cost_scaling="mean"``) and, if its weight is > 0, the smoothness."""
+    alpha / P for ``cost_scaling="mean"``; for ``"length"`` the points' sigma come weighted by
+    their lengths) and, if its weight is > 0, the smoothness."""
     scale = config.alpha / num_points if config.cost_scaling == "mean" else config.alpha
     out: list[Critic] = [UncertaintyCost(scale)]
     if config.smoothness_weight > 0.0:
@@ -315,6 +322,11 @@ def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
     sigma = _charged(sigma, config)
     seg = np.asarray(sigma(_points(paths, k)), dtype=float)              # [..., T-1, k+1]
     last = np.asarray(sigma(paths[..., -1, :]), dtype=float)             # [...]
+    if config.cost_scaling == "length":
+        # integral of sigma ds: a point stands for 1 / (k + 1) of its segment, the goal for none
+        ds = np.linalg.norm(np.diff(paths, axis=-2), axis=-1) / (k + 1)  # [..., T-1]
+        seg = seg * ds[..., None]
+        last = np.zeros_like(last)
     at_waypoint = np.concatenate([seg.sum(-1), last[..., None]], -1)     # [..., T]
     # The critics read step-major arrays: waypoints first.
     r = Rollouts(states=np.moveaxis(paths, -2, 0), sigma=np.moveaxis(at_waypoint, -1, 0))

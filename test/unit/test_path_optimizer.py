@@ -148,6 +148,59 @@ def test_path_costs_hand_computed():
                                [path_costs(p, sigma, cfg) for p in batch])
 
 
+def test_length_scaling_is_the_integral_of_sigma_along_the_path():
+    """cost_scaling="length": each checked point weighs its share of its segment's length (the
+    goal none), so on a flat map a path costs sigma times its length: a detour costs more,
+    where the paper's scales charge it nothing."""
+    path = np.array([[0.0, 0.0], [0.5, 0.2], [1.0, 0.0]])
+    seg = np.hypot(0.5, 0.2)
+
+    def sigma(p):
+        return np.asarray(p)[..., 0]
+    cfg = PathOptimizerConfig(alpha=2.0, densify=1, cost_scaling="length")
+    hand = 2.0 * (seg / 2 * (0.0 + 0.25) + seg / 2 * (0.5 + 0.75))
+    assert float(path_costs(path, sigma, cfg)) == pytest.approx(hand)
+
+    def flat(p):
+        return np.full(np.shape(p)[:-1], 0.004)
+    straight = np.linspace([0.0, 0.0], [1.0, 0.0], 3)
+    costs = {k: [float(path_costs(q, flat, PathOptimizerConfig(cost_scaling=k)))
+                 for q in (straight, path)] for k in ("mean", "length")}
+    assert costs["mean"][0] == pytest.approx(costs["mean"][1])           # a detour is free
+    assert costs["length"][0] == pytest.approx(0.004 * 1.0)
+    assert costs["length"][1] == pytest.approx(0.004 * 2 * seg)          # it costs its length
+
+
+def test_with_the_length_in_the_cost_a_path_detours_only_where_it_pays():
+    """A strong blob: both scales go round it, the length's on a shorter way; a weak blob
+    (peak 0.5 x the floor): the paper's scale still goes round, the length's keeps close to
+    the straight line, its own cost never above the line's."""
+    cfg = dict(x_min=LO, x_max=HI, num_waypoints=20, max_iterations=200, patience=10)
+
+    def length(wp):
+        return float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
+
+    def weak(xy):
+        xy = np.asarray(xy, float)
+        d2 = (xy[..., 0] - CENTER[0]) ** 2 + (xy[..., 1] - CENTER[1]) ** 2
+        return BASE + 0.5 * BASE * np.exp(-d2 / (2 * WIDTH ** 2))
+    weak_map = Heatmap.from_function(weak, np.linspace(LO[0], HI[0], 61),
+                                     np.linspace(LO[1], HI[1], 49))
+    out = {}
+    for name, hm in (("strong", blob_map()), ("weak", weak_map)):
+        for scaling in ("mean", "length"):
+            r = optimise_path(START, GOAL, hm, PathOptimizerConfig(cost_scaling=scaling, **cfg),
+                              np.random.default_rng(0))
+            assert r.best_cost <= r.initial_cost
+            out[name, scaling] = r.best_waypoints
+    strong_m, strong_l = out["strong", "mean"], out["strong", "length"]
+    assert mean_sigma_along(strong_l, blob) < 0.5 * mean_sigma_along(np.array([START, GOAL]),
+                                                                     blob)
+    assert length(strong_l) < length(strong_m)
+    assert length(out["weak", "mean"]) > 1.3 * 0.6                      # round the weak blob
+    assert length(out["weak", "length"]) < 1.1 * 0.6                    # straight on
+
+
 # --- Algorithm 2 ------------------------------------------------------------------------------
 def check_path(result, cfg):
     wp = result.waypoints
