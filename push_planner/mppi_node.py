@@ -16,6 +16,13 @@ announced; ``/forward_model/predict`` answers until the first has loaded), or th
 a model file to load in-process. No push is sent while no executor is matched
 (``waiting_for_executor``, push_common.graph), so the nodes may start in any order.
 
+After a push the next one is planned from the result's ``pose_after`` (the pose the box settled
+at) or a ``/box/pose`` stamped no earlier than the result (its stamp is the settled pose's):
+poses published while the box still moved may arrive after the result (a simulator that runs
+faster than real time sends many; the subscription keeps 10), and planning from one of them
+made the same seeds give different episodes on a loaded machine. A source whose poses stay
+stamped before its results (clocks apart) is taken again after ``STALE_POSE_GRACE`` s.
+
 The node converts messages; what to do with a goal is decided by
 :class:`push_planner.goal_tracker.GoalTracker`. Its parameters are every field of MPPIConfig,
 ``gamma_pushes`` (GammaSchedule.pushes) and MPPINodeSettings (push_planner.config), declared from
@@ -71,6 +78,14 @@ _ENDS_GOAL = {gt.REACHED: PlannerStatus.PHASE_REACHED,
 R = PushBox.Result
 #: The frame of every PushBox pose.
 WORLD_FRAME = "world"
+#: Wall-clock seconds after a push result during which /box/pose messages stamped before the
+#: result's (settled) stamp are taken as in flight from the push and skipped (module docstring).
+STALE_POSE_GRACE = 2.0
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time in nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 @dataclass
@@ -140,7 +155,10 @@ class MPPINode(Node):
         self._tracker = gt.GoalTracker(settings, config.q_diag)
         self._pose: Optional[np.ndarray] = None
         self._pose_count = 0  # /box/pose messages received
-        self._fresh_after = 0  # plan only once _pose_count exceeds this (see _on_result)
+        self._fresh_after = 0  # for results without a stamp: plan once _pose_count exceeds it
+        self._settled_ns = 0   # the last result's stamp: older poses are skipped (docstring)
+        self._awaiting_fresh = False
+        self._result_time = 0.0
         self._bad_poses = 0
         self._results: dict[int, PushResult] = {}
         self._next_id = int(time.time() * 1000) % (2**40) * 1000  # unique across restarts
@@ -297,8 +315,21 @@ class MPPINode(Node):
             return
         with self._lock:
             self._pose_count += 1
-            if self._pose_count > self._fresh_after:
-                self._pose = state
+            if self._awaiting_fresh:
+                if self._settled_ns > 0:
+                    fresh = stamp_ns(msg.header.stamp) >= self._settled_ns
+                else:
+                    fresh = self._pose_count > self._fresh_after
+                if not fresh and time.monotonic() - self._result_time > STALE_POSE_GRACE:
+                    fresh = True
+                    self.get_logger().warning(
+                        f"/box/pose still stamped before the last push result "
+                        f"{STALE_POSE_GRACE:g} s after it (clocks apart?): taking it",
+                        throttle_duration_sec=30.0)
+                if not fresh:
+                    return
+                self._awaiting_fresh = False
+            self._pose = state
             self._wake.notify_all()
 
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -479,10 +510,14 @@ class MPPINode(Node):
             self._results[int(msg.command.id)] = msg
             if msg.success and all(math.isfinite(v) for v in msg.pose_after):
                 # The executor measured this pose after the box settled. /box/pose messages
-                # already in flight may be older, so the next two are skipped; the loop plans
-                # from pose_after until fresher poses arrive (a reset, say).
+                # still in flight from the push are older: those stamped before the result (or,
+                # for a result without a stamp, the next two) are skipped; the loop plans from
+                # pose_after until a fresh pose arrives (module docstring).
                 self._pose = np.array(msg.pose_after, dtype=float)
+                self._settled_ns = stamp_ns(msg.header.stamp)
                 self._fresh_after = self._pose_count + 2
+                self._awaiting_fresh = True
+                self._result_time = time.monotonic()
             self._wake.notify_all()
 
     # --- status ---------------------------------------------------------------------------
@@ -550,7 +585,7 @@ class MPPINode(Node):
             task = tracker.task
         if self._cancelled(task):
             return
-        self._wait(lambda: self._pose_count > self._fresh_after, 0.5)
+        self._wait(lambda: not self._awaiting_fresh, 0.5)
         self._apply_parameters()
         self._follow_mirror()
         with self._lock:

@@ -222,3 +222,34 @@ def test_a_refused_parameter_set_changes_nothing_not_even_the_model(launch, grap
     assert set_atomically(model_path="box2d").successful
     assert commands.wait_for(lambda m: len(m) > 0, 60.0), planner.log()
     assert planner.stop() == 0
+
+
+def test_poses_stamped_before_a_push_result_are_not_planned_from(launch, graph):
+    """After each result the fixture sends 12 /box/pose messages stamped before it, 3 cm off
+    the settled pose (poses from while the box still moved, arriving late): every push is
+    planned from the settled pose (the rollouts start there) and none is dropped as planned
+    from a pose the box had left. Skipping the next two poses, the rule before, planned from
+    the third."""
+    from visualization_msgs.msg import MarkerArray
+    world = AnalyticWorld(graph.node, start=(0.70, -0.20, 0.0), stale_poses=12)
+    rollouts = graph.collect(MarkerArray, "/planner/rollouts")
+    status, planner, goal_pub = idle_planner(launch, graph, push_budget=5)
+    goal_pub.publish(goal_msg(graph.node, 0.95, -0.05, 0.0))
+    assert status.wait_for(phase_is(PlannerStatus.PHASE_REACHED,
+                                    PlannerStatus.PHASE_BUDGET_EXHAUSTED), 120.0), planner.log()
+    assert len(world.commands) == 5, planner.log()
+    assert rollouts.wait_count(2, 10.0)
+    firsts = [p for m in rollouts.messages for p in _first_points(m)]
+    assert firsts
+    assert "while the push was planned" not in planner.log(), planner.log()
+    # every planning pose is a pose the box settled at: the start or one of the results'
+    settled = [(0.70, -0.20)] + world.settled_poses
+    for x, y in firsts:
+        assert min(np.hypot(x - a, y - b) for a, b in settled) < 1e-6, (x, y, settled)
+    assert planner.stop() == 0
+
+
+def _first_points(markers) -> list:
+    return [(m.points[0].x, m.points[0].y) for m in markers.markers
+            if m.ns == "rollouts" and m.points]
+
