@@ -281,8 +281,9 @@ class MPPINodeSettings(ModelSettings):
     waypoint_lookahead: float = setting(0.0, "Aim at the first waypoint not yet passed that is "
                                         "at least this far from the box, m (the goal when none "
                                         "is): a look-ahead along the path, so MPPI plans pushes "
-                                        "of full length along it; within it of the goal, the "
-                                        "goal; 0: the next waypoint.",
+                                        "of full length along it (the waypoints before the "
+                                        "one aimed at count as passed); within it of the goal, "
+                                        "the goal; 0: the next waypoint.",
                                         lo=0.0, hi=10.0)
     push_budget: int = setting(30, "Most pushes sent for one goal.", lo=1, hi=100000)
     result_timeout: float = setting(60.0, "Seconds to wait for /push_result after a push.",

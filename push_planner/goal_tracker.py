@@ -271,6 +271,12 @@ class GoalTracker:
         (the goal after the last). A box that went past a waypoint wide of it is not dragged
         back to it. The target is the first waypoint not passed that lies at least
         waypoint_lookahead from the box (0: the first not passed); when none does, the goal.
+        With a look-ahead, aiming past a waypoint passes it: the waypoints before the target
+        (every one, when the target is the goal) are skipped for good. Left unpassed, one the
+        box had come within the look-ahead of became the target again as soon as the box was
+        the look-ahead away from it (measured: an Algorithm 2 path that dipped 6 cm below the
+        start held the box 8-14 cm from it, pushed back and forth, for 60 pushes; 2-6 of 60
+        episodes of each Algorithm 2 planner in the studies).
         Once the box is nearer the goal than waypoint_lookahead, every waypoint is passed and
         the target is the goal: a path that zig-zags at its end (Algorithm 2's noise) leaves
         waypoints behind the box unpassed, and one of them 14 cm back would otherwise become
@@ -293,7 +299,9 @@ class GoalTracker:
         for i in range(task.index, len(task.waypoints)):
             wp = task.waypoints[i]
             if float(np.hypot(*(wp[:2] - pose[:2]))) >= lookahead:
+                task.index = i
                 return wp, i
+        task.index = len(task.waypoints)
         return task.goal, -1
 
     def moved_while_planning(self, planned_from: np.ndarray,

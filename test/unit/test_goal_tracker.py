@@ -135,15 +135,16 @@ def test_a_waypoint_passed_wide_of_it_is_not_returned_to():
 
 def test_the_lookahead_aims_at_the_first_waypoint_far_enough_ahead():
     """waypoint_lookahead 0.12 m on a path of waypoints 5 cm apart: the target is the first
-    waypoint not passed at least 12 cm from the box (passing is unchanged), then the goal once
-    every waypoint left is nearer than that; the goal can be reached with such waypoints left."""
+    waypoint not passed at least 12 cm from the box (the ones before it are passed), then the
+    goal once every waypoint left is nearer than that; the goal can be reached with such
+    waypoints left."""
     t, task = with_goal(waypoint_tolerance=0.04, waypoint_lookahead=0.12)
     w = [np.array([x, -0.10, 0.0]) for x in (0.60, 0.65, 0.70, 0.75, 0.80)]
     assert t.offer_waypoints([*w, GOAL.copy()]) is None
     d = t.decide(task, np.array([0.55, -0.10, 0.0]), 0.0)
-    assert d.index == 2 and np.array_equal(d.target, w[2]) and task.index == 0
-    d = t.decide(task, np.array([0.62, -0.10, 0.0]), 0.0)            # w0, w1 passed (4 cm)
-    assert d.index == 3 and task.index == 2
+    assert d.index == 2 and np.array_equal(d.target, w[2]) and task.index == 2
+    d = t.decide(task, np.array([0.62, -0.10, 0.0]), 0.0)
+    assert d.index == 3 and task.index == 3
     d = t.decide(task, np.array([0.70, -0.10, 0.0]), 0.0)            # w4 10 cm away: the goal
     assert d.index == -1 and np.array_equal(d.target, GOAL) and d.kind == gt.PUSH
     assert t.decide(task, np.array([0.845, -0.10, 0.0]), 0.0).kind == gt.REACHED
@@ -178,6 +179,29 @@ def test_near_the_goal_the_lookahead_aims_at_the_goal_not_at_a_waypoint_left_beh
                           waypoint_tolerance=0.04)
     t0.offer_waypoints([np.array([x, y, 0.0]) for x, y in path] + [goal.copy()])
     assert t0.decide(task0, np.array([0.355, 0.062, 0.0]), 0.0).index >= 0
+
+
+def test_a_waypoint_the_lookahead_aimed_past_is_not_returned_to():
+    """The unseen study's Algorithm 2 path (footprint, seed 2 pair 13) dips 6 cm below its
+    start before it turns up and round: the box never came within 4 cm of (0.303, 0.007) nor
+    beyond it, so that waypoint stayed unpassed, and each time the box was 14 cm from it, it
+    was the target again: the box went back and forth between (0.22, 0.08) and (0.19, 0.12)
+    for 60 pushes. Aiming past it passes it: the target only moves on along the path."""
+    goal = np.array([-0.271, 0.043, 0.0])
+    t, task = with_goal(goal=goal, workspace=(-0.55, 0.55, -0.45, 0.45), waypoint_tolerance=0.04,
+                        waypoint_lookahead=0.14)
+    path = [(0.302, 0.061), (0.303, 0.007), (0.301, 0.001), (0.294, 0.054), (0.279, 0.105),
+            (0.231, 0.085), (0.214, 0.131), (0.181, 0.169), (0.131, 0.182), (0.078, 0.178),
+            (0.029, 0.182), (-0.016, 0.21), (-0.063, 0.217), (-0.113, 0.198), (-0.164, 0.182),
+            (-0.207, 0.153), (-0.238, 0.138), (-0.269, 0.15), (-0.27, 0.096)]
+    assert t.offer_waypoints([np.array([x, y, 0.0]) for x, y in path] + [goal.copy()]) is None
+    # the box's poses of that run (the first 12 pushes)
+    poses = [(0.302, 0.061), (0.301, 0.089), (0.27, 0.126), (0.231, 0.151), (0.249, 0.152),
+             (0.272, 0.128), (0.227, 0.133), (0.232, 0.101), (0.189, 0.114), (0.229, 0.091),
+             (0.185, 0.132), (0.226, 0.092)]
+    targets = [t.decide(task, np.array([x, y, 0.0]), 0.0).index for x, y in poses]
+    assert all(i >= 6 for i in targets[2:]), targets             # never (0.303, 0.007) again
+    assert targets == sorted(targets), targets                   # only ever forward
 
 
 def test_a_goal_reached_past_its_last_waypoint_needs_no_detour():
