@@ -47,6 +47,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.time import Time
 from visualization_msgs.msg import MarkerArray
 
 from push_common.commands import fill_command
@@ -81,11 +82,6 @@ WORLD_FRAME = "world"
 #: Wall-clock seconds after a push result during which /box/pose messages stamped before the
 #: result's (settled) stamp are taken as in flight from the push and skipped (module docstring).
 STALE_POSE_GRACE = 2.0
-
-
-def stamp_ns(stamp) -> int:
-    """A builtin_interfaces/Time in nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 @dataclass
@@ -317,7 +313,7 @@ class MPPINode(Node):
             self._pose_count += 1
             if self._awaiting_fresh:
                 if self._settled_ns > 0:
-                    fresh = stamp_ns(msg.header.stamp) >= self._settled_ns
+                    fresh = Time.from_msg(msg.header.stamp).nanoseconds >= self._settled_ns
                 else:
                     fresh = self._pose_count > self._fresh_after
                 if not fresh and time.monotonic() - self._result_time > STALE_POSE_GRACE:
@@ -514,7 +510,7 @@ class MPPINode(Node):
                 # for a result without a stamp, the next two) are skipped; the loop plans from
                 # pose_after until a fresh pose arrives (module docstring).
                 self._pose = np.array(msg.pose_after, dtype=float)
-                self._settled_ns = stamp_ns(msg.header.stamp)
+                self._settled_ns = Time.from_msg(msg.header.stamp).nanoseconds
                 self._fresh_after = self._pose_count + 2
                 self._awaiting_fresh = True
                 self._result_time = time.monotonic()

@@ -198,6 +198,13 @@ def send_push_box(client, target, stamp, **fields) -> GoalRun:
     return GoalRun(client, request)
 
 
+def rollout_starts(markers) -> list:
+    """The first point (the planning pose) of every rollout line in a /planner/rollouts
+    MarkerArray, as (x, y)."""
+    return [(m.points[0].x, m.points[0].y) for m in markers.markers
+            if m.ns == "rollouts" and m.points]
+
+
 def wait_until(condition: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:
     """Poll ``condition`` until it is true or ``timeout`` s passed."""
     deadline = time.monotonic() + timeout

@@ -10,6 +10,8 @@ from push_common.qos import LATCHED
 from push_interfaces.msg import PlannerStatus, PushCommand, PushResult
 from push_planner.ros_conversions import state_to_pose_stamped
 
+from ros_helpers import rollout_starts
+
 GOAL = (0.68, -0.05, 0.0)
 PLANNER = {"num_samples": 48, "decay_steps": 4, "push_budget": 40, "result_timeout": 15.0,
            "position_tolerance": 0.01}
@@ -112,12 +114,6 @@ def test_executor_dies_mid_push_and_comes_back(launch, graph):
     assert answer is None or answer.result.message, answer
 
 
-def _first_points(markers) -> list:
-    """The first point (the planning pose) of every rollout line in a MarkerArray."""
-    return [(m.points[0].x, m.points[0].y) for m in markers.markers
-            if m.ns == "rollouts" and m.points]
-
-
 def test_sim_reset_while_planning_replans_from_the_new_pose(launch, graph):
     from visualization_msgs.msg import MarkerArray
 
@@ -142,7 +138,7 @@ def test_sim_reset_while_planning_replans_from_the_new_pose(launch, graph):
 
     def planned_from_new_pose(msgs):
         return any(math.hypot(x - new_pose[0], y - new_pose[1]) < 0.01
-                   for m in msgs[after:] for x, y in _first_points(m))
+                   for m in msgs[after:] for x, y in rollout_starts(m))
     assert rollouts.wait_for(planned_from_new_pose, 120.0), planner.log()[-2000:]
     # and the pushes that follow start where the box was put, not where the planner left it
     n = len(results)

@@ -14,6 +14,7 @@ from push_planner.config import MPPIConfig
 from push_planner.mppi import action_distance
 
 from fixtures.analytic_world import AnalyticWorld, goal_msg, nan_goal
+from ros_helpers import rollout_starts
 
 FAST = {"num_samples": 64, "decay_steps": 5, "push_budget": 40, "result_timeout": 10.0}
 
@@ -239,7 +240,7 @@ def test_poses_stamped_before_a_push_result_are_not_planned_from(launch, graph):
                                     PlannerStatus.PHASE_BUDGET_EXHAUSTED), 120.0), planner.log()
     assert len(world.commands) == 5, planner.log()
     assert rollouts.wait_count(2, 10.0)
-    firsts = [p for m in rollouts.messages for p in _first_points(m)]
+    firsts = [p for m in rollouts.messages for p in rollout_starts(m)]
     assert firsts
     assert "while the push was planned" not in planner.log(), planner.log()
     # every planning pose is a pose the box settled at: the start or one of the results'
@@ -247,9 +248,4 @@ def test_poses_stamped_before_a_push_result_are_not_planned_from(launch, graph):
     for x, y in firsts:
         assert min(np.hypot(x - a, y - b) for a, b in settled) < 1e-6, (x, y, settled)
     assert planner.stop() == 0
-
-
-def _first_points(markers) -> list:
-    return [(m.points[0].x, m.points[0].y) for m in markers.markers
-            if m.ns == "rollouts" and m.points]
 
