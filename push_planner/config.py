@@ -24,7 +24,7 @@ from push_common.settings import check_settings, setting
 TEMPERATURE_MODES = ("normalised", "softmax")
 DTYPES = ("float32", "float64")
 CONTACT_MODES = ("free", "centre")
-SCALINGS = ("mean", "sum", "length")
+SCALINGS = ("mean", "sum", "length", "variance")
 WEIGHTINGS = ("path", "cost_to_go")
 DEVICES = ("cpu", "cuda")
 MAX_SEED = 2**31 - 1
@@ -186,7 +186,9 @@ class PathOptimizerConfig:
     cost_scaling: str = setting("mean", "'mean' (alpha / P sum) or 'sum' (alpha sum) of the "
                                 "sigma-hat along the path, or 'length': alpha times its integral "
                                 "along the path (each checked point weighed by the length it "
-                                "stands for, so a detour costs its length; not in the paper).",
+                                "stands for, so a detour costs its length; not in the paper), "
+                                "or 'variance': the same integral of sigma-hat squared (the "
+                                "path's expected sum of squared surprises; not in the paper).",
                                 choices=SCALINGS)
     densify: int = setting(0, "Extra heat-map checks inside each segment.", lo=0, hi=100)
     ordered: bool = setting(True, "Resample every path at equal arc length (waypoints in order "

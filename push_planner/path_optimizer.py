@@ -31,6 +31,14 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   round a region costs nothing for its length; with ``"length"`` a detour pays off only where
   the sigma-hat it avoids exceeds the sigma-hat of the extra way it takes (the box meets
   sigma-hat once per push, and a longer way takes more pushes).
+  ``"variance"`` (not in the paper) is ``alpha * integral of sigma^2 ds``, weighed as
+  ``"length"``: a push of scalar sigma-hat s surprises the box by s^2 in expectation (squared
+  metres), and the pushes along a way of length l number about l over the push length, so it
+  is the path's expected sum of squared surprises. A region k times as uncertain as the rest
+  weighs k^2 times as much per metre: a surprise that loses the box or costs pushes grows
+  faster than linearly with its size, and a map's ratio of 1.5 (what a general-push model
+  shows) is 2.25 here. No parameter; its costs are sigma-hat's square, so its ``epsilon`` is
+  about sigma-hat times the length's (config/planar_alg2_variance.yaml).
 * Noise: the paper draws ``N(0, I)``; in metres that is larger than most workspaces, so the
   standard deviation is ``noise_std`` (``noise_std=1`` is the paper's literal choice).
 * Weights: ``weighting="path"`` gives each sample one weight from its whole path cost (the
@@ -59,7 +67,8 @@ Choices where the paper leaves room (each a :class:`PathOptimizerConfig` field):
   projections on the start-goal line (:func:`order_path`: a loop or a zig-zag that turns back
   is undone): the waypoints stay in order from start to goal, evenly spaced and moving on
   towards the goal, and the cost still only sees sigma (a detour round a region costs no
-  length unless ``cost_scaling="length"``). ``ordered=False`` is the paper's literal algorithm.
+  length unless ``cost_scaling`` is ``"length"`` or ``"variance"``). ``ordered=False`` is the
+  paper's literal algorithm.
 * Kinematic constraint (``max_spacing`` > 0): a sampled path whose waypoints lie more than
   ``max_spacing`` apart (along the path, after resampling; each segment, without) is infeasible
   (weight zero), and an update that would break it is shortened by halving until it holds (or
@@ -264,8 +273,9 @@ def _points(paths: np.ndarray, densify: int) -> np.ndarray:
 
 def path_critics(config: PathOptimizerConfig, num_points: int) -> list[Critic]:
     """The cost terms of a path checked at ``num_points`` points: the uncertainty (alpha, or
-    alpha / P for ``cost_scaling="mean"``; for ``"length"`` the points' sigma come weighted by
-    their lengths) and, if its weight is > 0, the smoothness."""
+    alpha / P for ``cost_scaling="mean"``; for ``"length"`` and ``"variance"`` the points'
+    sigma, or its square, come weighted by their lengths) and, if its weight is > 0, the
+    smoothness."""
     scale = config.alpha / num_points if config.cost_scaling == "mean" else config.alpha
     out: list[Critic] = [UncertaintyCost(scale)]
     if config.smoothness_weight > 0.0:
@@ -322,8 +332,11 @@ def path_costs(paths: np.ndarray, sigma: CostFn, config: PathOptimizerConfig,
     sigma = _charged(sigma, config)
     seg = np.asarray(sigma(_points(paths, k)), dtype=float)              # [..., T-1, k+1]
     last = np.asarray(sigma(paths[..., -1, :]), dtype=float)             # [...]
-    if config.cost_scaling == "length":
-        # integral of sigma ds: a point stands for 1 / (k + 1) of its segment, the goal for none
+    if config.cost_scaling in ("length", "variance"):
+        # integral of sigma (or sigma^2) ds: a point stands for 1 / (k + 1) of its segment,
+        # the goal for none
+        if config.cost_scaling == "variance":
+            seg = seg * seg
         ds = np.linalg.norm(np.diff(paths, axis=-2), axis=-1) / (k + 1)  # [..., T-1]
         seg = seg * ds[..., None]
         last = np.zeros_like(last)

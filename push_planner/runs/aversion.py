@@ -65,6 +65,8 @@ PLANNERS = (
             "(gamma = 0)", "planar_alg2_footprint.yaml", True),
     Planner("alg2_length", "Algorithm 2 with the path's length in its cost, then Algorithm 1 "
             "(gamma = 0)", "planar_alg2_length.yaml", True),
+    Planner("alg2_variance", "Algorithm 2 with the integral of sigma-hat squared along the "
+            "path, then Algorithm 1 (gamma = 0)", "planar_alg2_variance.yaml", True),
     Planner("alg2_footprint_averse", "Algorithm 2 with the box's footprint, then Algorithm 1 "
             "with gamma > 0", "planar_alg2_footprint_averse.yaml", True),
 )

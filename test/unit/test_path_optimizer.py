@@ -25,6 +25,13 @@ def blob(xy):
     return BASE + PEAK * np.exp(-d2 / (2 * WIDTH ** 2))
 
 
+def weak_blob(xy):
+    """A blob only 0.5x the floor above it (peak 1.5x the floor)."""
+    xy = np.asarray(xy, float)
+    d2 = (xy[..., 0] - CENTER[0]) ** 2 + (xy[..., 1] - CENTER[1]) ** 2
+    return BASE + 0.5 * BASE * np.exp(-d2 / (2 * WIDTH ** 2))
+
+
 def blob_map(outside="edge"):
     return Heatmap.from_function(blob, np.linspace(LO[0], HI[0], 61),
                                  np.linspace(LO[1], HI[1], 49), outside=outside)
@@ -170,6 +177,12 @@ def test_length_scaling_is_the_integral_of_sigma_along_the_path():
     assert costs["length"][0] == pytest.approx(0.004 * 1.0)
     assert costs["length"][1] == pytest.approx(0.004 * 2 * seg)          # it costs its length
 
+    var = PathOptimizerConfig(alpha=2.0, densify=1, cost_scaling="variance")
+    hand = 2.0 * (seg / 2 * (0.0 + 0.25 ** 2) + seg / 2 * (0.5 ** 2 + 0.75 ** 2))
+    assert float(path_costs(path, sigma, var)) == pytest.approx(hand)
+    assert float(path_costs(path, flat, PathOptimizerConfig(cost_scaling="variance"))) == \
+        pytest.approx(0.004 ** 2 * 2 * seg)
+
 
 def test_with_the_length_in_the_cost_a_path_detours_only_where_it_pays():
     """A strong blob: both scales go round it, the length's on a shorter way; a weak blob
@@ -180,10 +193,7 @@ def test_with_the_length_in_the_cost_a_path_detours_only_where_it_pays():
     def length(wp):
         return float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
 
-    def weak(xy):
-        xy = np.asarray(xy, float)
-        d2 = (xy[..., 0] - CENTER[0]) ** 2 + (xy[..., 1] - CENTER[1]) ** 2
-        return BASE + 0.5 * BASE * np.exp(-d2 / (2 * WIDTH ** 2))
+    weak = weak_blob
     weak_map = Heatmap.from_function(weak, np.linspace(LO[0], HI[0], 61),
                                      np.linspace(LO[1], HI[1], 49))
     out = {}
@@ -199,6 +209,29 @@ def test_with_the_length_in_the_cost_a_path_detours_only_where_it_pays():
     assert length(strong_l) < length(strong_m)
     assert length(out["weak", "mean"]) > 1.3 * 0.6                      # round the weak blob
     assert length(out["weak", "length"]) < 1.1 * 0.6                    # straight on
+
+
+def test_with_sigma_squared_in_the_cost_a_weak_blob_is_skirted():
+    """cost_scaling="variance" weighs a blob 1.5x the floor 2.25x per metre: the path bends
+    off it where the length's goes straight through, and keeps far shorter than the paper's
+    way round; its mean sigma-hat along the way is below the length's, its own cost never
+    above the straight line's."""
+    cfg = dict(x_min=LO, x_max=HI, num_waypoints=20, max_iterations=200, patience=10)
+
+    weak = weak_blob
+    hm = Heatmap.from_function(weak, np.linspace(LO[0], HI[0], 61),
+                               np.linspace(LO[1], HI[1], 49))
+    out = {}
+    for scaling, eps in (("mean", 1e-6), ("length", 1e-6), ("variance", 1e-6 * BASE)):
+        r = optimise_path(START, GOAL, hm, PathOptimizerConfig(cost_scaling=scaling,
+                                                               epsilon=eps, **cfg),
+                          np.random.default_rng(0))
+        assert r.best_cost <= r.initial_cost
+        out[scaling] = r.best_waypoints
+    lengths = {k: float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) for k, w in out.items()}
+    assert lengths["variance"] > 1.1 * 0.6 > lengths["length"]
+    assert lengths["variance"] < 0.8 * lengths["mean"]
+    assert mean_sigma_along(out["variance"], weak) < mean_sigma_along(out["length"], weak)
 
 
 # --- Algorithm 2 ------------------------------------------------------------------------------

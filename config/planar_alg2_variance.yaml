@@ -1,0 +1,45 @@
+# config/planar_alg2.yaml with the integral of sigma-hat squared along the path in Algorithm 2's
+# cost: Algorithm 2, then Algorithm 1 with gamma = 0.
+# path_optimizer_node's `cost_scaling: variance` (not in the paper) charges the path's expected
+# sum of squared surprises: each checked point's sigma-hat squared, weighed by the length it
+# stands for (push_planner.path_optimizer). As with `length` a detour costs its way; unlike it
+# a region k times as uncertain as the rest costs k^2 times as much per metre, so a map that
+# shows the zone at 1.5x (the hazard study's hybrid) weighs it 2.25x. In the unmapped hazard
+# study the length's paths went straight through the zone beside the hole in 3 of its 4 lost
+# boxes (README, hazard section). No value is tuned: the scale has no parameter, and epsilon
+# is the default's 1e-6 times a typical sigma-hat (7 mm), the costs being sigma-hat's square.
+#   ros2 run push_planner path_optimizer_node --ros-args \
+#       --params-file config/planar_alg2_variance.yaml
+#   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2_variance.yaml
+# MPPI's temperature h is 10, not the paper's 1 (config/planar_alg2.yaml says why).
+mppi_node:
+  ros__parameters:
+    q_diag: [1.5, 1.5, 0.01]
+    r_diag: [0.0, 0.0, 0.0]
+    gamma: 0.0
+    gamma_pushes: -1
+    horizon: 8
+    num_samples: 150
+    decay_steps: 20
+    temperature: 10.0
+    rho: 1.0
+    dt: 0.05
+    contact_mode: free
+    workspace: [-0.55, 0.55, -0.45, 0.45]
+    wait_for_waypoints: 120.0
+    waypoint_tolerance: 0.04
+    waypoint_lookahead: 0.14
+path_optimizer_node:
+  ros__parameters:
+    num_waypoints: 20
+    num_samples: 30
+    alpha: 1.0
+    smoothness_weight: 0.0
+    workspace: [-0.45, 0.45, -0.35, 0.35]
+    resolution: 0.02
+    through_centre: false
+    # the search stops after 10 calm iterations, not 1: with 1 it stopped after 1-9 iterations
+    # at the straight line's cost in 4 of the hazard study's 10 pairs (README, hazard section)
+    patience: 10
+    cost_scaling: variance
+    epsilon: 7.0e-9
