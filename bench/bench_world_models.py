@@ -24,11 +24,12 @@ Per world (planar and/or baxter):
 Pushes are general (any face and contact, up to 70 deg off the normal, 1-7 cm long), or with
 ``--through-centre`` through the box centre (the paper's simulation). ``--place-field`` gives the
 hybrid a variance over the table fitted on out-of-fold errors of its training part
-(push_models.place_field: five more trainings).
+(push_models.place_field: five more trainings). ``--yaw-harmonics 4`` gives the learned
+models sin 4 theta and cos 4 theta of the box's world yaw as inputs (EMDNConfig.yaw_harmonics).
 
 Run: python -m bench.bench_world_models [--worlds planar baxter] [--pushes 800 300]
          [--epochs 1000] [--models emdn hybrid] [--place-field] [--json FILE]
-         [--save-models DIR]
+         [--save-models DIR] [--yaw-harmonics K ...]
 """
 from __future__ import annotations
 
@@ -101,7 +102,7 @@ def errors(model, states, actions, nexts) -> np.ndarray:
 def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None,
               hidden=(20, 20, 20), through_centre: bool = False, zone=None,
               models=("emdn", "hybrid"), place_field: bool = False,
-              save_models: Optional[Path] = None) -> dict:
+              save_models: Optional[Path] = None, yaw_harmonics: tuple = ()) -> dict:
     t0 = time.time()
     cfg = world_config(name)
     if tile_friction is not None:
@@ -129,7 +130,7 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
                             box_size=world.config.box_size[:2],
                             pusher_radius=world.config.pusher.radius)
         cfg = TrainingConfig(epochs=epochs, seed=seed, hidden=tuple(hidden), calibrate=False,
-                             place_field=place_field)
+                             place_field=place_field, yaw_harmonics=yaw_harmonics or None)
         learned, t_train, place = {}, {}, {}
         for kind in models:
             t1 = time.time()
@@ -207,7 +208,8 @@ def run_world(name: str, pushes: int, epochs: int, seed: int, tile_friction=None
                   "deg): " + "   ".join(
                       f"{k} {table[g][k]['scalar_mm']:5.1f} / {table[g][k]['pos_mm']:5.1f} / "
                       f"{table[g][k]['yaw_deg']:4.1f}" for k in err), flush=True)
-    return {"world": name, "through_centre": through_centre, "pushes": int(len(data.states)),
+    return {"world": name, "through_centre": through_centre,
+            "yaw_harmonics": list(yaw_harmonics), "pushes": int(len(data.states)),
             "train": int(len(tr)), "validation": int(len(va)),
             "test": int(len(te)), "epochs": epochs, "collect_s": t_collect,
             "train_s": t_train, "place_field": place, "heatmap": heat, "errors": table}
@@ -231,6 +233,9 @@ def main(argv=None) -> int:
                     choices=["emdn", "hybrid", "gp"])
     ap.add_argument("--place-field", action="store_true",
                     help="the hybrid with a variance over the table (push_models.place_field)")
+    ap.add_argument("--yaw-harmonics", nargs="+", type=int, default=[], metavar="K",
+                    help="the learned models' yaw terms sin(K theta), cos(K theta) "
+                         "(EMDNConfig.yaw_harmonics; none by default)")
     ap.add_argument("--json", default="")
     ap.add_argument("--save-models", type=Path, default=None, metavar="DIR",
                     help="save each trained model to DIR/<world>_<kind>_<pushes>.pt (for "
@@ -242,7 +247,7 @@ def main(argv=None) -> int:
     hidden = tuple(int(v) for v in args.hidden.split(","))
     results = [run_world(w, pushes[w], args.epochs, args.seed, args.tile_friction, hidden,
                          args.through_centre, args.zone, tuple(args.models),
-                         args.place_field, args.save_models)
+                         args.place_field, args.save_models, tuple(args.yaw_harmonics))
                for w in args.worlds]
     write_json(args.json, results, indent=1)
     return 0

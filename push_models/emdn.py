@@ -91,7 +91,8 @@ is shared, so they vary with its load):
   blocks of 1024 rows (cache), and the world-frame conversion works on rows.
 
 Shapes: N rows, M members, K components, B batch, nx = nu = 3; the network's inputs are the
-N_INPUTS = 8 features (:func:`push_models.features.model_inputs_t`).
+N_INPUTS = 8 features (:func:`push_models.features.model_inputs_t`), plus two per
+``yaw_harmonics`` frequency (``EnsembleMDN.n_inputs`` in all).
 """
 from __future__ import annotations
 
@@ -116,7 +117,7 @@ from push_models.base import (
     scalar_uncertainty,
     wrap_angle_t,
 )
-from push_models.features import action_features_t, model_inputs_t
+from push_models.features import action_features_t, model_inputs_t, yaw_harmonics_t
 
 _LOG = logging.getLogger(__name__)
 
@@ -152,6 +153,12 @@ class EMDNConfig:
         prior_width: hidden ReLU units of each member's prior network (>= 1).
         box_size: (size_x, size_y) of the pushed box, m: where the action's contact point lies
             (set by the trainer from the data's box).
+        yaw_harmonics: frequencies k (distinct integers >= 1) whose sin(k theta) and
+            cos(k theta) of the box's world yaw join the network's inputs (not in the paper;
+            () = its inputs, and what model files from before this option load with). The
+            raw theta is an angle the network sees as a line; a table whose behaviour repeats
+            with the box's yaw (k = 4: every 90 deg, as pybullet's box-on-table friction does,
+            README "Forward models") needs its period spelt out.
     """
 
     n_members: int = 10
@@ -169,10 +176,12 @@ class EMDNConfig:
     prior_scale: float = 1.0
     prior_width: int = 20
     box_size: tuple = (0.16, 0.10)
+    yaw_harmonics: tuple = ()
 
     def __post_init__(self):
         self.hidden = tuple(int(h) for h in self.hidden)
         self.box_size = tuple(float(v) for v in self.box_size)
+        self.yaw_harmonics = tuple(self.yaw_harmonics)
         self.validate()
 
     @property
@@ -198,6 +207,10 @@ class EMDNConfig:
             ("prior_width", self.prior_width >= 1, ">= 1"),
             ("box_size", len(self.box_size) == 2 and all(v > 0 for v in self.box_size),
              "two sizes > 0 (m)"),
+            ("yaw_harmonics", all(isinstance(k, int) and not isinstance(k, bool) and k >= 1
+                                  for k in self.yaw_harmonics)
+             and len(set(self.yaw_harmonics)) == len(self.yaw_harmonics),
+             "distinct integers >= 1"),
         ]
         check_config(self, checks)
 
@@ -205,6 +218,7 @@ class EMDNConfig:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         d["box_size"] = list(self.box_size)
+        d["yaw_harmonics"] = list(self.yaw_harmonics)
         return d
 
     @classmethod
@@ -237,7 +251,8 @@ class EnsembleMDN(ForwardModel):
         c = self.config
         K = c.n_mixtures
         self.n_out = 6 * K + (K if K > 1 else 0)
-        self.widths = (N_INPUTS,) + tuple(c.hidden) + (self.n_out,)
+        self.n_inputs = N_INPUTS + 2 * len(c.yaw_harmonics)
+        self.widths = (self.n_inputs,) + tuple(c.hidden) + (self.n_out,)
         M = c.n_members
         sizes = []
         for fan_in, fan_out in zip(self.widths[:-1], self.widths[1:]):
@@ -253,8 +268,8 @@ class EnsembleMDN(ForwardModel):
                 W.copy_(torch.rand(W.shape, generator=generator) * (2 * bound) - bound)
                 b.copy_(torch.rand(b.shape, generator=generator) * (2 * bound) - bound)
         self.prior_flat = self._draw_prior(generator) if c.prior_scale > 0 else None
-        self.x_mean = torch.zeros(N_INPUTS)
-        self.x_std = torch.ones(N_INPUTS)
+        self.x_mean = torch.zeros(self.n_inputs)
+        self.x_std = torch.ones(self.n_inputs)
         self.y_mean = torch.zeros(N_OUTPUTS)
         self.y_std = torch.ones(N_OUTPUTS)
         self.refresh_inference()
@@ -296,34 +311,37 @@ class EnsembleMDN(ForwardModel):
         return weights, biases
 
     def _draw_prior(self, generator: torch.Generator) -> torch.Tensor:
-        """Fixed random prior networks, flat: W1 [M, 8, P] ~ N(0, 2/8) (He), b1 [M, 1, P] ~
-        N(0, PRIOR_BIAS_STD^2), W2 [M, P, 3] ~ N(0, 2 / (P (2 + PRIOR_BIAS_STD^2))): on
-        normalised data (|h|^2 ~ 8, so w.h ~ N(0, 2)) each output has about unit variance, and
+        """Fixed random prior networks, flat: W1 [M, F, P] ~ N(0, 2/F) (He; F = n_inputs),
+        b1 [M, 1, P] ~ N(0, PRIOR_BIAS_STD^2), W2 [M, P, 3] ~ N(0, 2 / (P (2 +
+        PRIOR_BIAS_STD^2))): on normalised data (|h|^2 ~ F, so w.h ~ N(0, 2)) each output has
+        about unit variance, and
         ``prior_scale`` is in target stds. The wide biases put most ReLU kinks outside the
         data (module docstring)."""
         M, P = self.config.n_members, self.config.prior_width
-        W1 = torch.randn(M, N_INPUTS, P, generator=generator) * math.sqrt(2.0 / N_INPUTS)
+        W1 = torch.randn(M, self.n_inputs, P, generator=generator) * math.sqrt(
+            2.0 / self.n_inputs)
         b1 = torch.randn(M, 1, P, generator=generator) * PRIOR_BIAS_STD
         W2 = torch.randn(M, P, N_OUTPUTS, generator=generator) * math.sqrt(
             2.0 / (P * (2.0 + PRIOR_BIAS_STD ** 2)))
         return torch.cat((W1.reshape(-1), b1.reshape(-1), W2.reshape(-1)))
 
     def prior_views(self):
-        """(W1 [M, 8, P], b1 [M, 1, P], W2 [M, P, 3]) views of the prior networks, or None."""
+        """(W1 [M, F, P], b1 [M, 1, P], W2 [M, P, 3]) views of the prior networks, or None."""
         if self.prior_flat is None:
             return None
         M, P = self.config.n_members, self.config.prior_width
-        n1, nb = M * N_INPUTS * P, M * P
+        n1, nb = M * self.n_inputs * P, M * P
         f = self.prior_flat
-        return (f[:n1].view(M, N_INPUTS, P), f[n1:n1 + nb].view(M, 1, P),
+        return (f[:n1].view(M, self.n_inputs, P), f[n1:n1 + nb].view(M, 1, P),
                 f[n1 + nb:].view(M, P, N_OUTPUTS))
 
     def set_normalisation(self, x_mean, x_std, y_mean, y_std) -> None:
-        """Set input [8] and target [3] normalisation (mean, std > 0) and refresh caches."""
+        """Set input [F] (F = n_inputs) and target [3] normalisation (mean, std > 0) and
+        refresh caches."""
         vals = [torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(-1).clone()
                 for v in (x_mean, x_std, y_mean, y_std)]
         for name, v, n in zip(("x_mean", "x_std", "y_mean", "y_std"), vals,
-                              (N_INPUTS, N_INPUTS, N_OUTPUTS, N_OUTPUTS)):
+                              (self.n_inputs, self.n_inputs, N_OUTPUTS, N_OUTPUTS)):
             if v.numel() != n or not torch.isfinite(v).all():
                 raise ValueError(f"{name} must be {n} finite numbers, got {v.tolist()}")
         if (vals[1] <= 0).any() or (vals[3] <= 0).any():
@@ -349,9 +367,10 @@ class EnsembleMDN(ForwardModel):
         with torch.no_grad():
             def fold_first(W0, b0):
                 """Normalisation folded into a first layer: [M*H, 9] rows (weights, bias)."""
-                Wn = W0 / self.x_std.view(1, -1, 1)                          # [M, 8, H]
+                Wn = W0 / self.x_std.view(1, -1, 1)                          # [M, F, H]
                 bn = b0 - torch.bmm((self.x_mean / self.x_std).expand(M, 1, -1), W0)
-                return torch.cat((Wn.transpose(1, 2).reshape(-1, N_INPUTS), bn.reshape(-1, 1)), 1)
+                return torch.cat((Wn.transpose(1, 2).reshape(-1, self.n_inputs),
+                                  bn.reshape(-1, 1)), 1)
 
             first = [fold_first(self.weights[0], self.biases[0])]
             prior = self.prior_views()
@@ -438,9 +457,11 @@ class EnsembleMDN(ForwardModel):
 
     def network_inputs(self, inputs) -> torch.Tensor:
         """Raw inputs [n, 6] ``[x, y, theta, s, alpha, L]`` (states then actions) -> the
-        network's [n, 8] ``[x, y, theta, cx, cy, dx, dy, L]`` (float32)."""
+        network's [n, F] ``[x, y, theta, cx, cy, dx, dy, L]`` and the yaw harmonics' terms
+        (F = n_inputs; float32)."""
         h = torch.as_tensor(inputs, dtype=torch.float32)
-        return model_inputs_t(h[:, :3], h[:, 3:], self.config.half_extents)
+        return model_inputs_t(h[:, :3], h[:, 3:], self.config.half_extents,
+                              self.config.yaw_harmonics)
 
     def normalise_targets(self, y: torch.Tensor) -> torch.Tensor:
         """[..., 3] raw box-frame deltas -> normalised."""
@@ -459,8 +480,11 @@ class EnsembleMDN(ForwardModel):
             if len(self._ones) < 8:
                 self._ones[N] = ones
         # first layer of all members at once, bias folded in as a column: [M*H1, 9] @ [9, N]
-        h_t = torch.cat((states, action_features_t(actions, self.config.half_extents), ones),
-                        1).t()
+        if c.yaw_harmonics:
+            h_t = torch.cat((states, action_features_t(actions, c.half_extents),
+                             yaw_harmonics_t(states[:, 2], c.yaw_harmonics), ones), 1).t()
+        else:
+            h_t = torch.cat((states, action_features_t(actions, c.half_extents), ones), 1).t()
         first = torch.mm(self._w_first, h_t)
         n_main = M * self.widths[1]
         a = act_(first[:n_main].view(M, self.widths[1], N))

@@ -105,6 +105,19 @@ def _sign(like: torch.Tensor) -> torch.Tensor:
     return t
 
 
-def model_inputs_t(states: torch.Tensor, actions: torch.Tensor, half_extents) -> torch.Tensor:
-    """[N, 8] a learned model's inputs ``[x, y, theta, cx, cy, dx, dy, L]``."""
-    return torch.cat((states, action_features_t(actions, half_extents)), -1)
+def yaw_harmonics_t(theta: torch.Tensor, harmonics) -> torch.Tensor:
+    """[N, 2 H] ``[sin k1 theta, cos k1 theta, sin k2 theta, ...]`` of the box's world yaw for
+    the H frequencies ``harmonics`` (integers; [N, 0] for none)."""
+    k = torch.tensor([float(h) for h in harmonics], dtype=theta.dtype, device=theta.device)
+    a = theta.unsqueeze(-1) * k                                          # [N, H]
+    return torch.stack((torch.sin(a), torch.cos(a)), -1).reshape(theta.shape[0], -1)
+
+
+def model_inputs_t(states: torch.Tensor, actions: torch.Tensor, half_extents,
+                   harmonics=()) -> torch.Tensor:
+    """[N, 8 + 2 H] a learned model's inputs ``[x, y, theta, cx, cy, dx, dy, L]``, then the
+    ``harmonics``' sines and cosines of theta (:func:`yaw_harmonics_t`; none by default)."""
+    out = torch.cat((states, action_features_t(actions, half_extents)), -1)
+    if len(harmonics):
+        out = torch.cat((out, yaw_harmonics_t(states[:, 2], harmonics)), -1)
+    return out

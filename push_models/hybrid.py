@@ -238,19 +238,20 @@ class HybridModel(ForwardModel):
 
     # ------------------------------------------------------------------ training support
     def feature_jacobian(self, features: torch.Tensor) -> torch.Tensor:
-        """d a / d h [n, 3, 8] of the analytic change with respect to the network's inputs
-        ``h = [x, y, theta, cx, cy, dx, dy, L]`` (raw units; zero for the state, which the
-        analytic model does not see). The features are read as a push on the face their
-        contact point lies on (its tangential position and the direction's angle to its
-        normal), so that the Jacobian is defined off the outline too, as FGSM steps need."""
+        """d a / d h [n, 3, F] of the analytic change with respect to the network's inputs
+        ``h = [x, y, theta, cx, cy, dx, dy, L, yaw terms...]`` (raw units; zero for the state
+        and its yaw terms, which the analytic model does not see). The features are read as a
+        push on the face their contact point lies on (its tangential position and the
+        direction's angle to its normal), so that the Jacobian is defined off the outline too,
+        as FGSM steps need."""
         h = torch.as_tensor(features, dtype=torch.float64).detach()
         n = h.shape[0]
-        feats = h[:, 3:].clone().requires_grad_(True)
+        feats = h[:, 3:8].clone().requires_grad_(True)       # the action's; yaw terms: 0
         delta = self.analytic.delta(self._actions_of(feats))
         jac = torch.zeros(n, 3, h.shape[1], dtype=torch.float64)
         for k in range(3):
             g, = torch.autograd.grad(delta[:, k].sum(), feats, retain_graph=k < 2)
-            jac[:, k, 3:] = g
+            jac[:, k, 3:8] = g
         return jac
 
     def _actions_of(self, feats: torch.Tensor) -> torch.Tensor:

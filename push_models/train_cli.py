@@ -88,7 +88,8 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                 batch_size: Optional[int] = None, adversarial: bool = True,
                 progress: bool = True, validation: Optional[Transitions] = None,
                 calibration_method: str = "coverage", prior_scale: Optional[float] = None,
-                calibrate: bool = True, place_field: bool = False, fold_workers: int = 1):
+                calibrate: bool = True, place_field: bool = False, fold_workers: int = 1,
+                yaw_harmonics: Optional[Sequence[int]] = None):
     """push_models.training.train_model with these settings and, with ``progress``, a tqdm bar
     of the epochs; returns (model, history)."""
     from push_models.training import KINDS, TrainingConfig
@@ -100,7 +101,8 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                          adversarial=adversarial, prior_scale=prior_scale,
                          calibrate=calibrate and validation is not None,
                          calibration_method=calibration_method, place_field=place_field,
-                         fold_workers=fold_workers)
+                         fold_workers=fold_workers,
+                         yaw_harmonics=tuple(yaw_harmonics) if yaw_harmonics else None)
     if not progress or kind in ("box2d", "analytic"):
         return train_one(kind, train, cfg, validation)
     from tqdm import tqdm
@@ -187,6 +189,10 @@ def train_main(argv=None) -> int:
                    help="processes that train the cross-validation's folds at once (place "
                         "field, or calibration on few validation pushes); the same model with "
                         "any number (default 1)")
+    p.add_argument("--yaw-harmonics", nargs="+", type=int, metavar="K",
+                   help="emdn, hybrid: add sin(K theta) and cos(K theta) of the box's world yaw "
+                        "to the network's inputs (not in the paper; 4: a table that repeats "
+                        "every 90 deg)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -194,6 +200,11 @@ def train_main(argv=None) -> int:
     try:
         if args.place_field and args.model != "hybrid":
             raise CliError(f"--place-field is for --model hybrid, not {args.model}")
+        if args.yaw_harmonics and args.model not in ("emdn", "hybrid"):
+            raise CliError(f"--yaw-harmonics is for --model emdn or hybrid, not {args.model}")
+        if args.yaw_harmonics and (min(args.yaw_harmonics) < 1
+                                   or len(set(args.yaw_harmonics)) < len(args.yaw_harmonics)):
+            raise CliError(f"--yaw-harmonics {args.yaw_harmonics}: distinct integers >= 1")
         if args.fold_workers < 1:
             raise CliError(f"--fold-workers must be >= 1, got {args.fold_workers}")
         hidden = None
@@ -218,7 +229,8 @@ def train_main(argv=None) -> int:
                                      calibration_method=args.calibration_method,
                                      calibrate=not args.no_calibrate,
                                      place_field=args.place_field,
-                                     fold_workers=args.fold_workers)
+                                     fold_workers=args.fold_workers,
+                                     yaw_harmonics=args.yaw_harmonics)
         seconds = time.perf_counter() - t0
         meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))

@@ -73,7 +73,8 @@ class TrainingConfig:
         epochs: E-MDN epochs (emdn, hybrid's residual; the paper's 3000), GP iterations (gp),
             fit simulations after the grid (box2d), optimiser steps (analytic).
         seed: seeds initialisation, shuffling, the cross-validation folds.
-        members, hidden, batch_size, adversarial, prior_scale: the E-MDN's (emdn, hybrid).
+        members, hidden, batch_size, adversarial, prior_scale, yaw_harmonics: the E-MDN's
+            (emdn, hybrid).
         calibrate: fit the sigma scales (learned models: emdn, gp, hybrid).
         calibration_method: "coverage" or "mle" (push_models.calibration).
         cv_folds: folds of the cross-validated calibration (>= 2).
@@ -101,6 +102,7 @@ class TrainingConfig:
     batch_size: Optional[int] = None
     adversarial: bool = True
     prior_scale: Optional[float] = None
+    yaw_harmonics: Optional[tuple] = None
     calibrate: bool = True
     calibration_method: str = "coverage"
     cv_folds: int = 5
@@ -118,6 +120,8 @@ class TrainingConfig:
                              f"{self.fold_workers!r}")
         if self.hidden is not None:
             self.hidden = tuple(int(h) for h in self.hidden)
+        if self.yaw_harmonics is not None:
+            self.yaw_harmonics = tuple(self.yaw_harmonics)
 
 
 def _emdn_config(cfg: TrainingConfig, data, **extra) -> EMDNConfig:
@@ -125,7 +129,8 @@ def _emdn_config(cfg: TrainingConfig, data, **extra) -> EMDNConfig:
     kw = {"seed": cfg.seed, "adversarial": cfg.adversarial, "box_size": data.box_size}
     for name, field_name in (("epochs", "epochs"), ("members", "n_members"),
                              ("hidden", "hidden"), ("batch_size", "batch_size"),
-                             ("prior_scale", "prior_scale")):
+                             ("prior_scale", "prior_scale"),
+                             ("yaw_harmonics", "yaw_harmonics")):
         value = getattr(cfg, name)
         if value is not None:
             kw[field_name] = value
