@@ -377,3 +377,44 @@ def test_training_is_repeatable_with_a_seed():
     mu_ref = (mu_n[:, :, 0] * m1.y_std + m1.y_mean).mean(0)
     torch.testing.assert_close(m1.predict_delta(s, a)[0], mu_ref, rtol=1e-4, atol=1e-6)
     assert np.all(np.abs(wrap_angle(m1.predict(s, a).mean[:, 2].numpy())) <= math.pi)
+
+
+# ---------------------------------------------------------------- yaw harmonics
+def test_yaw_harmonics_join_the_inputs_and_fit_a_table_that_repeats_with_the_yaw():
+    """EMDNConfig.yaw_harmonics = (4,): sin 4 theta and cos 4 theta follow the 8 inputs; the
+    folded inference path equals the reference path; a model file keeps them and a config
+    from before the option loads with none; on a table whose push turns the box by
+    0.1 sin 4 theta more or less, the model with them fits the yaw far better than without."""
+    states, actions = _rand_inputs(600, seed=7)
+    theta = states[:, 2]
+    rng = np.random.default_rng(7)
+    d = np.column_stack([0.02 + 0.001 * rng.standard_normal(600),
+                         0.001 * rng.standard_normal(600),
+                         (0.1 * torch.sin(4 * theta)).numpy() + 0.005 * rng.standard_normal(600)])
+    X = torch.cat((states, actions), 1).numpy()
+    fits = {}
+    for harmonics in ((), (4,)):
+        cfg = EMDNConfig(n_members=2, hidden=(16, 16), batch_size=16, epochs=60, seed=1,
+                         yaw_harmonics=harmonics)
+        model = EnsembleMDN(cfg)
+        fit_emdn(model, X[:500], d[:500])
+        h = _net_inputs(model, states, actions)
+        assert h.shape == (600, 8 + 2 * len(harmonics)) == (600, model.n_inputs)
+        if harmonics:
+            torch.testing.assert_close(h[:, 8], torch.sin(4 * theta))
+            torch.testing.assert_close(h[:, 9], torch.cos(4 * theta))
+        with torch.no_grad():
+            _, mu_n, _ = model.member_outputs(model.normalise_inputs(h))
+        mu_ref = (mu_n[:, :, 0] * model.y_std + model.y_mean).mean(0)
+        mean = model.predict_delta(states, actions)[0]
+        torch.testing.assert_close(mean, mu_ref, rtol=1e-4, atol=1e-6)
+        fits[harmonics] = float(np.sqrt(np.mean((mean[500:, 2].numpy() - d[500:, 2]) ** 2)))
+    assert fits[(4,)] < 0.5 * fits[()]                  # held-out yaw RMS, rad
+    assert fits[(4,)] < 0.03
+
+    old = {k: v for k, v in cfg.to_dict().items() if k != "yaw_harmonics"}
+    assert EMDNConfig.from_dict(old).yaw_harmonics == ()
+    assert EMDNConfig.from_dict(cfg.to_dict()).yaw_harmonics == (4,)
+    for bad in ((0,), (4, 4), (2.5,), (True,)):
+        with pytest.raises(ValueError, match="yaw_harmonics"):
+            EMDNConfig(yaw_harmonics=bad)

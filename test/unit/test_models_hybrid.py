@@ -217,3 +217,28 @@ def test_with_twenty_pushes_the_hybrid_is_no_worse_than_physics(biased):
                                atol=1e-6, rtol=0)
     # and the calibration still ran on the out-of-fold errors of all 20
     assert history["calibration"]["n"] == 20
+
+
+def test_the_analytic_jacobian_is_zero_on_the_yaw_harmonics_and_a_file_keeps_them(tmp_path):
+    """With yaw terms among the residual's inputs the analytic model's Jacobian has them as
+    zero columns and is otherwise the one without; the hybrid's file keeps the terms and
+    predicts the same after loading."""
+    plain = HybridModel(_analytic(), EnsembleMDN(EMDNConfig(
+        n_members=2, hidden=(8,), seed=2, box_size=(SIDE, SIDE))))
+    yawed = HybridModel(_analytic(), EnsembleMDN(EMDNConfig(
+        n_members=2, hidden=(8,), seed=2, box_size=(SIDE, SIDE), yaw_harmonics=(4, 2))))
+    data = _pushes(12, seed=3)
+    h8 = plain.residual.network_inputs(torch.as_tensor(data.inputs()))
+    h12 = yawed.residual.network_inputs(torch.as_tensor(data.inputs()))
+    assert h12.shape == (12, 12)
+    torch.testing.assert_close(h12[:, :8], h8)
+    j8, j12 = plain.feature_jacobian(h8), yawed.feature_jacobian(h12)
+    assert j12.shape == (12, 3, 12)
+    torch.testing.assert_close(j12[:, :, :8], j8)
+    assert torch.count_nonzero(j12[:, :, 8:]) == 0 and torch.count_nonzero(j8[:, :, 3:]) > 0
+    save_model(yawed, tmp_path / "h.pt")
+    back = load_model(tmp_path / "h.pt")
+    assert back.residual.config.yaw_harmonics == (4, 2)
+    s = torch.as_tensor(data.states, dtype=torch.float32)
+    u = torch.as_tensor(data.actions, dtype=torch.float32)
+    torch.testing.assert_close(back.predict(s, u).mean, yawed.predict(s, u).mean)
