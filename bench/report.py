@@ -185,7 +185,10 @@ def section_world_models(rows) -> list[str]:
         kinds = list(heat)
         pushes = "through the centre" if r.get("through_centre") else "general pushes"
         out += [f"### {r['world']} world: {r['pushes']} pushes (protocol even, {pushes}), "
-                f"E-MDN M=10 3x20, {r['epochs']} epochs", "",
+                f"E-MDN M=10 3x20, {r['epochs']} epochs"
+                + (f", yaw terms sin / cos of k theta for k = "
+                   f"{', '.join(map(str, r['yaw_harmonics']))}" if r.get("yaw_harmonics")
+                   else ""), "",
                 "| sigma-hat heat map | model | inside the zone | clear of it | ratio | |",
                 "|---|---|---|---|---|---|"]
         for kind in kinds:
