@@ -18,7 +18,8 @@ uncertainty::
                        (hundreds): so the residual never makes the mean worse than physics alone
                        on held-out pushes
     var(x, u)        = the E-MDN's total variance (aleatoric + epistemic), plus the place
-                       field's v(x, y) where one is fitted (push_models.place_field: the
+                       field's v(x, y) (times (L / L_ref)^q where it grows with the push
+                       length) where one is fitted (push_models.place_field: the
                        variance held-out errors show at a place beyond the model's own, so a
                        noisy region is seen by every push there, not only by the pushes it was
                        trained on); sigma_epistemic the ensemble's epistemic part: the
@@ -131,16 +132,23 @@ class HybridModel(ForwardModel):
         # the place field and the doubt as one table on the coverage's grid when it holds the
         # field's (push_models.training fits it so): one read for the total variance
         self._stacked = None
-        if self.coverage is not None and (self.place is None or self.coverage.holds(self.place)):
+        if self.coverage is not None and (self.place is None or (
+                self.place.length_power == 0.0 and self.coverage.holds(self.place))):
             self._stacked = self.coverage.stacked(self.place, self._place_grid,
                                                   self._coverage_grid)
 
-    def _added_variance(self, states: torch.Tensor) -> Optional[torch.Tensor]:
-        """[3, N] the place field's and the doubt's variance at ``states``, calibrated; None
-        without either."""
+    def _added_variance(self, states: torch.Tensor,
+                        actions: Optional[torch.Tensor] = None) -> Optional[torch.Tensor]:
+        """[3, N] the place field's and the doubt's variance at ``states``, calibrated, for the
+        pushes ``actions`` (a field that grows with the push length reads their L; None: a
+        push of its reference length); None without either."""
         if self._stacked is not None:
             return self.coverage.sample_stacked(states, self._stacked, self._coverage_grid[1])
         add = None if self.place is None else self.place.sample(states, self._place_grid)
+        if add is not None and actions is not None:
+            f = self.place.length_factor(actions[:, 2])
+            if f is not None:
+                add = add * f
         if self.coverage is not None:
             cv = self.coverage.sample(states, self._coverage_grid)
             add = cv if add is None else add + cv
@@ -149,7 +157,8 @@ class HybridModel(ForwardModel):
     def added_uncertainty(self, states: torch.Tensor) -> Optional[torch.Tensor]:
         """[N] the scalar sigma-hat (m, push_models.base.scalar_uncertainty) of the variance the
         place field and the data coverage add at ``states`` [N, 3], calibrated: the part of the
-        uncertainty that belongs to the place, whatever the push; None without either."""
+        uncertainty that belongs to the place, whatever the push (a field that grows with the
+        push length: at its reference length); None without either."""
         from push_models.base import scalar_uncertainty
         add = self._added_variance(self.residual._input(states))
         if add is None:
@@ -179,7 +188,7 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             a = self.analytic.fast_delta(actions.float())
             m, v, e = self.residual.predict_delta(states, actions)
-            add = self._added_variance(states)
+            add = self._added_variance(states, actions)
             if add is not None:
                 v = v + add.t()
             cv = self.coverage_variance(states)
@@ -215,7 +224,7 @@ class HybridModel(ForwardModel):
         with torch.no_grad():
             st, ac = r._input(states), r._input(actions)
             m, var, _ = r._combine_t(st, ac)                                # [3, N]
-            add = self._added_variance(st)
+            add = self._added_variance(st, ac)
             if add is not None:
                 var = var + add
             mean = self.analytic.fast_delta(ac).t()

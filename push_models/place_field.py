@@ -19,6 +19,19 @@ sigma speaks. The bandwidth h is the candidate with the best leave-one-out Gauss
 of the held-out errors under var_i + v_d(p_i) (row i left out of its own sum); where no
 candidate beats v = 0 there is no field.
 
+With ``lengths`` and ``powers`` (TrainingConfig.place_field_lengths; not in the paper) the field
+may also grow with the push: the excess of a push of length L is taken as
+``(L / L_ref)^q v_d(p)``, ``L_ref`` the rows' median length, so ``v`` is the excess of a push of
+``L_ref`` and, per place, the ridge least-squares fit of the rows' excesses on their factors::
+
+    v_d(p) = max(0, sum_i w_i(p) f_i (e_id^2 - var_id) / (sum_i w_i(p) f_i^2 + k0))
+    f_i    = (L_i / L_ref)^q
+
+(q = 0 is the formula above). The power q is chosen with the bandwidth, by the same
+leave-one-out likelihood: in the planar world's zone a push spreads the box about in
+proportion to its length (3.6, 8.5 and 18.5 mm for 1, 3 and 7 cm; README "Forward models"),
+where the field of q = 0 adds the same at a place whatever the push.
+
 The field is tabulated on a grid (cell h / 2 over the rows' extent plus 3 h) and read by
 bilinear interpolation (torch's grid_sample), 0 outside it: a handful of tensor operations per
 batch (bench/bench_mppi.py --hybrid times an MPPI step with and without it). It is aleatoric
@@ -78,6 +91,9 @@ class PlaceField:
         values: [3, ny, nx] float32 box-frame variance (dx m^2, dy m^2, dtheta rad^2) at the nodes.
         bandwidth: the kernel's h (m).
         prior_rows: k0.
+        length_power: q, the field's growth with the push length (0: none, a field from
+            before this option).
+        length_ref: L_ref (m), the push length ``values`` hold the variance of.
     """
 
     origin: tuple
@@ -85,6 +101,8 @@ class PlaceField:
     values: torch.Tensor
     bandwidth: float
     prior_rows: float = PRIOR_ROWS
+    length_power: float = 0.0
+    length_ref: float = 0.04
 
     def __post_init__(self):
         self.values = torch.as_tensor(self.values, dtype=torch.float32).contiguous()
@@ -96,6 +114,11 @@ class PlaceField:
             raise ValueError("PlaceField: cell must be > 0 and values finite and >= 0")
         self.origin = (float(self.origin[0]), float(self.origin[1]))
         self.cell = float(self.cell)
+        self.length_power, self.length_ref = float(self.length_power), float(self.length_ref)
+        if not (math.isfinite(self.length_power) and self.length_power >= 0
+                and self.length_ref > 0 and math.isfinite(self.length_ref)):
+            raise ValueError(f"PlaceField: length_power must be >= 0 and length_ref > 0, got "
+                             f"{self.length_power}, {self.length_ref}")
         ny, nx = self.shape
         # grid_sample's coordinates (align_corners: -1 and 1 are the first and last nodes)
         self._offset = torch.tensor([self.origin[0], self.origin[1]])
@@ -126,20 +149,33 @@ class PlaceField:
                                               align_corners=True)
         return out.view(3, -1)
 
-    def variance(self, xy: torch.Tensor) -> torch.Tensor:
-        """[N, 3] the field's variance at positions ``xy`` (:meth:`sample`, transposed)."""
-        return self.sample(xy).t()
+    def length_factor(self, lengths: torch.Tensor) -> Optional[torch.Tensor]:
+        """[N] ``(L / L_ref)^q`` of push lengths ``lengths`` [N] (m; clamped at 0), float32;
+        None when the field does not grow with the push (q = 0)."""
+        if self.length_power == 0.0:
+            return None
+        return (lengths.float().clamp_min(0.0) / self.length_ref).pow_(self.length_power)
+
+    def variance(self, xy: torch.Tensor, lengths: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """[N, 3] the field's variance at positions ``xy`` (:meth:`sample`, transposed), for
+        pushes of ``lengths`` [N] (m; None: of L_ref)."""
+        out = self.sample(xy).t()
+        f = None if lengths is None else self.length_factor(torch.as_tensor(lengths))
+        return out if f is None else out * f.unsqueeze(-1)
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
         """The JSON-ready part of the field (its values travel as a tensor)."""
         return {"origin": list(self.origin), "cell": self.cell, "bandwidth": self.bandwidth,
-                "prior_rows": self.prior_rows}
+                "prior_rows": self.prior_rows, "length_power": self.length_power,
+                "length_ref": self.length_ref}
 
     @classmethod
     def from_saved(cls, config: dict, values) -> "PlaceField":
         return cls(tuple(config["origin"]), float(config["cell"]), values,
-                   float(config["bandwidth"]), float(config.get("prior_rows", PRIOR_ROWS)))
+                   float(config["bandwidth"]), float(config.get("prior_rows", PRIOR_ROWS)),
+                   float(config.get("length_power", 0.0)),
+                   float(config.get("length_ref", 0.04)))
 
     def describe(self) -> dict:
         v = self.values
@@ -163,8 +199,14 @@ def _nll(err2: np.ndarray, var: np.ndarray) -> float:
     return float(np.mean(np.sum(0.5 * (np.log(2 * math.pi * var) + err2 / var), axis=1)))
 
 
+def _excess_scaled(w: np.ndarray, excess: np.ndarray, f: np.ndarray, k0: float) -> np.ndarray:
+    """The ridge least-squares field of excesses that grow as ``f`` [n] (module docstring)."""
+    return np.clip((w @ (f[:, None] * excess)) / (w @ (f * f) + k0)[:, None], 0.0, None)
+
+
 def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
-                    prior_rows: float = PRIOR_ROWS) -> tuple[Optional[PlaceField], dict]:
+                    prior_rows: float = PRIOR_ROWS, lengths=None,
+                    powers: Sequence[float] = (0.0,)) -> tuple[Optional[PlaceField], dict]:
     """Fit the field on held-out rows (module docstring).
 
     Args:
@@ -173,9 +215,11 @@ def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
         var: [n, 3] the predicting model's raw variance of those rows.
         bandwidths: the candidate h (m), each > 0.
         prior_rows: k0 (>= 0).
+        lengths: [n] the rows' push lengths (m, > 0), needed for ``powers`` other than 0.
+        powers: the candidate q of the field's growth with the push length (each >= 0).
     Returns:
         (field or None, record): the record names every candidate's leave-one-out NLL, the NLL
-        with no field, the bandwidth chosen, or why there is no field.
+        with no field, the bandwidth (and power) chosen, or why there is no field.
     Raises:
         ValueError: mismatched or non-finite arrays, bad bandwidths or prior.
     """
@@ -192,6 +236,19 @@ def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
     if not hs or min(hs) <= 0 or not prior_rows >= 0:
         raise ValueError(f"fit_place_field: bandwidths must be > 0 and prior_rows >= 0, got "
                          f"{hs}, {prior_rows}")
+    qs = [float(q) for q in powers]
+    if not qs or not all(math.isfinite(q) and q >= 0 for q in qs):
+        raise ValueError(f"fit_place_field: powers must be numbers >= 0, got {qs}")
+    ref = 0.04
+    if any(q > 0 for q in qs):
+        if lengths is None:
+            raise ValueError("fit_place_field: powers other than 0 need the rows' lengths")
+        lengths = np.asarray(lengths, dtype=float).reshape(-1)
+        if lengths.shape != (len(xy),) or not (np.isfinite(lengths).all()
+                                               and (lengths > 0).all()):
+            raise ValueError(f"fit_place_field: lengths must be {len(xy)} finite lengths > 0, "
+                             f"got shape {lengths.shape}")
+        ref = float(np.median(lengths))
     n = len(xy)
     record = {"rows": int(n), "prior_rows": float(prior_rows)}
     if n < MIN_ROWS:
@@ -203,24 +260,40 @@ def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
     excess = err2 - var
     base = _nll(err2, var)
     scores = {}
+    factors = {q: (lengths / ref) ** q for q in qs if q > 0}
     for h in hs:
         w = _kernel(xy, xy, h)
         np.fill_diagonal(w, 0.0)                              # leave each row out of its own sum
-        scores[h] = _nll(err2, var + _excess(w, excess, prior_rows))
-    best = min(scores, key=scores.get)
-    record.update(nll_without=base, nll_loo={str(h): s for h, s in scores.items()})
-    if not scores[best] < base:
+        for q in qs:
+            if q == 0:
+                scores[h, q] = _nll(err2, var + _excess(w, excess, prior_rows))
+            else:
+                f = factors[q]
+                scores[h, q] = _nll(err2, var + f[:, None] * _excess_scaled(w, excess, f,
+                                                                            prior_rows))
+    best, power = min(scores, key=scores.get)
+    record.update(nll_without=base, nll_loo={str(h): s for (h, q), s in scores.items()
+                                             if q == qs[0]})
+    if len(qs) > 1 or qs[0] != 0:
+        record["nll_loo_power"] = {f"{h} m, q {q:g}": s for (h, q), s in scores.items()}
+    if not scores[best, power] < base:
         record["skipped"] = (f"no bandwidth improves the held-out likelihood (best {best} m: "
-                             f"{scores[best]:.4f} against {base:.4f} without a field)")
+                             f"{scores[best, power]:.4f} against {base:.4f} without a field)")
         return None, record
     cell = best / 2.0
     lo, hi = xy.min(0) - 3 * best, xy.max(0) + 3 * best
     nx, ny = (int(math.ceil((hi[k] - lo[k]) / cell)) + 1 for k in (0, 1))
     gx, gy = lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny)
     nodes = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)            # row-major over (y, x)
-    values = _excess(_kernel(nodes, xy, best), excess, prior_rows)      # [ny * nx, 3]
-    field = PlaceField((lo[0], lo[1]), cell, values.T.reshape(3, ny, nx), best, prior_rows)
-    record.update(bandwidth=best, nll_with=scores[best], nodes=[ny, nx])
+    if power == 0:
+        values = _excess(_kernel(nodes, xy, best), excess, prior_rows)  # [ny * nx, 3]
+    else:
+        values = _excess_scaled(_kernel(nodes, xy, best), excess, factors[power], prior_rows)
+    field = PlaceField((lo[0], lo[1]), cell, values.T.reshape(3, ny, nx), best, prior_rows,
+                       power, ref)
+    record.update(bandwidth=best, nll_with=scores[best, power], nodes=[ny, nx])
+    if len(qs) > 1 or qs[0] != 0:
+        record.update(length_power=power, length_ref=ref)
     return field, record
 
 
@@ -287,8 +360,9 @@ class DataCoverage:
         grid, prior = scaled if scaled is not None else self.scaled(None)
         return (prior - self._field.sample(xy, grid)).clamp_min_(0.0)
 
-    def variance(self, xy: torch.Tensor) -> torch.Tensor:
-        """[N, 3] the doubt at positions ``xy`` (:meth:`sample`, transposed)."""
+    def variance(self, xy: torch.Tensor, lengths=None) -> torch.Tensor:
+        """[N, 3] the doubt at positions ``xy`` (:meth:`sample`, transposed), whatever the
+        push (``lengths`` is read by a place field's :meth:`PlaceField.variance`, not here)."""
         return self.sample(xy).t()
 
     def nodes(self) -> torch.Tensor:

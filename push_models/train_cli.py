@@ -89,7 +89,8 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                 progress: bool = True, validation: Optional[Transitions] = None,
                 calibration_method: str = "coverage", prior_scale: Optional[float] = None,
                 calibrate: bool = True, place_field: bool = False, fold_workers: int = 1,
-                yaw_harmonics: Optional[Sequence[int]] = None):
+                yaw_harmonics: Optional[Sequence[int]] = None,
+                place_field_lengths: bool = False):
     """push_models.training.train_model with these settings and, with ``progress``, a tqdm bar
     of the epochs; returns (model, history)."""
     from push_models.training import KINDS, TrainingConfig
@@ -101,6 +102,7 @@ def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, see
                          adversarial=adversarial, prior_scale=prior_scale,
                          calibrate=calibrate and validation is not None,
                          calibration_method=calibration_method, place_field=place_field,
+                         place_field_lengths=place_field_lengths,
                          fold_workers=fold_workers,
                          yaw_harmonics=tuple(yaw_harmonics) if yaw_harmonics else None)
     if not progress or kind in ("box2d", "analytic"):
@@ -185,6 +187,10 @@ def train_main(argv=None) -> int:
                    help="hybrid: add a variance over the table fitted on out-of-fold errors, and "
                    "the doubt where the data have no pushes (push_models.place_field; "
                    "cross-validation folds cost 5 more trainings)")
+    p.add_argument("--place-field-lengths", action="store_true",
+                   help="with --place-field: the field grows with the push length, (L / "
+                        "L_ref)^q, q in 0, 1, 2 chosen by the held-out likelihood (not in the "
+                        "paper)")
     p.add_argument("--fold-workers", type=int, default=1,
                    help="processes that train the cross-validation's folds at once (place "
                         "field, or calibration on few validation pushes); the same model with "
@@ -200,6 +206,8 @@ def train_main(argv=None) -> int:
     try:
         if args.place_field and args.model != "hybrid":
             raise CliError(f"--place-field is for --model hybrid, not {args.model}")
+        if args.place_field_lengths and not args.place_field:
+            raise CliError("--place-field-lengths needs --place-field")
         if args.yaw_harmonics and args.model not in ("emdn", "hybrid"):
             raise CliError(f"--yaw-harmonics is for --model emdn or hybrid, not {args.model}")
         if args.yaw_harmonics and (min(args.yaw_harmonics) < 1
@@ -230,7 +238,8 @@ def train_main(argv=None) -> int:
                                      calibrate=not args.no_calibrate,
                                      place_field=args.place_field,
                                      fold_workers=args.fold_workers,
-                                     yaw_harmonics=args.yaw_harmonics)
+                                     yaw_harmonics=args.yaw_harmonics,
+                                     place_field_lengths=args.place_field_lengths)
         seconds = time.perf_counter() - t0
         meta = dict(info, train_seconds=seconds,
                     trained_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))

@@ -61,6 +61,10 @@ def transitions_to_xy(states, actions, next_states):
 # --- the one training path ---------------------------------------------------------------------
 #: The kinds of model :func:`train_model` trains.
 KINDS = ("emdn", "gp", "box2d", "analytic", "hybrid")
+#: The place field's candidate growths with the push length, (L / L_ref)^q
+#: (TrainingConfig.place_field_lengths): none; the variance in proportion to the length (a
+#: random walk along the stroke); the standard deviation in proportion to it.
+LENGTH_POWERS = (0.0, 1.0, 2.0)
 #: Validation rows needed to calibrate on them; with fewer, cross-validation (calibration module).
 HOLDOUT_MIN = 20
 
@@ -93,6 +97,9 @@ class TrainingConfig:
             calibration does not already cross-validate. With it comes the doubt where the
             training data have no pushes (push_models.place_field.DataCoverage), added to the
             total and the epistemic variance.
+        place_field_lengths: (with place_field) let the field grow with the push length,
+            (L / L_ref)^q, q one of :data:`LENGTH_POWERS` chosen with its bandwidth by the
+            held-out likelihood (push_models.place_field; not in the paper).
     """
 
     epochs: Optional[int] = None
@@ -110,6 +117,7 @@ class TrainingConfig:
     physics_steps: Optional[int] = None
     model_config: Optional[object] = None
     place_field: bool = False
+    place_field_lengths: bool = False
 
     def __post_init__(self):
         if self.cv_folds < 2:
@@ -118,6 +126,8 @@ class TrainingConfig:
                 or self.fold_workers < 1:
             raise ValueError(f"TrainingConfig.fold_workers must be a whole number >= 1, got "
                              f"{self.fold_workers!r}")
+        if self.place_field_lengths and not self.place_field:
+            raise ValueError("TrainingConfig.place_field_lengths needs place_field")
         if self.hidden is not None:
             self.hidden = tuple(int(h) for h in self.hidden)
         if self.yaw_harmonics is not None:
@@ -208,6 +218,7 @@ class HeldOut:
     base: Optional[np.ndarray] = None
     residual: Optional[np.ndarray] = None
     states: Optional[np.ndarray] = None
+    actions: Optional[np.ndarray] = None
 
     @classmethod
     def of(cls, model, rows) -> "HeldOut":
@@ -219,27 +230,32 @@ class HeldOut:
                 base, m, v, _ = model.parts(s, a)
                 base, m = base.double().numpy(), m.double().numpy()
                 return cls(y, base + model.residual_weight.double().numpy() * m,
-                           v.double().numpy(), base, m, np.asarray(rows.states, dtype=float))
+                           v.double().numpy(), base, m, np.asarray(rows.states, dtype=float),
+                           np.asarray(rows.actions, dtype=float))
             mean, var, _ = model.predict_delta(s, a)
         return cls(y, mean.double().numpy(), var.double().numpy(),
-                   states=np.asarray(rows.states, dtype=float))
+                   states=np.asarray(rows.states, dtype=float),
+                   actions=np.asarray(rows.actions, dtype=float))
 
     @classmethod
     def concat(cls, parts) -> "HeldOut":
         parts = list(parts)
         cat = (lambda name: None if getattr(parts[0], name) is None
                else np.concatenate([getattr(p, name) for p in parts]))
-        return cls(*(cat(f) for f in ("target", "mean", "var", "base", "residual", "states")))
+        return cls(*(cat(f) for f in ("target", "mean", "var", "base", "residual", "states",
+                                      "actions")))
 
     def weighted(self, weight) -> "HeldOut":
         """The hybrid's predictions with the residual's ``weight`` [3] instead."""
         return HeldOut(self.target, self.base + np.asarray(weight) * self.residual, self.var,
-                       self.base, self.residual, self.states)
+                       self.base, self.residual, self.states, self.actions)
 
     def with_variance_of(self, part) -> "HeldOut":
         """The predictions with the variance (raw) of ``part``, a place field or a data
-        coverage (push_models.place_field), added to theirs."""
-        add = part.variance(torch.as_tensor(self.states[:, :2])).double().numpy()
+        coverage (push_models.place_field), added to theirs (a field that grows with the
+        push length reads the rows' lengths)."""
+        lengths = None if self.actions is None else torch.as_tensor(self.actions[:, 2])
+        add = part.variance(torch.as_tensor(self.states[:, :2]), lengths).double().numpy()
         return dataclasses.replace(self, var=self.var + add)
 
     def errors(self) -> np.ndarray:
@@ -381,7 +397,11 @@ def _fit_place(model, train, cfg: TrainingConfig, held: Optional[HeldOut]) -> di
         model.set_place_field(None)
         return {"skipped": "no out-of-fold rows"}
     err = held.target - held.mean
-    field, record = fit_place_field(held.states[:, :2], err, held.var)
+    if cfg.place_field_lengths:
+        field, record = fit_place_field(held.states[:, :2], err, held.var,
+                                        lengths=held.actions[:, 2], powers=LENGTH_POWERS)
+    else:
+        field, record = fit_place_field(held.states[:, :2], err, held.var)
     model.set_place_field(field)
     record["how"] = f"{cfg.cv_folds}-fold out-of-fold errors over {len(train)} transitions"
     return record

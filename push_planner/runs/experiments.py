@@ -79,7 +79,9 @@ def train_on(kind, transitions, args, path: Path, hidden=None):
     return planar_runs.train_model_file(kind, transitions, path, args.epochs, args.seed, hidden,
                                         args.prior_scale,
                                         place_field=getattr(args, "place_field", False),
-                                        fold_workers=getattr(args, "workers", 1))
+                                        fold_workers=getattr(args, "workers", 1),
+                                        place_field_lengths=getattr(args, "place_field_lengths",
+                                                                    False))
 
 
 def heatmap(model, args, component: str = "total"):
@@ -321,7 +323,9 @@ def _study_model(args, folder: Path, world_cfg=None):
         say(f"study: {left_out} of {total} pushes touch the unseen region "
             f"{aversion.unseen_rectangles(world_cfg)}: set aside, {len(data)} trained on")
     args.unseen_left_out = left_out
-    name = "hybrid_all_3x20" + ("_place" if place else "") + ("_unseen" if left_out else "")
+    lengths = place and getattr(args, "place_field_lengths", False)
+    name = ("hybrid_all_3x20" + ("_place" if place else "") + ("_lengths" if lengths else "")
+            + ("_unseen" if left_out else ""))
     path = folder / "models" / f"{name}.pt"
     if not path.exists():
         say(f"study: training the hybrid (analytic + E-MDN M = 10, 3 x 20"
@@ -655,6 +659,9 @@ def main(argv=None) -> int:
     p.add_argument("--place-field", action="store_true",
                    help="the study's hybrid with a variance over the table fitted on "
                         "out-of-fold errors (push_models.place_field)")
+    p.add_argument("--place-field-lengths", action="store_true",
+                   help="with --place-field: the field grows with the push length, (L / "
+                        "L_ref)^q, q chosen by the held-out likelihood (not in the paper)")
     p.add_argument("--resolution", type=int, default=30, help="heat-map cells per axis")
     p.add_argument("--actions", type=int, default=32, help="heat-map samples per cell")
     args = p.parse_args(argv)

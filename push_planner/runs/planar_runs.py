@@ -67,14 +67,16 @@ def train_emdn(transitions, path: Path, epochs: int, seed: int,
 def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], seed: int,
                      hidden: Optional[Sequence[int]] = None,
                      prior_scale: Optional[float] = None, place_field: bool = False,
-                     fold_workers: int = 1):
+                     fold_workers: int = 1, place_field_lengths: bool = False):
     """``kind`` (push_models.training.KINDS) trained through the one training path as push_train
     trains it: on the seeded training part (push_models.train_cli.SPLIT), calibrated on the
     validation part (or by cross-validation when it is small), saved to ``path``. ``epochs``
     and ``hidden`` are the E-MDN's (emdn, hybrid); ``prior_scale`` an E-MDN's randomized prior
     (0 = the paper's network, None = the default); ``place_field`` a hybrid's variance over the
-    table (push_models.place_field); ``fold_workers`` processes train its cross-validation's
-    folds (TrainingConfig.fold_workers: the same model with any number)."""
+    table (push_models.place_field), growing with the push length with
+    ``place_field_lengths`` (TrainingConfig.place_field_lengths); ``fold_workers`` processes
+    train its cross-validation's folds (TrainingConfig.fold_workers: the same model with any
+    number)."""
     from push_models.io import save_model
     from push_models.train_cli import SPLIT
     from push_models.training import TrainingConfig, train_model
@@ -84,6 +86,8 @@ def train_model_file(kind: str, transitions, path: Path, epochs: Optional[int], 
                          hidden=tuple(hidden) if ensemble and hidden else None,
                          prior_scale=prior_scale if ensemble else None,
                          place_field=place_field and kind == "hybrid",
+                         place_field_lengths=place_field_lengths and place_field
+                         and kind == "hybrid",
                          fold_workers=fold_workers)
     model, history = train_model(kind, train, cfg, validation=val)
     path.parent.mkdir(parents=True, exist_ok=True)

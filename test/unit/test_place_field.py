@@ -367,3 +367,76 @@ def test_train_model_fits_the_coverage_with_the_place_field():
     u = model.coverage.variance(torch.tensor([[0.6, 0.0], [0.0, 0.0]])).double().numpy()
     assert np.allclose(u[0], np.square(rec["prior_sigma"]), rtol=1e-4)
     assert (u[1] < 0.2 * u[0]).all(), u
+
+
+# --- a field that grows with the push length --------------------------------------------------
+def _held_out_lengths(n=800, seed=3, power=2.0):
+    """Rows whose errors inside DISC exceed the model's sigma by 3x sigma at a 4 cm push, the
+    excess variance growing as (L / 4 cm)^power; pushes of 1-7 cm."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-0.3, 0.3, (n, 2))
+    length = rng.uniform(0.01, 0.07, n)
+    inside = np.hypot(*(xy - DISC[0]).T) < DISC[1]
+    excess = np.where(inside, 9.0 * SIGMA ** 2 * (length / 0.04) ** power, 0.0)
+    err = rng.normal(0.0, 1.0, (n, 3)) * np.sqrt(SIGMA ** 2 + excess)[:, None]
+    return xy, err, np.full((n, 3), SIGMA ** 2), length
+
+
+def test_the_held_out_likelihood_finds_how_the_field_grows_with_the_push_length():
+    """Where the excess grows as L^2 the fit picks q = 2 and the field reads about that excess at
+    each length; where it does not grow, q = 0; without lengths the old fit is unchanged."""
+    xy, err, var, length = _held_out_lengths()
+    field, record = fit_place_field(xy, err, var, lengths=length, powers=(0.0, 1.0, 2.0))
+    assert field is not None and record["length_power"] == 2.0 == field.length_power
+    assert field.length_ref == pytest.approx(float(np.median(length)))
+    assert record["nll_loo_power"]                    # every candidate's score is recorded
+    centre = torch.tensor([DISC[0]] * 3)
+    v = field.variance(centre, torch.tensor([0.02, 0.04, 0.06]))[:, 0].numpy()
+    truth = 9.0 * SIGMA ** 2 * (np.array([0.02, 0.04, 0.06]) / 0.04) ** 2
+    np.testing.assert_allclose(v, truth, rtol=0.5)
+    assert v[2] / v[0] == pytest.approx(9.0, rel=1e-4)  # (6 / 2)^2 whatever the values
+    flat = fit_place_field(*_held_out_lengths(power=0.0)[:3], lengths=length,
+                           powers=(0.0, 1.0, 2.0))[0]
+    assert flat is not None and flat.length_power == 0.0
+    assert flat.length_factor(torch.tensor([0.02, 0.06])) is None
+    plain, plain_record = fit_place_field(xy, err, var)
+    assert plain.length_power == 0.0 and "length_power" not in plain_record
+    with pytest.raises(ValueError, match="lengths"):
+        fit_place_field(xy, err, var, powers=(0.0, 2.0))
+    with pytest.raises(ValueError, match="lengths"):
+        fit_place_field(xy, err, var, lengths=-length, powers=(2.0,))
+    with pytest.raises(ValueError, match="powers"):
+        fit_place_field(xy, err, var, lengths=length, powers=(-1.0,))
+
+
+def test_a_hybrid_with_a_growing_field_doubts_long_pushes_more_and_keeps_it_in_its_file(
+        tmp_path):
+    """The hybrid's variance at a place in the field grows with the push as the field says
+    (the lean MPPI path too); its file keeps the growth, and a file without it loads with
+    none."""
+    from push_models.emdn import EMDNConfig, EnsembleMDN
+    xy, err, var, length = _held_out_lengths()
+    field, _ = fit_place_field(xy, err, var, lengths=length, powers=(0.0, 2.0))
+    model = HybridModel(_analytic(), EnsembleMDN(EMDNConfig(box_size=(SIDE, SIDE),
+                                                            n_members=2, hidden=(8,))))
+    # targets' std 0.1 mm: the untrained ensemble's own variance is well below the field's
+    model.residual.set_normalisation(np.zeros(8), np.ones(8), np.zeros(3), np.full(3, 1e-4))
+    model.set_place_field(field)
+    s = torch.tensor([[DISC[0][0], DISC[0][1], 0.0]] * 2 + [[-0.2, -0.2, 0.0]] * 2)
+    u = torch.tensor([[0.5, 0.0, 0.02], [0.5, 0.0, 0.06]] * 2)
+    bare = HybridModel(model.analytic, model.residual)
+    _, _, v_bare, _ = bare.parts(s, u)
+    _, _, v, _ = model.parts(s, u)
+    added = (v - v_bare)[:, 0]
+    assert float(added[1] / added[0]) == pytest.approx(9.0, rel=1e-3)
+    assert (added[2:].abs() < 0.1 * added[:2]).all()          # far from the disc, per length
+    _, unc = model.predict_mean_uncertainty(s, u)
+    _, unc_bare = bare.predict_mean_uncertainty(s, u)
+    lean = (unc.double() ** 2 - unc_bare.double() ** 2)
+    assert float(lean[1] / lean[0]) == pytest.approx(9.0, rel=1e-2)
+    save_model(model, tmp_path / "m.pt")
+    back = load_model(tmp_path / "m.pt")
+    assert back.place.length_power == 2.0 and back.place.length_ref == field.length_ref
+    torch.testing.assert_close(back.parts(s, u)[2], v)
+    old = {k: v for k, v in field.to_dict().items() if not k.startswith("length_")}
+    assert PlaceField.from_saved(old, field.values).length_power == 0.0
