@@ -51,7 +51,7 @@ def model_sigma(model, pose, action) -> tuple[float, float]:
     ac = torch.tensor(np.array([action]), dtype=torch.float64)
     total = float(model.predict(st, ac).uncertainty[0])
     added = getattr(model, "added_uncertainty", None)
-    place = None if added is None else added(st)
+    place = None if added is None else added(st, ac)
     return total, (math.nan if place is None else float(place[0]))
 
 

@@ -113,7 +113,7 @@ def place_dynamics(model):
 
     def dynamics(states, actions):
         mean, _ = model.predict_mean_uncertainty(states, actions)
-        return mean, model.added_uncertainty(states).to(mean.dtype)
+        return mean, model.added_uncertainty(states, actions).to(mean.dtype)
     return dynamics
 
 

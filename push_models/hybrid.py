@@ -154,13 +154,17 @@ class HybridModel(ForwardModel):
             add = cv if add is None else add + cv
         return add
 
-    def added_uncertainty(self, states: torch.Tensor) -> Optional[torch.Tensor]:
+    def added_uncertainty(self, states: torch.Tensor,
+                          actions: Optional[torch.Tensor] = None) -> Optional[torch.Tensor]:
         """[N] the scalar sigma-hat (m, push_models.base.scalar_uncertainty) of the variance the
         place field and the data coverage add at ``states`` [N, 3], calibrated: the part of the
         uncertainty that belongs to the place, whatever the push (a field that grows with the
-        push length: at its reference length); None without either."""
+        push length: for ``actions`` [N, 3], or at its reference length without them); None
+        without either."""
         from push_models.base import scalar_uncertainty
-        add = self._added_variance(self.residual._input(states))
+        r = self.residual
+        add = self._added_variance(r._input(states),
+                                   None if actions is None else r._input(actions))
         if add is None:
             return None
         return scalar_uncertainty(add.clamp_min(0.0).sqrt().t(), self.angle_length_scale)

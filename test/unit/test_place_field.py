@@ -434,6 +434,11 @@ def test_a_hybrid_with_a_growing_field_doubts_long_pushes_more_and_keeps_it_in_i
     _, unc_bare = bare.predict_mean_uncertainty(s, u)
     lean = (unc.double() ** 2 - unc_bare.double() ** 2)
     assert float(lean[1] / lean[0]) == pytest.approx(9.0, rel=1e-2)
+    part = model.added_uncertainty(s, u)                 # the place's part, for these pushes
+    assert float(part[1] / part[0]) == pytest.approx(3.0, rel=1e-3)
+    at_ref = model.added_uncertainty(s)                  # without them: at L_ref
+    assert float(at_ref[0]) == pytest.approx(float(at_ref[1]))
+    assert float(part[0]) < float(at_ref[0]) < float(part[1])
     save_model(model, tmp_path / "m.pt")
     back = load_model(tmp_path / "m.pt")
     assert back.place.length_power == 2.0 and back.place.length_ref == field.length_ref
