@@ -63,6 +63,9 @@ class TrainerSettings:
     place_field: bool = setting(False, "hybrid: add a variance over the table fitted on "
                                        "out-of-fold errors (push_models.place_field; five more "
                                        "trainings).")
+    place_field_lengths: bool = setting(False, "hybrid, with place_field: the field grows with "
+                                               "the push length, (L / L_ref)^q, q chosen by the "
+                                               "held-out likelihood (not in the paper).")
     model_server: str = setting("model_server", "Node whose model_path is set after training "
                                                 "('': none); read at start-up.")
 
@@ -198,7 +201,9 @@ class TrainerNode(Node):
             model, history = train_model(
                 kind, train, TrainingConfig(epochs=cfg.epochs, seed=seed, members=cfg.members,
                                             hidden=tuple(hidden),
-                                            place_field=cfg.place_field and kind == "hybrid"),
+                                            place_field=cfg.place_field and kind == "hybrid",
+                                            place_field_lengths=cfg.place_field_lengths
+                                            and cfg.place_field and kind == "hybrid"),
                 validation=val)
             metrics = evaluate(model, test.states, test.actions, test.next_states)
             out = Path(cfg.output).resolve()
