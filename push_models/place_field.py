@@ -71,6 +71,8 @@ from push_common.geometry import wrap_angle
 BANDWIDTHS = (0.03, 0.04, 0.06, 0.1, 0.15)
 #: The prior weight k0, in rows.
 PRIOR_ROWS = 2.0
+#: L_ref of a field that does not grow with the push (m; any value > 0 reads the same there).
+DEFAULT_LENGTH_REF = 0.04
 #: Fewest held-out rows to fit a field from.
 MIN_ROWS = 30
 #: The data-coverage kernel's bandwidth (m): about the spacing of 600 pushes over the planar
@@ -102,7 +104,7 @@ class PlaceField:
     bandwidth: float
     prior_rows: float = PRIOR_ROWS
     length_power: float = 0.0
-    length_ref: float = 0.04
+    length_ref: float = DEFAULT_LENGTH_REF
 
     def __post_init__(self):
         self.values = torch.as_tensor(self.values, dtype=torch.float32).contiguous()
@@ -175,7 +177,7 @@ class PlaceField:
         return cls(tuple(config["origin"]), float(config["cell"]), values,
                    float(config["bandwidth"]), float(config.get("prior_rows", PRIOR_ROWS)),
                    float(config.get("length_power", 0.0)),
-                   float(config.get("length_ref", 0.04)))
+                   float(config.get("length_ref", DEFAULT_LENGTH_REF)))
 
     def describe(self) -> dict:
         v = self.values
@@ -239,7 +241,7 @@ def fit_place_field(xy, errors, var, bandwidths: Sequence[float] = BANDWIDTHS,
     qs = [float(q) for q in powers]
     if not qs or not all(math.isfinite(q) and q >= 0 for q in qs):
         raise ValueError(f"fit_place_field: powers must be numbers >= 0, got {qs}")
-    ref = 0.04
+    ref = DEFAULT_LENGTH_REF
     if any(q > 0 for q in qs):
         if lengths is None:
             raise ValueError("fit_place_field: powers other than 0 need the rows' lengths")
