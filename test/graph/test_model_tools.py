@@ -161,6 +161,12 @@ def test_push_heatmap_writes_map_and_figure(trained, tmp_path):
      "--place-field is for --model hybrid"),
     (["--bags", "BAG", "--model", "hybrid", "--out", "x.pt", "--fold-workers", "0"],
      "--fold-workers must be >= 1"),
+    (["--bags", "BAG", "--model", "hybrid", "--out", "x.pt", "--place-field-lengths"],
+     "--place-field-lengths needs --place-field"),
+    (["--bags", "BAG", "--model", "gp", "--out", "x.pt", "--yaw-harmonics", "4"],
+     "--yaw-harmonics is for --model emdn or hybrid"),
+    (["--bags", "BAG", "--model", "emdn", "--out", "x.pt", "--yaw-harmonics", "4", "4"],
+     "distinct integers >= 1"),
 ])
 def test_push_train_bad_input_is_one_clear_line(trained, tmp_path, args, words):
     args = [str(trained["bag"]) if a == "BAG" else a for a in args]
