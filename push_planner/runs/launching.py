@@ -13,6 +13,7 @@ import signal as _signal
 import subprocess
 import threading
 import time
+import weakref
 from pathlib import Path
 from typing import Optional
 
@@ -147,9 +148,22 @@ def exit_on_sigterm() -> None:
         _signal.signal(sig, handler)
 
 
+#: Every Launcher alive in this process (:func:`stop_every_launcher`).
+_LIVE: "weakref.WeakSet[Launcher]" = weakref.WeakSet()
+
+
+def stop_every_launcher() -> None:
+    """Stop what every Launcher of this process started. For a signal handler of a process
+    that exits without running ``atexit`` (a multiprocessing worker ends with os._exit), so
+    that no node outlives it whatever line the signal interrupted."""
+    for launcher in list(_LIVE):
+        launcher.stop_all()
+
+
 class Launcher:
     """Starts executables and remembers them, so that teardown ends every one (also at
-    interpreter exit, for a caller that forgot :meth:`stop_all`)."""
+    interpreter exit, for a caller that forgot :meth:`stop_all`, and from
+    :func:`stop_every_launcher`)."""
 
     def __init__(self, log_dir: Path, env: Optional[dict] = None):
         self.log_dir = Path(log_dir)
@@ -158,6 +172,7 @@ class Launcher:
         self.processes: list[NodeProcess] = []
         restore_sigint()
         atexit.register(self.stop_all)
+        _LIVE.add(self)
 
     def start(self, exe: str, params: Optional[dict] = None, args: Optional[list[str]] = None,
               name: Optional[str] = None, remap: Optional[dict] = None,

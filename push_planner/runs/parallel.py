@@ -148,7 +148,12 @@ _DOMAIN: Optional[int] = None
 
 
 def _exit_on_signal(signum, _frame) -> None:
-    """SIGTERM as an exception: the ``finally`` that stops a graph's nodes runs."""
+    """SIGTERM as an exception, after the nodes of this process's graphs are stopped here: a
+    ``finally`` that stops them may not be on the stack where the signal lands (between a
+    graph's start and its ``try``, or in a chunk the pool handed over just before), and a
+    worker ends with os._exit, so no ``atexit`` would (push_planner.runs.launching)."""
+    from push_planner.runs.launching import stop_every_launcher
+    stop_every_launcher()
     raise SystemExit(128 + signum)
 
 

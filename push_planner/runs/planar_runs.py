@@ -146,19 +146,25 @@ def start_graph(log_dir: Path, model_path, mppi_file: str, mppi_params: dict, se
     PLANAR_OPTIMISER, the hazards of ``mppi_params`` and ``optimiser_params``, on the same model
     file."""
     launcher = Launcher(log_dir)
-    launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0, "world": WORLD,
-                                       **(sim_params or {})})
-    launcher.start("executor_node", params={"world": WORLD})
-    params_file = ["--ros-args", "--params-file", str(ROOT / "config" / mppi_file)]
-    launcher.start("mppi_node", args=params_file,
-                   params=dict(mppi_params, model_path=str(model_path)))
-    if optimiser:
-        base = PLANAR_OPTIMISER if through_centre else GENERAL_OPTIMISER
-        # The path keeps out of the hazards the planner is told of (PathOptimizerConfig.hazards)
-        known = {k: mppi_params[k] for k in ("hazards", "hazard_margin") if k in mppi_params}
-        launcher.start("path_optimizer_node", args=params_file,
-                       params=dict(base, **known, **(optimiser_params or {}),
-                                   model_path=str(model_path), seed=seed))
+    try:
+        launcher.start("sim_node", params={"seed": seed, "real_time_factor": 0.0,
+                                           "world": WORLD, **(sim_params or {})})
+        launcher.start("executor_node", params={"world": WORLD})
+        params_file = ["--ros-args", "--params-file", str(ROOT / "config" / mppi_file)]
+        launcher.start("mppi_node", args=params_file,
+                       params=dict(mppi_params, model_path=str(model_path)))
+        if optimiser:
+            base = PLANAR_OPTIMISER if through_centre else GENERAL_OPTIMISER
+            # The path keeps out of the hazards the planner is told of (PathOptimizerConfig's
+            # hazards)
+            known = {k: mppi_params[k] for k in ("hazards", "hazard_margin")
+                     if k in mppi_params}
+            launcher.start("path_optimizer_node", args=params_file,
+                           params=dict(base, **known, **(optimiser_params or {}),
+                                       model_path=str(model_path), seed=seed))
+    except BaseException:            # a node that failed to start, or a signal: none is left
+        launcher.stop_all()
+        raise
     return launcher
 
 

@@ -22,6 +22,15 @@ def _hold_a_child(pid_file: str) -> None:
         child.wait()
 
 
+def _launch_without_finally(pid_file: str, log_dir: str) -> None:
+    """In a worker: start a child through a Launcher and wait, with no ``finally`` to stop it
+    (as when the signal lands between a graph's start and its ``try``)."""
+    from push_planner.runs.launching import Launcher
+    proc = Launcher(Path(log_dir)).start_command(["sleep", "300"], "sleeper")
+    Path(pid_file).write_text(str(proc.popen.pid))
+    time.sleep(300)
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -46,6 +55,36 @@ def test_a_stopped_worker_ends_the_processes_it_started(tmp_path):
         assert _alive(pid)
         parallel._stop_workers(pool, timeout=30.0)
         assert not _alive(pid), "the worker's child outlived it"
+        assert future.done()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+        if pid_file.exists() and pid_file.read_text() and _alive(int(pid_file.read_text())):
+            os.kill(int(pid_file.read_text()), 9)
+
+
+def test_a_stopped_worker_ends_what_its_launchers_started_with_no_finally_on_the_stack(
+        tmp_path):
+    """The worker's SIGTERM handler stops every Launcher of the process before it exits (a
+    worker ends with os._exit: no atexit), so a node started just before the signal, outside
+    any ``try``, does not outlive it."""
+    ctx = multiprocessing.get_context("spawn")
+    domains, lines = ctx.Queue(), ctx.Queue()
+    domains.put(1)
+    pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx,
+                                  initializer=parallel._init_worker, initargs=(domains, lines))
+    pid_file = tmp_path / "child.pid"
+    try:
+        future = pool.submit(_launch_without_finally, str(pid_file), str(tmp_path / "logs"))
+        deadline = time.monotonic() + 60.0
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        pid = int(pid_file.read_text())
+        assert _alive(pid)
+        parallel._stop_workers(pool, timeout=30.0)
+        deadline = time.monotonic() + 10.0
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _alive(pid), "a Launcher's process outlived its worker"
         assert future.done()
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
