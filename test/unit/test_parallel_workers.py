@@ -39,7 +39,10 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def test_a_stopped_worker_ends_the_processes_it_started(tmp_path):
+def _child_of_a_stopped_worker(tmp_path, target, *args) -> tuple[int, bool]:
+    """Run ``target(pid_file, *args)`` in a pool worker, wait for the child pid it writes, stop
+    the worker as the study does (parallel._stop_workers); (that pid, whether the future is
+    done). The child is killed here if it outlived its worker, after it was looked at."""
     ctx = multiprocessing.get_context("spawn")
     domains, lines = ctx.Queue(), ctx.Queue()
     domains.put(1)
@@ -47,34 +50,7 @@ def test_a_stopped_worker_ends_the_processes_it_started(tmp_path):
                                   initializer=parallel._init_worker, initargs=(domains, lines))
     pid_file = tmp_path / "child.pid"
     try:
-        future = pool.submit(_hold_a_child, str(pid_file))
-        deadline = time.monotonic() + 60.0
-        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        pid = int(pid_file.read_text())
-        assert _alive(pid)
-        parallel._stop_workers(pool, timeout=30.0)
-        assert not _alive(pid), "the worker's child outlived it"
-        assert future.done()
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        if pid_file.exists() and pid_file.read_text() and _alive(int(pid_file.read_text())):
-            os.kill(int(pid_file.read_text()), 9)
-
-
-def test_a_stopped_worker_ends_what_its_launchers_started_with_no_finally_on_the_stack(
-        tmp_path):
-    """The worker's SIGTERM handler stops every Launcher of the process before it exits (a
-    worker ends with os._exit: no atexit), so a node started just before the signal, outside
-    any ``try``, does not outlive it."""
-    ctx = multiprocessing.get_context("spawn")
-    domains, lines = ctx.Queue(), ctx.Queue()
-    domains.put(1)
-    pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx,
-                                  initializer=parallel._init_worker, initargs=(domains, lines))
-    pid_file = tmp_path / "child.pid"
-    try:
-        future = pool.submit(_launch_without_finally, str(pid_file), str(tmp_path / "logs"))
+        future = pool.submit(target, str(pid_file), *args)
         deadline = time.monotonic() + 60.0
         while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -84,9 +60,32 @@ def test_a_stopped_worker_ends_what_its_launchers_started_with_no_finally_on_the
         deadline = time.monotonic() + 10.0
         while _alive(pid) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not _alive(pid), "a Launcher's process outlived its worker"
-        assert future.done()
+        return pid, future.done()
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
-        if pid_file.exists() and pid_file.read_text() and _alive(int(pid_file.read_text())):
-            os.kill(int(pid_file.read_text()), 9)
+        if pid_file.exists() and pid_file.read_text():
+            survivor = int(pid_file.read_text())
+            if _alive(survivor):
+                _outlived.append(survivor)
+                os.kill(survivor, 9)
+
+
+#: Children killed by the helper because they outlived their worker.
+_outlived: list = []
+
+
+def test_a_stopped_worker_ends_the_processes_it_started(tmp_path):
+    pid, done = _child_of_a_stopped_worker(tmp_path, _hold_a_child)
+    assert pid not in _outlived, "the worker's child outlived it"
+    assert done
+
+
+def test_a_stopped_worker_ends_what_its_launchers_started_with_no_finally_on_the_stack(
+        tmp_path):
+    """The worker's SIGTERM handler stops every Launcher of the process before it exits (a
+    worker ends with os._exit: no atexit), so a node started just before the signal, outside
+    any ``try``, does not outlive it."""
+    pid, done = _child_of_a_stopped_worker(tmp_path, _launch_without_finally,
+                                           str(tmp_path / "logs"))
+    assert pid not in _outlived, "a Launcher's process outlived its worker"
+    assert done
