@@ -210,9 +210,9 @@ def train_main(argv=None) -> int:
             raise CliError("--place-field-lengths needs --place-field")
         if args.yaw_harmonics and args.model not in ("emdn", "hybrid"):
             raise CliError(f"--yaw-harmonics is for --model emdn or hybrid, not {args.model}")
-        if args.yaw_harmonics and (min(args.yaw_harmonics) < 1
-                                   or len(set(args.yaw_harmonics)) < len(args.yaw_harmonics)):
-            raise CliError(f"--yaw-harmonics {args.yaw_harmonics}: distinct integers >= 1")
+        if args.yaw_harmonics:               # EMDNConfig's own check, before the data load
+            from push_models.emdn import EMDNConfig
+            EMDNConfig(yaw_harmonics=tuple(args.yaw_harmonics))
         if args.fold_workers < 1:
             raise CliError(f"--fold-workers must be >= 1, got {args.fold_workers}")
         hidden = None

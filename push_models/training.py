@@ -397,11 +397,9 @@ def _fit_place(model, train, cfg: TrainingConfig, held: Optional[HeldOut]) -> di
         model.set_place_field(None)
         return {"skipped": "no out-of-fold rows"}
     err = held.target - held.mean
-    if cfg.place_field_lengths:
-        field, record = fit_place_field(held.states[:, :2], err, held.var,
-                                        lengths=held.actions[:, 2], powers=LENGTH_POWERS)
-    else:
-        field, record = fit_place_field(held.states[:, :2], err, held.var)
+    field, record = fit_place_field(held.states[:, :2], err, held.var,
+                                    lengths=held.actions[:, 2],
+                                    powers=LENGTH_POWERS if cfg.place_field_lengths else (0.0,))
     model.set_place_field(field)
     record["how"] = f"{cfg.cv_folds}-fold out-of-fold errors over {len(train)} transitions"
     return record
