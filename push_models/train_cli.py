@@ -40,7 +40,10 @@ class CliError(Exception):
 
 def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
               quiet: bool = False, box_size: Optional[Sequence[float]] = None):
-    """Read, lesion and split the transitions of ``bags``; returns (train, val, test, info)."""
+    """Read, lesion and split the transitions of ``bags``; returns (data, train, val, test,
+    info): ``data`` every usable transition once; ``test`` what is evaluated as held out (of a
+    tiny data set the validation rows as well, or the training rows: ``info``'s
+    ``evaluated_on`` says which)."""
     try:
         data, report = read_transitions(list(bags), box_size=box_size)
     except DatasetError as exc:
@@ -80,7 +83,7 @@ def load_data(bags: Sequence[str], lesion: Sequence[str] = (), seed: int = 0,
         "push_length": {"min": float(data.push_length.min()),
                         "max": float(data.push_length.max())} if len(data) else None,
     }
-    return train, val, test, info
+    return data, train, val, test, info
 
 
 def train_model(kind: str, train: Transitions, epochs: Optional[int] = None, seed: int = 0,
@@ -225,8 +228,8 @@ def train_main(argv=None) -> int:
         out = Path(args.out)
         if not out.parent.exists():
             raise CliError(f"--out {out}: folder {out.parent} does not exist")
-        train, val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet,
-                                           args.box_size)
+        _, train, val, test, info = load_data(args.bags, args.lesion, args.seed, args.quiet,
+                                              args.box_size)
         use = "unused: --no-calibrate" if args.no_calibrate else "for calibration"
         print(f"training {args.model} on {len(train)} transitions ({len(val)} validation, "
               f"{use}; {len(test)} held out for testing)")
@@ -321,9 +324,11 @@ def eval_main(argv=None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
     try:
-        train, val, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True,
-                                           box_size=args.box_size)
-        data = test if args.split == "test" else Transitions.concat([train, val, test])
+        every, _, _, test, info = load_data(args.bags, args.lesion, args.seed, quiet=True,
+                                            box_size=args.box_size)
+        # (of a tiny data set the held-out part holds the validation rows too: "all" is not
+        # the parts concatenated)
+        data = test if args.split == "test" else every
         from push_models.io import load_forward_model
         results = {}
         print(f"{len(data)} transitions ({args.split}) from {', '.join(args.bags)}")

@@ -3,7 +3,9 @@
 Subscribes ``/push_result`` (live collection, or a bag replayed by ``bag_player``) and keeps
 every successful transition (the data set's rules, push_models.dataset), and the latched
 ``/box/info`` for the pushed box's size (without one: the simulated worlds' box, as for a bag
-without it). On ``/trainer/train``
+without it; pushes heard before the first one are taken as that box's, since the two topics
+are not delivered in order: each push's action is computed from its command when a model is
+trained). On ``/trainer/train``
 (std_srvs/Trigger), or every ``train_every`` new transitions, it trains the model in a worker
 thread, writes the model file atomically, and tells ``model_server`` to load it by setting its
 ``model_path`` parameter. The Trigger answer says where the file is and how it scored.
@@ -99,6 +101,7 @@ class TrainerNode(Node):
         cb = ReentrantCallbackGroup()
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._box_size, self._pusher_radius = DEFAULT_BOX_SIZE, DEFAULT_PUSHER_RADIUS
+        self._box_named = False     # a /box/info has set the box
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(PushResult, "/push_result", self._on_result, qos,
                                  callback_group=group)
@@ -131,14 +134,18 @@ class TrainerNode(Node):
             self.get_logger().error(f"/box/info refused: {exc}")
             return
         with self._lock:
-            if self._rows and size != self._box_size:
+            if self._box_named and self._rows and size != self._box_size:
                 self.get_logger().error(
                     f"/box/info says {size} after {len(self._rows)} transitions of a "
                     f"{self._box_size} box: ignored (train one model per object)")
                 return
+            before = len(self._rows) if not self._box_named else 0
             self._box_size, self._pusher_radius = size, float(msg.pusher_radius)
+            self._box_named = True
         self.get_logger().info(f"box {size[0]:g} x {size[1]:g} m, pusher radius "
-                               f"{msg.pusher_radius:g} m ({msg.name}, {msg.source})")
+                               f"{msg.pusher_radius:g} m ({msg.name}, {msg.source})"
+                               + (f"; the {before} transitions heard before it are taken as "
+                                  "this box's" if before else ""))
 
     def _on_result(self, msg: PushResult) -> None:
         with self._lock:
@@ -152,8 +159,8 @@ class TrainerNode(Node):
                 self._skipped[reason] = self._skipped.get(reason, 0) + 1
                 return
             self._seen.add(key)
-            self._rows.append((list(msg.pose_before), command_action(msg.command, half),
-                               list(msg.pose_after), key[0] * 10**9 + key[1], key[2]))
+            self._rows.append((list(msg.pose_before), msg.command, list(msg.pose_after),
+                               key[0] * 10**9 + key[1], key[2]))
             self._since_training += 1
             every = self.settings.train_every
             due = every > 0 and self._since_training >= every
@@ -166,7 +173,9 @@ class TrainerNode(Node):
             box, radius = self._box_size, self._pusher_radius
         if not rows:
             return Transitions.empty(box, radius)
-        s, a, n, stamp, cid = zip(*rows)
+        s, commands, n, stamp, cid = zip(*rows)
+        half = (box[0] / 2.0, box[1] / 2.0)
+        a = [command_action(c, half) for c in commands]
         return Transitions(np.array(s), np.array(a), np.array(n), np.full(len(rows), "stream"),
                            np.array(stamp), np.array(cid), box_size=box, pusher_radius=radius)
 

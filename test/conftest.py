@@ -49,7 +49,8 @@ def pytest_addoption(parser):
 #: before its unit tests. So at most two graphs run at once, one of them light.
 HEAVY_GRAPH_FILES = frozenset({
     "test_integration_demo.py", "test_faults.py", "test_model_tools.py", "test_sim_runs.py",
-    "test_mppi_node.py", "test_parallel_episodes.py", "test_data_collect_sim.py"})
+    "test_mppi_node.py", "test_parallel_episodes.py", "test_data_collect_sim.py",
+    "test_mit_tools.py"})
 
 
 def pytest_collection_modifyitems(config, items):

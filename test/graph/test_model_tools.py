@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 from std_srvs.srv import Trigger
 
-from push_common.geometry import command_from_action, face_to_msg
+from push_common.geometry import command_from_action, face_to_msg, wrap_angle
 from push_common.qos import LATCHED
 from push_interfaces.msg import ModelInfo
 from push_interfaces.srv import PredictPush
+from push_models.base import box_half_extents
+from push_models.dataset import read_transitions
 from push_models.field import FieldPushModel
-from push_models.io import load_model
+from push_models.io import load_forward_model, load_model
 from push_models.predict_request import from_field, to_field
 from push_models.training import HOLDOUT_MIN
 
@@ -82,6 +84,41 @@ def test_push_eval_compares_models_side_by_side(trained, tmp_path):
     for m in data["models"].values():
         # calibrated models on pushes whose noise is Gaussian and known: near 95 %
         assert 0.85 <= m["world"]["within_2sigma_all"] <= 0.995, m["world"]
+
+
+def test_push_eval_json_gives_each_models_position_and_yaw_error(trained, tmp_path):
+    """position_rmse: the RMS of the box centre's distance from where the model put it (m);
+    yaw_rmse: the RMS of the wrapped yaw error (rad); computed here from the bag's pushes."""
+    out = tmp_path / "eval.json"
+    r = subprocess.run([str(executable("push_eval")), "--model", str(trained["emdn"]),
+                        str(trained["gp"]), "box2d", "--bags", str(trained["bag"]), "--split",
+                        "all", "--json", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    models = json.loads(out.read_text())["models"]
+    data, _ = read_transitions([trained["bag"]])
+    for name, m in models.items():
+        model = load_forward_model(name)
+        mean = model.predict_numpy(data.states, data.actions).mean
+        err = mean - data.next_states
+        position = math.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))
+        yaw = math.sqrt(np.mean(wrap_angle(err[:, 2]) ** 2))
+        assert m["position_rmse"] == pytest.approx(position, rel=1e-3), name
+        assert m["yaw_rmse"] == pytest.approx(yaw, rel=1e-3, abs=1e-6), name
+    # the learned models know the bag's world; the nominal physics does not
+    assert models["box2d"]["position_rmse"] > models[str(trained["gp"])]["position_rmse"]
+
+
+def test_push_eval_of_all_pushes_counts_each_push_once_in_a_tiny_bag(tmp_path):
+    """12 pushes leave too few to test on (their validation rows are evaluated with the test
+    rows): --split all is still the 12, not the parts concatenated (15, once)."""
+    bag = write_bag(tmp_path / "tiny", synthetic_pushes(12, seed=3), poses=2)
+    for split, n in (("all", 12), ("test", None)):
+        r = subprocess.run([str(executable("push_eval")), "--model", "box2d", "--bags",
+                            str(bag), "--split", split], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0, r.stderr
+        shown = int(re.match(r"(\d+) transitions", r.stdout)[1])
+        assert shown == n if n else 2 <= shown < 12, r.stdout
 
 
 def test_push_train_calibrates_and_push_eval_reports_raw_and_calibrated(trained, tmp_path):
@@ -367,3 +404,55 @@ def test_a_newly_trained_model_reaches_the_mirroring_planner(launch, graph, trai
     push_with((0.70, -0.15, 0.0), f"mirror {out} v2")
     assert server.alive() and planner.alive()
     assert trainer.stop() == 0 and server.stop() == 0 and planner.stop() == 0
+
+
+def test_trainer_node_takes_pushes_heard_before_box_info_as_that_boxs(launch, graph, tmp_path):
+    """/push_result and /box/info are two topics, delivered in no order: pushes that came
+    before the first /box/info are of the box it names (a replayed bag's first pushes could
+    overtake its /box/info), and a /box/info naming another box after that is refused."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from push_interfaces.msg import BoxInfo, PushCommand, PushResult
+
+    out = tmp_path / "analytic.pt"
+    trainer = launch.start("trainer_node", params={
+        "output": str(out), "model_type": "analytic", "min_transitions": 1000,
+        "model_server": ""})
+    assert trainer.wait_for_log("call /trainer/train", 30.0), trainer.log()
+    results = graph.publisher(PushResult, "/push_result",
+                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    box = graph.publisher(BoxInfo, "/box/info", LATCHED)
+    assert graph.wait_for_subscribers(results, 1, 30.0)
+    assert graph.wait_for_subscribers(box, 1, 30.0)
+    pushes = synthetic_pushes(40, seed=5)
+    for p in pushes:
+        msg = PushResult(success=True, status=0, pose_before=list(p.before),
+                         pose_after=list(p.after))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(p.stamp_ns, 10**9)
+        msg.command = PushCommand(id=p.id, face=p.face, contact=p.contact,
+                                  direction_x=p.direction[0], direction_y=p.direction[1],
+                                  push_length=p.push_length)
+        results.publish(msg)
+    train = graph.client(Trigger, "/trainer/train")
+    # min_transitions 1000: the answer counts what was heard, before any /box/info
+    assert wait_until(lambda: "only 40 transitions" in graph.call(
+        train, Trigger.Request(), 30.0).message, 30.0), trainer.log()
+    box.publish(BoxInfo(name="square", size_x=0.09, size_y=0.09, pusher_radius=0.005,
+                        source="test"))
+    assert trainer.wait_for_log("the 40 transitions heard before it are taken as this box's",
+                                30.0), trainer.log()
+    setter = graph.client(SetParameters, "/trainer_node/set_parameters")
+    value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=10)
+    assert graph.call(setter, SetParameters.Request(parameters=[
+        Parameter(name="min_transitions", value=value)]), 30.0).results[0].successful
+    result = graph.call(train, Trigger.Request(), 240.0)
+    assert result.success, result.message + trainer.log()[-2000:]
+    model = load_model(out)
+    assert box_half_extents(model) == pytest.approx((0.045, 0.045))
+    assert model.describe()["metadata"]["transitions"] == 40
+    box.publish(BoxInfo(name="other", size_x=0.16, size_y=0.10, pusher_radius=0.005,
+                        source="test"))
+    assert trainer.wait_for_log("ignored (train one model per object)", 30.0), trainer.log()
+    assert trainer.alive() and trainer.stop() == 0
