@@ -495,13 +495,18 @@ class MPPI:
                 sig.append(s.reshape(1))
             return _host(torch.cat(states)), _host(torch.cat(sig))
 
+    def chosen_prediction(self) -> tuple[np.ndarray, float]:
+        """The model's prediction of the action the last :meth:`step` returned (one model
+        call): (the next state's mean [3], its sigma-hat)."""
+        if self._last_plan is None:
+            raise RuntimeError("chosen_prediction() needs a step() or plan() first")
+        with torch.inference_mode():
+            x, s = self._dynamics(self._last_state.view(1, 3), self._last_plan[0].view(1, 3))
+            return _host(x.reshape(3)), float(s.reshape(-1)[0])
+
     def chosen_uncertainty(self) -> float:
         """Predicted sigma-hat of the action the last :meth:`step` returned (one model call)."""
-        if self._last_plan is None:
-            raise RuntimeError("chosen_uncertainty() needs a step() or plan() first")
-        with torch.inference_mode():
-            _, s = self._dynamics(self._last_state.view(1, 3), self._last_plan[0].view(1, 3))
-            return float(s.reshape(-1)[0])
+        return self.chosen_prediction()[1]
 
 
 def _host(t: torch.Tensor) -> np.ndarray:

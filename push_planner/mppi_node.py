@@ -160,7 +160,7 @@ class MPPINode(Node):
         self._next_id = int(time.time() * 1000) % (2**40) * 1000  # unique across restarts
         self._stop = threading.Event()
         self._status = PlannerStatus(phase=PlannerStatus.PHASE_IDLE, goal=NAN3, target=NAN3,
-                                     waypoint_index=-1)
+                                     waypoint_index=-1, predicted_pose=NAN3)
 
         self._cb = ReentrantCallbackGroup()
         self._goal: Optional[GoalRecord] = None  # the goal being pursued (or the last one)
@@ -362,7 +362,7 @@ class MPPINode(Node):
             self._path_request_pub.publish(
                 state_to_pose_stamped(goal, self.get_clock().now().to_msg()))
         self._set_status(PlannerStatus.PHASE_PLANNING, message, goal=[float(v) for v in goal],
-                         pushes=0)
+                         pushes=0, predicted_pose=NAN3)
         return record
 
     def _end(self, record: GoalRecord, outcome: str, message: str) -> None:
@@ -636,7 +636,7 @@ class MPPINode(Node):
         t0 = time.perf_counter()
         try:
             action = self._mppi.step(pose, target)
-            sigma = self._mppi.chosen_uncertainty()
+            predicted, sigma = self._mppi.chosen_prediction()
             model_label = self._model_label()  # after the step: the service's answer names it
         except ModelUnavailable as exc:
             self._mppi.retract_push()
@@ -675,6 +675,7 @@ class MPPINode(Node):
                          f"{cmd.contact:.3f}, {math.degrees(action[1]):.0f} deg off its normal, "
                          f"{100 * action[2]:.1f} cm, planned in {plan_time * 1e3:.1f} ms",
                          last_uncertainty=float(sigma), model=model_label,
+                         predicted_pose=[float(v) for v in predicted],
                          plan_time=float(plan_time), **dict(common, pushes=number))
         self._cmd_pub.publish(cmd)
         self._wait(lambda: command_id in self._results or self._tracker.task is not task,

@@ -34,6 +34,10 @@ uint32 pushes
 float64 cost
 # Scalar predicted uncertainty sigma-hat of the last push sent (see msg_docs/PredictPush.md), m.
 float64 last_uncertainty
+# The model's predicted box pose after the last push sent [x (m), y (m), theta (rad)], world
+# frame (the mean of the prediction whose sigma-hat is last_uncertainty); NaN before the first
+# push of a goal.
+float64[3] predicted_pose
 # Wall-clock seconds that planning the last push took (one MPPI control step), s.
 float64 plan_time
 # Why the phase changed, or what the node is waiting for.

@@ -76,10 +76,12 @@ def episode_poses(start, results: Sequence[PushResult]) -> np.ndarray:
                     + [np.array(r.pose_after, float) for r in executed_results(results)])
 
 
-def push_record(result: PushResult, half_extents, predicted_uncertainty=None) -> dict:
+def push_record(result: PushResult, half_extents, predicted_uncertainty=None,
+                predicted_pose=None) -> dict:
     """One push as a JSON-ready dict: its id, status (name and code), message, the command's
-    fields and its action [s, alpha, L], the poses before and after and the planner's
-    predicted sigma-hat (m) when known."""
+    fields and its action [s, alpha, L], the poses before and after and, when known, the
+    planner's prediction: the box pose after the push (``predicted_pose``, the model's mean)
+    and its sigma-hat (``predicted_uncertainty``, m)."""
     from push_common.commands import check_command, command_action
     c = result.command
     rec = {"id": int(c.id), "status": STATUS_NAMES.get(result.status, str(result.status)),
@@ -97,6 +99,8 @@ def push_record(result: PushResult, half_extents, predicted_uncertainty=None) ->
         rec["action"], rec["action_error"] = None, why
     if predicted_uncertainty is not None:
         rec["predicted_uncertainty"] = float(predicted_uncertainty)
+    if predicted_pose is not None and np.all(np.isfinite(predicted_pose)):
+        rec["predicted_pose"] = [float(v) for v in predicted_pose]
     return rec
 
 
@@ -110,6 +114,7 @@ class Episode:
     results: list = field(default_factory=list)    # PushResult per push (all, failed too)
     rollouts: list = field(default_factory=list)   # [N, T + 1, 3] before each push
     uncertainty: list = field(default_factory=list)  # predicted sigma-hat per push sent
+    predictions: list = field(default_factory=list)  # predicted pose [3] per push sent
     plan_times: list = field(default_factory=list)   # seconds each push took to plan
     final_phase: str = ""
     message: str = ""
@@ -139,10 +144,11 @@ class Episode:
         return self.poses[-1]
 
     def push_records(self, half_extents) -> list:
-        """Every push answered, as :func:`push_record` dicts, with the planner's predicted
-        sigma-hat of the push sent in the same order (its ``pushing`` status)."""
+        """Every push answered, as :func:`push_record` dicts, with the planner's prediction
+        (pose and sigma-hat) of the push sent in the same order (its ``pushing`` status)."""
         return [push_record(r, half_extents,
-                            self.uncertainty[i] if i < len(self.uncertainty) else None)
+                            self.uncertainty[i] if i < len(self.uncertainty) else None,
+                            self.predictions[i] if i < len(self.predictions) else None)
                 for i, r in enumerate(self.results)]
 
     @property
@@ -395,6 +401,7 @@ class EpisodeClient(BackgroundNode):
         return Episode(start=start_pose, goal=goal, poses=episode_poses(start_pose, results),
                        results=results,
                        rollouts=rollouts, uncertainty=[m.last_uncertainty for m in pushing],
+                       predictions=[list(m.predicted_pose) for m in pushing],
                        plan_times=[m.plan_time for m in pushing],
                        final_phase=(outcome_name if via == "topic" else OUTCOME_PHASES.get(
                            outcome_name, PlannerStatus.PHASE_REFUSED_GOAL)),

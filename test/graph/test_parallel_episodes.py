@@ -24,9 +24,10 @@ HEAT = (np.zeros((2, 2)), np.array([-0.45, 0.45]), np.array([-0.35, 0.35]))
 
 
 def _what_counts(records):
-    """What must agree between runs: every pose and every push's command and status."""
-    return [(r["key"], r["poses"], [(p["status"], p["action"]) for p in r["push_records"]])
-            for r in records]
+    """What must agree between runs: every pose and every push's command, status and
+    prediction."""
+    return [(r["key"], r["poses"], [(p["status"], p["action"], p.get("predicted_pose"))
+                                    for p in r["push_records"]]) for r in records]
 
 
 def test_two_episodes_give_the_same_records_alone_on_two_workers_and_through_ray(tmp_path):
@@ -53,6 +54,14 @@ def test_two_episodes_give_the_same_records_alone_on_two_workers_and_through_ray
     finally:
         ray.shutdown()
     assert all(r["pushes"] >= 1 for r in alone), alone
+    # each push's record holds the planner's prediction of it: the model's mean from the pose
+    # before under the command sent
+    analytic = QuasiStaticPushModel()
+    for rec in (p for r in alone for p in r["push_records"] if p["executed"]):
+        expect = analytic.predict_numpy(np.array([rec["pose_before"]]),
+                                        np.array([rec["action"]])).mean[0]
+        np.testing.assert_allclose(rec["predicted_pose"], expect, atol=2e-5)
+        assert rec["predicted_uncertainty"] > 0
     assert _what_counts(two) == _what_counts(alone)
     assert _what_counts(through_ray) == _what_counts(alone)
     print(f"one graph in turn {t_alone:.1f} s")

@@ -25,7 +25,8 @@ def test_final_pose_is_after_the_last_push_whatever_its_status():
                       "the box fell off the table")]
     ep = Episode(start=np.array(start), goal=np.array([0.3, 0.0, 0.0]),
                  poses=episode_poses(start, results), results=results,
-                 uncertainty=[0.004, 0.005, 0.006])
+                 uncertainty=[0.004, 0.005, 0.006],
+                 predictions=[[0.05, 0.0, 0.0], [0.1, 0.0, 0.0], [np.nan] * 3])
     # the refused push did not move the box and adds no pose; the lost one does
     np.testing.assert_allclose(ep.poses, [start, (0.05, 0, 0), (0.61, 0, 0.4)])
     np.testing.assert_allclose(ep.final_pose, (0.61, 0.0, 0.4))
@@ -37,6 +38,8 @@ def test_final_pose_is_after_the_last_push_whatever_its_status():
     assert [r["executed"] for r in recs] == [True, False, True]
     assert recs[2]["pose_after"] == [0.61, 0.0, 0.4] and recs[2]["message"].startswith("the box")
     assert recs[1]["predicted_uncertainty"] == pytest.approx(0.005)
+    # the prediction of the push sent, beside its outcome; none where the planner had none
+    assert recs[0]["predicted_pose"] == [0.05, 0.0, 0.0] and "predicted_pose" not in recs[2]
     s, alpha, length = recs[0]["action"]
     assert s == pytest.approx(0.5) and alpha == pytest.approx(0.0) and length == 0.05
 

@@ -306,8 +306,12 @@ def test_exposes_rollouts_costs_and_chosen_uncertainty():
     assert mppi.last_actions.shape == (N, T, 3)
     assert mppi.last_costs.shape == mppi.last_weights.shape == (N,)
     assert mppi.last_uncertainty.shape == (N, T)
-    direct = model.predict_numpy(x0[None], u[None]).uncertainty[0]
+    pred = model.predict_numpy(x0[None], u[None])
+    direct = pred.uncertainty[0]
     assert mppi.chosen_uncertainty() == pytest.approx(direct, rel=1e-5)
+    mean, sigma = mppi.chosen_prediction()
+    np.testing.assert_allclose(mean, pred.mean[0], atol=1e-6)
+    assert sigma == pytest.approx(direct, rel=1e-5) and np.linalg.norm(mean[:2]) > 0.01
     states, sig = mppi.planned_rollout()
     assert states.shape == (T + 1, 3) and sig.shape == (T,)
     np.testing.assert_allclose(states[0], x0)
