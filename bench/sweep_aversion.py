@@ -6,7 +6,8 @@ mppi_node runs it), general pushes planned with a model file (the hybrid of the 
 study). The start/goal pairs are push_planner.runs.aversion.crossing_pairs of ``--pair-seed``
 (default 100): the study and the demo draw theirs from seeds 0-2 and the fixed demo pair, so the
 sweep's pairs are other draws of the same distribution (disjoint with probability 1; the script
-checks that no pair has both its start and its goal within 1 mm of a study pair's).
+checks that no pair has both its start and its goal within 1 mm of those of one of the first
+100 pairs of a study seed).
 
 Per (gamma, horizon, MPPI's temperature h: ``--temperatures``, default the parameter
 file's): success (within 2 cm and 0.2 rad inside the push budget), boxes lost,
@@ -52,6 +53,11 @@ from push_common import provenance
 
 LOG = logging.getLogger("sweep_aversion")
 STUDY_SEEDS = (0, 1, 2)
+#: Pairs of each study seed the sweep's are checked against: more than any study draws (the
+#: first n of a seed's draw are the same whatever n, push_planner.runs.aversion.crossing_pairs)
+STUDY_PAIRS_CHECKED = 100
+#: A sweep pair whose start and goal both lie this near (m) a study pair's is that pair
+SAME_PAIR = 0.001
 
 
 def episode(world, kin, ws, plan, mppi, start, goal, budget: int, model=None,
@@ -177,10 +183,10 @@ def main(argv=None) -> int:
                                         ) if args.unseen else []
     holes = aversion.hole_rectangles(world_cfg)
     pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
-    study = [sg for seed in STUDY_SEEDS for sg in aversion.crossing_pairs(20, seed)]
-    near = min(max(float(np.hypot(*(a[:2] - c[:2]))), float(np.hypot(*(b[:2] - d[:2]))))
-               for a, b in pairs for c, d in study)
-    if near < 0.001:
+    study = [sg for seed in STUDY_SEEDS
+             for sg in aversion.crossing_pairs(STUDY_PAIRS_CHECKED, seed)]
+    near = aversion.nearest_pair(pairs, study)
+    if near < SAME_PAIR:
         raise SystemExit(f"a sweep pair is a study pair (within {near:.4f} m): choose another "
                          "--pair-seed")
     provenance.current().add_data([args.model])

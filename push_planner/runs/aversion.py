@@ -86,6 +86,18 @@ def workspace(world: str = WORLD) -> tuple:
     return (w.x[0], w.x[1], w.y[0], w.y[1])
 
 
+def nearest_pair(pairs, others) -> float:
+    """How near a pair of ``pairs`` comes to a pair of ``others`` (m): the smallest, over both
+    lists' pairs, of the larger of the start-to-start and goal-to-goal distances (0 where a
+    pair is in both)."""
+    if not len(pairs) or not len(others):
+        return math.inf
+    a = np.asarray([[s[:2], g[:2]] for s, g in pairs], float)     # [n, 2, 2]
+    b = np.asarray([[s[:2], g[:2]] for s, g in others], float)
+    d = np.linalg.norm(a[:, None] - b[None], axis=-1)               # [n, m, 2]
+    return float(d.max(axis=-1).min())
+
+
 def _segment_hits_rectangle(p, q, rect, samples: int = 200) -> bool:
     t = np.linspace(0.0, 1.0, samples)[:, None]
     pts = np.asarray(p)[None, :2] * (1 - t) + np.asarray(q)[None, :2] * t

@@ -1,10 +1,13 @@
-"""bench/sweep_aversion.py: the epistemic trial's planner view and the refusal of two worlds."""
+"""bench/sweep_aversion.py: the epistemic trial's planner view, the refusal of two worlds, and
+pairs disjoint from the study's."""
+import numpy as np
 import pytest
 import torch
 
 from bench import sweep_aversion
 from push_models.base import scalar_uncertainty
 from push_models.field import FieldPushModel, UncertaintyBlob
+from push_planner.runs import aversion
 
 
 def test_epistemic_dynamics_weighs_only_the_lack_of_data():
@@ -65,3 +68,25 @@ def test_place_dynamics_weighs_the_place_fields_variance_alone(tmp_path):
     assert torch.allclose(mean, lean_mean)
     assert float(unc[1]) < 1e-6 < float(total[1])
     assert float(unc[0]) > 0.005
+
+
+def test_the_sweeps_pairs_are_disjoint_from_the_studys():
+    study = [sg for seed in sweep_aversion.STUDY_SEEDS
+             for sg in aversion.crossing_pairs(sweep_aversion.STUDY_PAIRS_CHECKED, seed)]
+    # a study of 20 pairs (or of any number up to the checked 100) draws the same first pairs
+    for got, first in zip(aversion.crossing_pairs(20, 1), study[100:120]):
+        np.testing.assert_array_equal(got[0], first[0])
+        np.testing.assert_array_equal(got[1], first[1])
+    sweep = aversion.crossing_pairs(30, 100)          # the recorded sweeps' pairs
+    assert aversion.nearest_pair(sweep, study) > sweep_aversion.SAME_PAIR
+    assert aversion.nearest_pair(study[:5], study) == 0.0
+    start, goal = study[7]
+    moved = [(start + [0.0005, 0, 0], goal - [0, 0.0005, 0])]
+    assert aversion.nearest_pair(moved, study) == pytest.approx(0.0005)
+
+
+def test_a_sweep_on_a_study_seeds_pairs_is_refused_before_any_work(tmp_path):
+    # the model file does not exist: the refusal comes before it is read
+    with pytest.raises(SystemExit, match="a sweep pair is a study pair"):
+        sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--pair-seed", "2",
+                             "--pairs", "3"])
