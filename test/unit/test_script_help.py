@@ -1,7 +1,10 @@
 """Every user-facing script answers --help with its usage, the options it accepts and an
 example, exits 0; an unknown option exits 2 with the reason, and starts nothing."""
+import os
 import re
+import socket
 import subprocess
+import time
 
 import pytest
 
@@ -46,3 +49,29 @@ def test_an_unknown_option_exits_2_with_the_reason(script):
                         "--no-such-option"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, (r.returncode, r.stdout[-500:], r.stderr[-500:])
     assert "no-such-option" in r.stderr or "unrecognized" in r.stderr, r.stderr
+
+
+def _free_port() -> int:
+    with socket.socket() as s:       # a port nobody listens on once closed
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--workers", "0"], "--workers must be a whole number from 1 to 16, got 0"),
+    (["--workers", "17"], "--workers must be a whole number from 1 to 16, got 17"),
+    (["--ray", "127.0.0.1:{port}"], "cannot reach a Ray cluster at '127.0.0.1:"),
+])
+def test_the_study_refuses_bad_parallel_options_at_start_up(tmp_path, args, words):
+    """`scripts/experiments.sh study` with --workers 0 or an unreachable Ray address: exit 2
+    with the reason, before anything is started (no output folder, no graph)."""
+    out = tmp_path / "never"
+    argv = [a.format(port=_free_port()) for a in args]
+    env = dict(os.environ, PUSH_DEMO_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"])
+    t0 = time.monotonic()
+    r = subprocess.run(["bash", str(ROOT / "scripts/experiments.sh"), "study", "--out",
+                        str(out), *argv], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert words in r.stderr, r.stderr
+    assert not out.exists() and "study:" not in r.stdout, r.stdout
+    assert time.monotonic() - t0 < 60.0
