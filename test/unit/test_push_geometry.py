@@ -125,9 +125,13 @@ def test_an_oblique_stroke_touches_at_the_contact_point():
         np.testing.assert_allclose(np.linalg.norm(s["end"][0] - touch), 0.05)
 
 
-def test_executor_and_engine_models_push_along_that_stroke():
-    """The executor's Cartesian push (push_sim.kinematics.push_waypoints) and the Box2D and
-    pybullet models' pusher start and travel come from push_stroke."""
+def test_executor_and_engine_models_push_along_that_stroke(monkeypatch):
+    """The executor's Cartesian push (push_sim.kinematics.push_waypoints) comes from
+    push_stroke, and the Box2D and pybullet models drive their pushers along the same line:
+    the strokes they compute touch the face where the executor's rod does (one radius outside
+    the contact point), in the same direction, for the same push length."""
+    from push_models import box2d_model, physics
+    from push_models.io import load_forward_model
     from push_sim.kinematics import PushPlanConfig, push_waypoints
     pose, u = [0.62, -0.25, 0.4], [2.7, -0.9, 0.04]
     plan = PushPlanConfig()
@@ -137,6 +141,25 @@ def test_executor_and_engine_models_push_along_that_stroke():
     np.testing.assert_allclose(pushed[-1], s["end"][0], atol=1e-9)
     down = [w.position[:2] for w in wps if w.label == "descend"]
     np.testing.assert_allclose(down[-1], s["start"][0], atol=1e-9)
+    # the executor's stroke in the box frame, against each engine's (seen by wrapping the
+    # push_stroke each engine module calls)
+    actions = np.array([u, [0.4, 1.1, 0.06], [1.5, 0.0, 0.02]])
+    executor = g.push_stroke(np.zeros((3, 3)), actions, HALF, 0.01, plan.standoff)
+    for module, name in ((box2d_model, "box2d"), (physics, "physics")):
+        seen = []
+
+        def spy(states, acts, half, radius, standoff, _real=g.push_stroke, _seen=seen):
+            out = _real(states, acts, half, radius, standoff)
+            _seen.append((np.asarray(states, float)[:, :2], out))
+            return out
+
+        monkeypatch.setattr(module, "push_stroke", spy)
+        load_forward_model(name).predict_numpy(np.tile([0.62, -0.25, 0.4], (3, 1)), actions)
+        origins, stroke = seen[-1]
+        for key in ("touch", "end"):
+            np.testing.assert_allclose(stroke[key] - origins, executor[key], atol=1e-6,
+                                       err_msg=f"{name}: {key}")
+        np.testing.assert_allclose(stroke["direction"], executor["direction"], atol=1e-6)
 
 
 # --- the learned models' features -------------------------------------------------------------
