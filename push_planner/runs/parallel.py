@@ -77,6 +77,7 @@ class Chunk:
         model_path: the model file every node plans with.
         heat: Experiment 1's heat map (grid, xs, ys) for the records' path measures.
         episodes: the episodes, in order.
+        optimiser_params: path_optimizer_node parameters over the file's (patience, ...).
     """
 
     planner: str
@@ -88,6 +89,7 @@ class Chunk:
     model_path: str
     heat: tuple
     episodes: tuple = field(default_factory=tuple)
+    optimiser_params: dict = field(default_factory=dict)
 
 
 def check_workers(workers: int) -> int:
@@ -136,7 +138,7 @@ def run_chunk(chunk: Chunk, domain: int, report: Optional[Callable[[str], None]]
         Path(chunk.log_dir), chunk.model_path, load_model(chunk.model_path), chunk.heat,
         chunk.params_file, chunk.mppi_params, [(ep.start, ep.goal) for ep in chunk.episodes],
         int(chunk.mppi_params.get("seed", 0)), optimiser=chunk.optimiser,
-        say=lambda line: None, through_centre=False,
+        optimiser_params=chunk.optimiser_params, say=lambda line: None, through_centre=False,
         world_seeds=[ep.world_seed for ep in chunk.episodes], sim_params=chunk.sim_params,
         on_record=keyed)
 

@@ -173,12 +173,14 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
               say: Callable = print, keep_rollouts: bool = False,
               through_centre: bool = True, world_seeds: Optional[Sequence[int]] = None,
               sim_params: Optional[dict] = None,
-              on_record: Optional[Callable[[int, dict], None]] = None) -> list:
+              on_record: Optional[Callable[[int, dict], None]] = None,
+              optimiser_params: Optional[dict] = None) -> list:
     """Start the graph, push from every (start, goal) of ``pairs`` in turn, stop the graph.
     ``through_centre``: Algorithm 2's heat map of pushes through the centre (else general).
     ``world_seeds``: one per pair, given to /sim/reset_box, so that each run depends on its
     seeds alone; ``sim_params``: sim_node's (holes: counted in the records); ``on_record(i,
-    record)`` is called after every run.
+    record)`` is called after every run; ``optimiser_params`` path_optimizer_node's over the
+    file's.
 
     Raises RuntimeError when a node dies and TimeoutError when a run does not finish.
     """
@@ -186,7 +188,8 @@ def run_pairs(log_dir: Path, model_path, model, heat, mppi_file: str, mppi_param
     budget = int(mppi_params["push_budget"])
     holes = (sim_params or {}).get("holes", ())
     launcher = start_graph(log_dir, model_path, mppi_file, mppi_params, seed, optimiser,
-                           through_centre=through_centre, sim_params=sim_params)
+                           optimiser_params, through_centre=through_centre,
+                           sim_params=sim_params)
     records = []
     try:
         with EpisodeClient("planar_runs_client") as client:

@@ -90,3 +90,32 @@ def test_a_sweep_on_a_study_seeds_pairs_is_refused_before_any_work(tmp_path):
     with pytest.raises(SystemExit, match="a sweep pair is a study pair"):
         sweep_aversion.main(["--model", str(tmp_path / "m.pt"), "--pair-seed", "2",
                              "--pairs", "3"])
+
+
+def test_the_alg2_sweeps_rule_takes_success_then_boxes_then_pushes():
+    from bench import sweep_alg2
+
+    def row(successes, lost, pushes):
+        return {"summary": {"successes": successes, "lost": lost,
+                            "pushes_to_success_mean": pushes}}
+    rows = [row(18, 0, 15.0), row(19, 1, 20.0), row(19, 0, 22.0), row(19, 0, 21.0),
+            row(0, 0, None)]
+    assert sweep_alg2.choose(rows) == 3
+    assert sweep_alg2.choose([row(0, 2, None), row(0, 1, None)]) == 1
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--patiences", "0"], "--patiences must be >= 1"),
+    (["--lookaheads", "-0.1"], "--lookaheads must be >= 0"),
+    (["--study-world", "moon"], "unknown --study-world 'moon'"),
+    (["--params", "no_such_planner"], "no config/no_such_planner.yaml"),
+    (["--pair-seed", "0", "--pairs", "2"], "a sweep pair is a study pair"),
+    (["--workers", "0"], "--workers must be a whole number"),
+    ([], "no such file"),
+])
+def test_the_alg2_sweep_refuses_bad_settings_before_any_work(tmp_path, args, words):
+    from bench import sweep_alg2
+    with pytest.raises(SystemExit, match=words):
+        sweep_alg2.main(["--model", str(tmp_path / "m.pt"), "--out", str(tmp_path / "o"),
+                         *args])
+    assert not (tmp_path / "o").exists()
