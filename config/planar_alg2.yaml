@@ -6,8 +6,9 @@
 #   ros2 run push_planner mppi_node --ros-args --params-file config/planar_alg2.yaml
 # General pushes (face, contact, angle and length planned; the hybrid model of general pushes);
 # the path is resampled at equal arc length (PathOptimizerConfig.ordered). mppi_node aims at the
-# first waypoint not passed that is at least 14 cm away (waypoint_lookahead: two of the longest
-# pushes): aiming at the next one, 3-7 cm ahead, it planned short pushes and crawled.
+# first waypoint not passed that is at least 28 cm away (waypoint_lookahead: four of the longest
+# pushes; the recorded sweep below): aiming at the next one, 3-7 cm ahead, it planned short
+# pushes and crawled (29.6-31.6 pushes to success in the sweep against 16.0).
 # MPPI's temperature h is 10, not the paper's 1: the recorded sweep (bench/sweep_aversion.py
 # --temperatures, docs/results/sweep/temperature/temperature.md: 30 pairs of seed 100, the
 # demo's hybrid, T = 8) took 23.7 / 19.3 / 13.1 / 11.9 pushes to success at h = 1 / 3 / 10 / 30
@@ -30,7 +31,9 @@ mppi_node:
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
-    waypoint_lookahead: 0.14
+    # the recorded sweep (bench/sweep_alg2.py, docs/results/sweep/alg2_follower/: 20 pairs of
+    # seed 100, the unmapped hazard world) chose 0.28 of 0, 0.07, 0.14, 0.21, 0.28, 0.35
+    waypoint_lookahead: 0.28
 path_optimizer_node:
   ros__parameters:
     num_waypoints: 20

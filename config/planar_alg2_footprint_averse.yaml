@@ -32,7 +32,9 @@ mppi_node:
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
-    waypoint_lookahead: 0.14
+    # the recorded sweep (bench/sweep_alg2.py, docs/results/sweep/alg2_follower/: 20 pairs of
+    # seed 100, the unmapped hazard world) chose 0.28 of 0, 0.07, 0.14, 0.21, 0.28, 0.35
+    waypoint_lookahead: 0.28
 path_optimizer_node:
   ros__parameters:
     num_waypoints: 20
