@@ -12,9 +12,10 @@ checked against the first 100 pairs of every study seed (bench/sweep_aversion.py
 episode of pair i has world seed 1000 pair_seed + i and planner seed pair_seed.
 
 The rule, fixed before any run and written into the result: among the settings, the most
-successes; of those, the fewest boxes lost; of those, the fewest pushes to success (mean over
-the reached episodes). Per setting: success, boxes lost, pushes to success, final error, pushes
-in the zone and near the holes.
+successes; of those, the fewest boxes lost; in a world with an unseen region (the unseen study
+world), of those the fewest pushes into it per run; of those, the fewest pushes to success (mean
+over the reached episodes). Per setting: success, boxes lost, pushes to success, final error,
+pushes in the zone, near the holes and into the unseen region.
 
 Run: ``python bench/sweep_alg2.py --model FILE [--lookaheads 0 0.07 0.14 0.21] [--patiences 1
 10] [--pairs 20] [--workers 2] [--json out.json] [--markdown out.md]``
@@ -37,14 +38,19 @@ from push_common import provenance
 LOG = logging.getLogger("sweep_alg2")
 RULE = ("the most successes; of those, the fewest boxes lost; of those, the fewest pushes to "
         "success (mean over the reached episodes)")
+RULE_UNSEEN = ("the most successes; of those, the fewest boxes lost; of those, the fewest pushes "
+               "into the unseen region per run; of those, the fewest pushes to success (mean "
+               "over the reached episodes)")
 
 
-def choose(rows: list) -> int:
-    """Index of the row the rule (:data:`RULE`) chooses; the first of equals."""
+def choose(rows: list, unseen: bool = False) -> int:
+    """Index of the row the rule (:data:`RULE`, with ``unseen`` :data:`RULE_UNSEEN`) chooses;
+    the first of equals."""
     def key(i):
         s = rows[i]["summary"]
         pushes = s["pushes_to_success_mean"]
-        return (-s["successes"], s["lost"], np.inf if pushes is None else pushes, i)
+        into = s["pushes_in_unseen_per_run"] if unseen else 0.0
+        return (-s["successes"], s["lost"], into, np.inf if pushes is None else pushes, i)
     return min(range(len(rows)), key=key)
 
 
@@ -127,19 +133,23 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     results = parallel.run_chunks(chunks, args.workers,
                                   progress=lambda done, total, line: LOG.info("sweep: %s", line))
+    unseen = aversion.unseen_rectangles(cfg)
     rows = []
     for la, pa in settings:
         name = f"lookahead{la:g}_patience{pa}"
         runs = [r for c, recs in zip(chunks, results) if c.planner == name for r in recs]
+        for r in runs if unseen else ():
+            r.update(aversion.unseen_measures(r, unseen))
         rows.append({"waypoint_lookahead": la, "patience": pa, "runs": runs,
                      "summary": aversion.summarise(runs)})
-    best = choose(rows)
+    best = choose(rows, bool(unseen))
+    rule = RULE_UNSEEN if unseen else RULE
     holes = aversion.hole_rectangles(cfg)
     out = {"params": args.params, "model": provenance.relative(Path(args.model)),
            "study_world": args.study_world, "holes": hazards,
            "world_holes": sim_params.get("holes", []),
            "pairs": [[list(map(float, a)), list(map(float, b))] for a, b in pairs],
-           "pair_seed": args.pair_seed, "budget": args.budget, "rule": RULE,
+           "pair_seed": args.pair_seed, "budget": args.budget, "rule": rule, "unseen": unseen,
            "chosen": {"waypoint_lookahead": rows[best]["waypoint_lookahead"],
                       "patience": rows[best]["patience"]},
            "seconds": round(time.monotonic() - t0, 1), "rows": rows}
@@ -153,13 +163,14 @@ def main(argv=None) -> int:
     LOG.info("the rule chooses look-ahead %.2f m, patience %d", rows[best]["waypoint_lookahead"],
              rows[best]["patience"])
     if args.markdown:
-        near_col = " pushes near a hole per run |" if holes else ""
+        near_col = ((" pushes near a hole per run |" if holes else "")
+                    + (" pushes into the unseen region per run |" if unseen else ""))
         md = [f"# Algorithm 2's follower: config/{params_file}, {len(pairs)} pairs (seed "
               f"{args.pair_seed}), the {args.study_world} study world, budget {args.budget}, "
               f"model {out['model']}", "",
               "| waypoint_lookahead (m) | patience | success | lost | pushes to success | "
               "final error mm | pushes in the zone per run |" + near_col,
-              "|---|---|---|---|---|---|---|" + ("---|" if holes else "")]
+              "|---|---|---|---|---|---|---|" + "---|" * near_col.count("|")]
         for r in rows:
             s = r["summary"]
             line = (f"| {r['waypoint_lookahead']:g} | {r['patience']} | "
@@ -170,8 +181,10 @@ def main(argv=None) -> int:
                       f"{s['pushes_in_zone_per_run']:.1f} |")
             if holes:
                 line += f" {s['pushes_near_hazard_per_run']:.1f} |"
+            if unseen:
+                line += f" {s['pushes_in_unseen_per_run']:.1f} |"
             md.append(line)
-        md += ["", f"The rule (fixed before the runs): {RULE}. Chosen: look-ahead "
+        md += ["", f"The rule (fixed before the runs): {rule}. Chosen: look-ahead "
                    f"{rows[best]['waypoint_lookahead']:g} m, patience {rows[best]['patience']}."]
         provenance.write_markdown(args.markdown, "\n".join(md) + "\n",
                                   provenance.current().record())

@@ -102,6 +102,11 @@ def test_the_alg2_sweeps_rule_takes_success_then_boxes_then_pushes():
             row(0, 0, None)]
     assert sweep_alg2.choose(rows) == 3
     assert sweep_alg2.choose([row(0, 2, None), row(0, 1, None)]) == 1
+    # in the unseen world the pushes into the region come before the pushes to success
+    rows = [row(20, 0, 16.0), row(20, 0, 20.0), row(19, 0, 14.0)]
+    for r, into in zip(rows, (9.7, 2.1, 0.5)):
+        r["summary"]["pushes_in_unseen_per_run"] = into
+    assert sweep_alg2.choose(rows) == 0 and sweep_alg2.choose(rows, unseen=True) == 1
 
 
 @pytest.mark.parametrize("args, words", [
