@@ -31,11 +31,13 @@ mppi_node:
     workspace: [-0.55, 0.55, -0.45, 0.45]
     wait_for_waypoints: 120.0
     waypoint_tolerance: 0.04
-    # 0.14, not the 0.28 of the other Algorithm 2 files (the recorded sweep of bench/sweep_alg2.py
-    # in the hazard world): in the unseen world a box aiming 28 cm ahead cuts the path's bends
-    # into the region the footprint keeps the path from (9.7 pushes a run into it against 2.1
-    # at 0.14 m, docs/results/unseen/footprint_lookahead_028/)
-    waypoint_lookahead: 0.14
+    # 0.07, not the 0.28 of the other Algorithm 2 files (chosen in the hazard world): in the
+    # unseen world a box aiming 28 cm ahead cuts the path's bends into the region the footprint
+    # keeps the path from (docs/results/unseen/footprint_lookahead_028/); the recorded sweep
+    # there (bench/sweep_alg2.py --params planar_alg2_footprint --study-world unseen, 20 pairs of
+    # seed 100, docs/results/sweep/alg2_follower/sweep_alg2_footprint_unseen.md) chose 0.07 of
+    # 0, 0.07, 0.14, 0.21, 0.28 m (3.1 pushes a run into the region, 0.14 m: 3.7, 0.28 m: 10.9)
+    waypoint_lookahead: 0.07
 path_optimizer_node:
   ros__parameters:
     num_waypoints: 20
