@@ -32,7 +32,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for bench.common
 from bench.common import write_json
-from bench.sweep_aversion import SAME_PAIR, STUDY_PAIRS_CHECKED, STUDY_SEEDS
+from bench.sweep_aversion import (
+    outcome_cells,
+    outcome_columns,
+    refuse_study_pairs,
+    table_head,
+)
 from push_common import provenance
 
 LOG = logging.getLogger("sweep_alg2")
@@ -76,7 +81,12 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     from push_planner.runs import aversion, parallel
-    from push_planner.runs.experiments import STUDY_WORLDS, study_world
+    from push_planner.runs.experiments import (
+        STUDY_WORLDS,
+        episode_params,
+        study_episodes,
+        study_world,
+    )
     if args.study_world not in STUDY_WORLDS:
         raise SystemExit(f"unknown --study-world {args.study_world!r}: "
                          f"{', '.join(STUDY_WORLDS)}")
@@ -93,12 +103,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
-    study = [sg for seed in STUDY_SEEDS for sg in aversion.crossing_pairs(STUDY_PAIRS_CHECKED,
-                                                                          seed)]
-    near = aversion.nearest_pair(pairs, study)
-    if near < SAME_PAIR:
-        raise SystemExit(f"a sweep pair is a study pair (within {near:.4f} m): choose another "
-                         "--pair-seed")
+    refuse_study_pairs(pairs)
     if not Path(args.model).is_file():
         raise SystemExit(f"--model {args.model}: no such file")
     provenance.current().add_data([args.model])
@@ -109,20 +114,13 @@ def main(argv=None) -> int:
     set_torch_threads()
     model = load_model(args.model)
     heat = heatmap(model, 30, 32, 0, through_centre=False)    # the study's path measures
-    common = {"push_budget": args.budget, "position_tolerance": aversion.POSITION_TOLERANCE,
-              "angle_tolerance": aversion.ANGLE_TOLERANCE, "seed": args.pair_seed}
-    if hazards:
-        common["hazards"] = hazards
+    common = dict(episode_params(args.budget, hazards), seed=args.pair_seed)
     settings = [(la, pa) for pa in args.patiences for la in args.lookaheads]
     chunks = []
     parts = max(1, -(-args.workers // len(settings)))   # split only where workers would idle
     for la, pa in settings:
         name = f"lookahead{la:g}_patience{pa}"
-        eps = tuple(parallel.Episode(key=f"{name}/seed{args.pair_seed}/pair{i}",
-                                     start=tuple(s), goal=tuple(g),
-                                     world_seed=1000 * args.pair_seed + i, pair=i,
-                                     seed=args.pair_seed)
-                    for i, (s, g) in enumerate(pairs))
+        eps = study_episodes(name, args.pair_seed, pairs)
         for k, part in enumerate(parallel.split(eps, parts)):
             chunks.append(parallel.Chunk(
                 name, params_file, True, dict(common, waypoint_lookahead=float(la)), sim_params,
@@ -163,27 +161,14 @@ def main(argv=None) -> int:
     LOG.info("the rule chooses look-ahead %.2f m, patience %d", rows[best]["waypoint_lookahead"],
              rows[best]["patience"])
     if args.markdown:
-        near_col = ((" pushes near a hole per run |" if holes else "")
-                    + (" pushes into the unseen region per run |" if unseen else ""))
+        columns = outcome_columns(bool(holes), bool(unseen), unseen_rate=False)
         md = [f"# Algorithm 2's follower: config/{params_file}, {len(pairs)} pairs (seed "
               f"{args.pair_seed}), the {args.study_world} study world, budget {args.budget}, "
               f"model {out['model']}", "",
-              "| waypoint_lookahead (m) | patience | success | lost | pushes to success | "
-              "final error mm | pushes in the zone per run |" + near_col,
-              "|---|---|---|---|---|---|---|" + "---|" * near_col.count("|")]
-        for r in rows:
-            s = r["summary"]
-            line = (f"| {r['waypoint_lookahead']:g} | {r['patience']} | "
-                    f"{s['successes']}/{s['runs']} | {s['lost']} | "
-                    + ("-" if s["pushes_to_success_mean"] is None else
-                       f"{s['pushes_to_success_mean']:.1f}")
-                    + f" | {1e3 * s['final_error_mean']:.1f} | "
-                      f"{s['pushes_in_zone_per_run']:.1f} |")
-            if holes:
-                line += f" {s['pushes_near_hazard_per_run']:.1f} |"
-            if unseen:
-                line += f" {s['pushes_in_unseen_per_run']:.1f} |"
-            md.append(line)
+              *table_head("| waypoint_lookahead (m) | patience |", columns)]
+        md += [f"| {r['waypoint_lookahead']:g} | {r['patience']} |"
+               + outcome_cells(r["summary"], bool(holes), bool(unseen), unseen_rate=False)
+               for r in rows]
         md += ["", f"The rule (fixed before the runs): {rule}. Chosen: look-ahead "
                    f"{rows[best]['waypoint_lookahead']:g} m, patience {rows[best]['patience']}."]
         provenance.write_markdown(args.markdown, "\n".join(md) + "\n",

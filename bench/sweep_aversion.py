@@ -123,6 +123,50 @@ def place_dynamics(model):
     return dynamics
 
 
+def refuse_study_pairs(pairs) -> None:
+    """SystemExit unless ``pairs`` are disjoint from the study's (no pair with its start and its
+    goal within SAME_PAIR of those of one of the first STUDY_PAIRS_CHECKED pairs of a study
+    seed)."""
+    from push_planner.runs import aversion
+    study = [sg for seed in STUDY_SEEDS
+             for sg in aversion.crossing_pairs(STUDY_PAIRS_CHECKED, seed)]
+    near = aversion.nearest_pair(pairs, study)
+    if near < SAME_PAIR:
+        raise SystemExit(f"a sweep pair is a study pair (within {near:.4f} m): choose another "
+                         "--pair-seed")
+
+
+def outcome_columns(holes: bool, unseen: bool, unseen_rate: bool = True) -> str:
+    """The header cells of a sweep table's outcomes (from success on; each " name |"), with the
+    pushes near a hole and into the unseen region where the world has them."""
+    return (" success | lost | pushes to success | final error mm | pushes in the zone per run |"
+            + (" pushes near a hole per run |" if holes else "")
+            + ((" pushes into the unseen region per run (outside 2 sigma there) |" if unseen_rate
+                else " pushes into the unseen region per run |") if unseen else ""))
+
+
+def outcome_cells(s: dict, holes: bool, unseen: bool, unseen_rate: bool = True) -> str:
+    """One row's cells under :func:`outcome_columns`, from a summary (aversion.summarise)."""
+    line = (f" {s['successes']}/{s['runs']} | {s['lost']} | "
+            + ("-" if s["pushes_to_success_mean"] is None else
+               f"{s['pushes_to_success_mean']:.1f}")
+            + f" | {1e3 * s['final_error_mean']:.1f} | {s['pushes_in_zone_per_run']:.1f} |")
+    if holes:
+        line += f" {s['pushes_near_hazard_per_run']:.1f} |"
+    if unseen:
+        line += f" {s['pushes_in_unseen_per_run']:.1f}"
+        if unseen_rate:
+            rate = s["outside_2sigma_in_unseen_rate"]
+            line += " (" + ("-" if rate is None else f"{100 * rate:.0f} %") + ")"
+        line += " |"
+    return line
+
+
+def table_head(lead: str, columns: str) -> list:
+    """A Markdown table's header and separator lines: ``lead`` ("| a | b |") then ``columns``."""
+    return [lead + columns, "|" + "---|" * (lead.count("|") - 1 + columns.count("|"))]
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="model file to plan with (push_train's)")
@@ -183,12 +227,7 @@ def main(argv=None) -> int:
                                         ) if args.unseen else []
     holes = aversion.hole_rectangles(world_cfg)
     pairs = aversion.crossing_pairs(args.pairs, args.pair_seed)
-    study = [sg for seed in STUDY_SEEDS
-             for sg in aversion.crossing_pairs(STUDY_PAIRS_CHECKED, seed)]
-    near = aversion.nearest_pair(pairs, study)
-    if near < SAME_PAIR:
-        raise SystemExit(f"a sweep pair is a study pair (within {near:.4f} m): choose another "
-                         "--pair-seed")
+    refuse_study_pairs(pairs)
     provenance.current().add_data([args.model])
     provenance.current().add_seeds(pair_seed=args.pair_seed, world_seed=args.world_seed)
     model = load_model(args.model)
@@ -260,29 +299,11 @@ def main(argv=None) -> int:
                 + " m; a push into it: a foot pad of the box in it before or after)")
         if args.uncertainty != "total":
             world_text += f"; the running cost weighs the {args.uncertainty} sigma-hat"
-        extra = ((" pushes near a hole per run |" if holes else "")
-                 + (" pushes into the unseen region per run (outside 2 sigma there) |"
-                    if unseen else ""))
         md = [f"# Aversion sweep: config/{args.params}.yaml, {len(pairs)} pairs (seed "
               f"{args.pair_seed}), budget {args.budget}, model {out['model']}{world_text}", "",
-              "| gamma | T | h | success | lost | pushes to success | final error mm | "
-              "pushes in the zone per run |" + extra,
-              "|---|---|---|---|---|---|---|---|" + "---|" * extra.count("|")]
-        for r in rows:
-            s = r["summary"]
-            line = (f"| {r['gamma']:g} | {r['horizon']} | {r['temperature']:g} | "
-                    f"{s['successes']}/{s['runs']} | "
-                    f"{s['lost']} | " + ("-" if s["pushes_to_success_mean"] is None else
-                                        f"{s['pushes_to_success_mean']:.1f}")
-                    + f" | {1e3 * s['final_error_mean']:.1f} | "
-                    f"{s['pushes_in_zone_per_run']:.1f} |")
-            if holes:
-                line += f" {s['pushes_near_hazard_per_run']:.1f} |"
-            if unseen:
-                rate = s["outside_2sigma_in_unseen_rate"]
-                line += (f" {s['pushes_in_unseen_per_run']:.1f} ("
-                         + ("-" if rate is None else f"{100 * rate:.0f} %") + ") |")
-            md.append(line)
+              *table_head("| gamma | T | h |", outcome_columns(bool(holes), bool(unseen)))]
+        md += [f"| {r['gamma']:g} | {r['horizon']} | {r['temperature']:g} |"
+               + outcome_cells(r["summary"], bool(holes), bool(unseen)) for r in rows]
         provenance.write_markdown(args.markdown, "\n".join(md) + "\n",
                                   provenance.current().record())
     return 0

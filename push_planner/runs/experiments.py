@@ -493,6 +493,25 @@ def study_world(name: str):
 STUDY_WORLDS = ("planar", "hazard", "hazard_unmapped", "unseen")
 
 
+def episode_params(budget: int, hazards: list) -> dict:
+    """mppi_node's parameters of every study episode over its file's: the push budget, the
+    success tolerances and the hazards the planner is told of."""
+    params = {"push_budget": budget, "position_tolerance": aversion.POSITION_TOLERANCE,
+              "angle_tolerance": aversion.ANGLE_TOLERANCE}
+    if hazards:
+        params["hazards"] = hazards
+    return params
+
+
+def study_episodes(key: str, seed: int, pairs) -> tuple:
+    """The episodes of ``pairs`` [(start, goal), ...] for planner ``key`` under seed s: pair i
+    has world seed 1000 s + i and planner seed s."""
+    from push_planner.runs import parallel
+    return tuple(parallel.Episode(key=f"{key}/seed{seed}/pair{i}", start=tuple(st),
+                                  goal=tuple(g), world_seed=1000 * seed + i, pair=i, seed=seed)
+                 for i, (st, g) in enumerate(pairs))
+
+
 def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dict,
                  hazards: list) -> list:
     """The study's episodes (every planner x seed x pair) as parallel.Chunk, one per planner
@@ -500,18 +519,12 @@ def study_chunks(args, folder: Path, model_path, heat, planners, sim_params: dic
     ``crossing_pairs(args.pairs, s)``; the episode of pair i under seed s has world seed
     1000 s + i and planner seed s."""
     from push_planner.runs import parallel
-    common = {"push_budget": args.study_budget,
-              "position_tolerance": aversion.POSITION_TOLERANCE,
-              "angle_tolerance": aversion.ANGLE_TOLERANCE}
-    if hazards:
-        common["hazards"] = hazards
+    common = episode_params(args.study_budget, hazards)
     groups = [(p, s) for p in planners for s in args.seeds]
     parts = max(1, -(-args.workers // len(groups)))
     chunks = []
     for planner, seed in groups:
-        eps = [parallel.Episode(key=f"{planner.key}/seed{seed}/pair{i}", start=tuple(st),
-                                goal=tuple(g), world_seed=1000 * seed + i, pair=i, seed=seed)
-               for i, (st, g) in enumerate(aversion.crossing_pairs(args.pairs, seed))]
+        eps = study_episodes(planner.key, seed, aversion.crossing_pairs(args.pairs, seed))
         for k, part in enumerate(parallel.split(eps, parts)):
             chunks.append(parallel.Chunk(
                 planner.key, planner.params_file, planner.path_optimiser,
